@@ -1,4 +1,5 @@
-"""Input shaper design: ZV, ZVD^k, EI (one to three humps) and the PEI-IS family.
+"""
+Input shaper design: ZV, ZVD^k, EI (one to three humps) and the PEI-IS family.
 
 Pure numpy/scipy, no ROS. Every shaper is an :class:`ImpulseTrain`: impulse times in seconds
 (starting at 0, strictly increasing) and amplitudes summing to 1, for a second-order mode
@@ -51,7 +52,7 @@ def _check_zeta(zeta, upper=1.0):
                          'underdamped mode')
     if zeta > upper:
         raise ValueError(f'zeta={zeta:g} is above {upper:g}, the largest damping this '
-                         'shaper\'s design formulas are valid for')
+                         "shaper's design formulas are valid for")
     return zeta
 
 
@@ -80,8 +81,8 @@ def _check_humps(humps):
 
 def _check_method(method):
     if method not in ('exact', 'fit'):
-        raise ValueError(f'method={method!r} must be \'exact\' (numerical design) or '
-                         '\'fit\' (the paper\'s formulas)')
+        raise ValueError(f"method={method!r} must be 'exact' (numerical design) or "
+                         "'fit' (the paper's formulas)")
     return method
 
 
@@ -95,7 +96,8 @@ def _zv_amplitudes(zeta):
 # The impulse train.
 
 class ZVFactor(NamedTuple):
-    """A two-impulse ZV factor ``A1 + A2 exp(-T s)`` with zeros at the poles of one mode.
+    """
+    A two-impulse ZV factor ``A1 + A2 exp(-T s)`` with zeros at the poles of one mode.
 
     Attributes
     ----------
@@ -121,7 +123,7 @@ class ZVFactor(NamedTuple):
 
     @property
     def pole(self) -> complex:
-        """The cancelled pole ``-zeta wn + j wn sqrt(1 - zeta^2)`` (rad/s)."""
+        """Return the cancelled pole ``-zeta wn + j wn sqrt(1 - zeta^2)`` (rad/s)."""
         return complex(-self.zeta * self.omega_n,
                        self.omega_n * math.sqrt(1.0 - self.zeta * self.zeta))
 
@@ -146,7 +148,8 @@ def _merge(times, amplitudes):
 
 
 class ImpulseTrain:
-    """An input shaper: impulses at ``times`` (s) with ``amplitudes`` summing to 1.
+    """
+    An input shaper: impulses at ``times`` (s) with ``amplitudes`` summing to 1.
 
     The shaped command is ``u_shaped(t) = sum_i A_i u(t - t_i)``. Instances are immutable.
 
@@ -212,7 +215,7 @@ class ImpulseTrain:
 
     @property
     def times(self) -> np.ndarray:
-        """Impulse times (s), read-only float64 array starting at 0."""
+        """Return the impulse times in s (read-only float64 array, the first 0)."""
         return self._times
 
     @property
@@ -227,7 +230,7 @@ class ImpulseTrain:
 
     @property
     def factors(self) -> Optional[Tuple[ZVFactor, ...]]:
-        """The ZV factors of a product shaper, or None for other shapers (EI family)."""
+        """Return the ZV factors of a product shaper, or None for other shapers (EI family)."""
         return self._factors
 
     @property
@@ -262,7 +265,8 @@ class ImpulseTrain:
                 f'duration={self.duration:.6g} s)')
 
     def convolve(self, other: 'ImpulseTrain') -> 'ImpulseTrain':
-        """Return the product shaper of ``self`` and ``other`` (shapes both modes).
+        """
+        Return the product shaper of ``self`` and ``other`` (shapes both modes).
 
         The result's impulses are all pairwise sums of times with products of amplitudes,
         equal times collected. It is a product shaper (has ``factors``) when both are.
@@ -285,7 +289,8 @@ class ImpulseTrain:
 # ZV and ZVD^k.
 
 def zv(*, zeta: float, omega_n: float) -> ImpulseTrain:
-    """Return the zero-vibration shaper (Singer and Seering 1990): two impulses, tau_d long.
+    """
+    Return the zero-vibration shaper (Singer and Seering 1990): two impulses, tau_d long.
 
     Parameters
     ----------
@@ -299,7 +304,8 @@ def zv(*, zeta: float, omega_n: float) -> ImpulseTrain:
 
 
 def zvd(k: int = 1, *, zeta: float, omega_n: float) -> ImpulseTrain:
-    """Return the ZVD^k shaper: the ZV shaper raised to the power k + 1.
+    """
+    Return the ZVD^k shaper: the ZV shaper raised to the power k + 1.
 
     k = 0, 1, 2, 3 give ZV, ZVD, ZVDD, ZVDDD: k + 2 impulses over (k + 1) tau_d seconds,
     tau_d = pi / (omega_n sqrt(1 - zeta^2)).
@@ -356,7 +362,8 @@ def _poly(coefficients, x):
 
 
 def ei(vtol: float = 0.05, *, zeta: float, omega_n: float) -> ImpulseTrain:
-    """Return the one-hump extra-insensitive shaper (three impulses, one damped period long).
+    """
+    Return the one-hump extra-insensitive shaper (three impulses, one damped period long).
 
     Singhose, Porter, Tuttle and Singer 1997 damped curve fit; at zeta = 0 it is the exact
     closed form ``A = [(1+V)/4, (1-V)/2, (1+V)/4]``, ``t = [0, T/2, T]``. The residual
@@ -387,7 +394,8 @@ def _multi_hump_ei(humps, time_rows, amplitude_rows, zeta, omega_n):
 
 
 def ei2(*, zeta: float, omega_n: float) -> ImpulseTrain:
-    """Return the two-hump EI shaper at V = 5 % (Singhose 1997 damped fit), zeta <= 0.3.
+    """
+    Return the two-hump EI shaper at V = 5 % (Singhose 1997 damped fit), zeta <= 0.3.
 
     Four impulses over 1.5 undamped periods.
     """
@@ -395,7 +403,8 @@ def ei2(*, zeta: float, omega_n: float) -> ImpulseTrain:
 
 
 def ei3(*, zeta: float, omega_n: float) -> ImpulseTrain:
-    """Return the three-hump EI shaper at V = 5 % (Singhose 1997 damped fit), zeta <= 0.2.
+    """
+    Return the three-hump EI shaper at V = 5 % (Singhose 1997 damped fit), zeta <= 0.2.
 
     Five impulses over 2 undamped periods.
     """
@@ -406,7 +415,8 @@ def ei3(*, zeta: float, omega_n: float) -> ImpulseTrain:
 # PEI-IS: design of the perturbations.
 
 class PEIParameters(NamedTuple):
-    """Impulse-time perturbations of a PEI shaper.
+    """
+    Impulse-time perturbations of a PEI shaper.
 
     Attributes
     ----------
@@ -452,29 +462,22 @@ def _fit(humps, zeta, vtol):
     return PEIParameters(_dot(_PEI3_P, phi), _dot(_PEI3_Q, phi))
 
 
-def _factor_scales(humps, params):
-    """Delay scales c_k (delay = c_k tau_d) of the ZV factors of a PEI shaper."""
-    eps, delta = params
-    if humps == 1:
-        return (1.0 - eps, 1.0 + eps)
-    if humps == 2:
-        return (1.0, 1.0 - eps, 1.0 + eps)
-    return (1.0 - eps, 1.0 + eps, 1.0 - delta, 1.0 + delta)
-
-
 class _ProductPRV:
-    """Residual vibration of a product of ZV factors in normalized frequency wr = w / wn.
+    """
+    Residual vibration of a product of ZV factors in normalized frequency wr = w / wn.
 
     Each factor with delay c tau_d contributes |A1 exp(-a) + A2 exp(j b)|, a = zeta wr c pi / s,
-    b = wr c pi (s = sqrt(1 - zeta^2)); the PRV is their product.
+    b = wr c pi (s = sqrt(1 - zeta^2)); the PRV is their product. A factor depends on wr only
+    through c wr, which gives the derivatives with respect to the delay scales c for free.
     """
 
     # Grid points per hump interval for locating local maxima before refining them.
-    GRID = 40
+    GRID = 32
 
     def __init__(self, zeta, scales):
         self.a1, self.a2 = _zv_amplitudes(zeta)
         s = math.sqrt(1.0 - zeta * zeta)
+        self.scales = tuple(scales)
         # Per factor: decay rate and phase rate per unit of wr.
         self.rates = [(zeta * math.pi * c / s, math.pi * c) for c in scales]
         self.ra = np.array([r[0] for r in self.rates])[:, None]
@@ -489,17 +492,25 @@ class _ProductPRV:
             prod *= e * e + a2 * a2 + 2.0 * e * a2 * math.cos(rb * wr)
         return math.sqrt(max(prod, 0.0))
 
-    def dlog(self, wr):
-        """Return d log V / d wr at one normalized frequency."""
-        total = 0.0
+    def factor_dlogs(self, wr):
+        """Return d log V_k / d wr of every factor k at one normalized frequency."""
         a1, a2 = self.a1, self.a2
+        out = []
         for ra, rb in self.rates:
             e = a1 * math.exp(-ra * wr)
             c, sn = math.cos(rb * wr), math.sin(rb * wr)
             sq = e * e + a2 * a2 + 2.0 * e * a2 * c
             dsq = -2.0 * ra * e * e - 2.0 * a2 * e * (ra * c + rb * sn)
-            total += 0.5 * dsq / max(sq, 1e-300)
-        return total
+            out.append(0.5 * dsq / max(sq, 1e-300))
+        return out
+
+    def dlog(self, wr):
+        """Return d log V / d wr at one normalized frequency."""
+        return sum(self.factor_dlogs(wr))
+
+    def scale_gradient(self, wr):
+        """Return d log V / d c_k at fixed wr for every factor's delay scale c_k."""
+        return [wr / c * d for c, d in zip(self.scales, self.factor_dlogs(wr))]
 
     def _grid(self, wr):
         e = self.a1 * np.exp(-self.ra * wr)
@@ -509,7 +520,8 @@ class _ProductPRV:
         return np.sqrt(np.prod(sq, axis=0)), np.sum(0.5 * dsq / np.maximum(sq, 1e-300), axis=0)
 
     def peaks(self, notches):
-        """Global peak of V on each interval between neighbouring ``notches`` (sorted).
+        """
+        Global peak (value, wr) of V on each interval between neighbouring ``notches``.
 
         A hump can hold more than one local maximum (wide outer humps do), so every local
         maximum found on a grid is refined (root of d log V / d wr) and the largest is kept.
@@ -523,176 +535,225 @@ class _ProductPRV:
         slopes = slopes.reshape(w.shape)
         result = []
         for wi, vi, gi in zip(w, values, slopes):
-            best = float(np.max(vi))
+            i = int(np.argmax(vi))
+            best = (float(vi[i]), float(wi[i]))
             for i in np.flatnonzero((gi[:-1] > 0.0) & (gi[1:] <= 0.0)):
-                if gi[i + 1] == 0.0:
-                    best = max(best, self.value(wi[i + 1]))
-                    continue
-                peak = optimize.brentq(self.dlog, wi[i], wi[i + 1], xtol=1e-15,
-                                       rtol=4 * np.finfo(float).eps)
-                best = max(best, self.value(peak))
+                peak = float(wi[i + 1])
+                if gi[i + 1] < 0.0:
+                    peak = optimize.brentq(self.dlog, wi[i], wi[i + 1], xtol=1e-15,
+                                           rtol=4 * np.finfo(float).eps)
+                value = self.value(peak)
+                if value >= best[0]:
+                    best = (value, peak)
             result.append(best)
         return result
 
 
-def _humps(humps, zeta, params):
-    """Peaks of every hump between the outermost notches, ordered by frequency.
+def _factor_scales(humps, params):
+    """Delay scales c_k (delay = c_k tau_d) of the ZV factors of a PEI shaper."""
+    eps, delta = params
+    if humps == 1:
+        return (1.0 - eps, 1.0 + eps)
+    if humps == 2:
+        return (1.0, 1.0 - eps, 1.0 + eps)
+    return (1.0 - eps, 1.0 + eps, 1.0 - delta, 1.0 + delta)
 
-    Returns the peaks and the index (into them) of the humps the paper's conditions fix.
-    """
+
+# d c_k / d (eps, delta) for the scales above.
+_SCALE_JACOBIAN = {1: ((-1.0, 1.0),), 2: ((0.0, -1.0, 1.0),),
+                   3: ((-1.0, 1.0, 0.0, 0.0), (0.0, 0.0, -1.0, 1.0))}
+
+
+def _all_humps(humps, zeta, params):
+    """Every hump between the outermost notches, low to high frequency: (prv, [(peak, wr)])."""
     scales = _factor_scales(humps, params)
     prv = _ProductPRV(zeta, scales)
-    return prv.peaks(sorted(set(1.0 / c for c in scales)))
+    return prv, prv.peaks(sorted({1.0 / c for c in scales}))
 
 
 def hump_peaks(humps: int, zeta: float, params: PEIParameters) -> Tuple[float, ...]:
-    """Return the peak residual vibration of every hump of a PEI shaper, low to high frequency.
+    """
+    Return the peak residual vibration of every hump of a PEI shaper, low to high frequency.
 
     One hump: [1/(1+eps), 1/(1-eps)]. Two: [1/(1+eps), 1] and [1, 1/(1-eps)]. Three:
     [1/(1+delta), 1/(1+eps)], [1/(1+eps), 1/(1-eps)] and [1/(1-eps), 1/(1-delta)].
     """
-    return tuple(_humps(_check_humps(humps), _check_zeta(zeta), params))
+    _, humps_found = _all_humps(_check_humps(humps), _check_zeta(zeta), PEIParameters(*params))
+    return tuple(peak for peak, _ in humps_found)
 
 
-# Upper limit on the perturbations: a factor's delay tau_d (1 - p) must stay > 0 and the
-# factor must cancel a frequency a sampled controller can still reach (wn / (1 - p) <= 20 wn).
+# Upper limit on the perturbations: a factor's delay tau_d (1 - p) must stay well above 0 (the
+# factor cancels wn / (1 - p), 20 wn at this limit).
 PERTURBATION_MAX = 0.95
 
 
-def _constrained(humps, zeta, params):
-    """The hump peaks the paper's conditions set to vtol, and all the others."""
-    peaks = _humps(humps, zeta, params)
+# Pairs of humps (0 lower, 1 middle, 2 upper) a three-hump design can set to vtol, in the
+# order tried: the paper's conditions first.
+_PEI3_BINDINGS = ((1, 2), (0, 2), (0, 1))
+
+
+def _conditions(humps, zeta, params, binding=(1, 2)):
+    """
+    Return the design conditions: log peaks, their gradients and the log peak of every hump.
+
+    The log peaks are those the design sets to log vtol, the gradients in (eps[, delta]).
+
+    The paper fixes the upper hump (two humps), the middle and upper humps (three). The lower
+    hump is the lower one in the paper's region but not everywhere: with heavy damping it
+    rises above its neighbour, and past zeta ~ 0.4 the upper hump cannot reach vtol at all
+    before the lower one passes it. Two humps: the larger of both is fixed. Three humps:
+    ``binding`` names the pair of humps (from ``_PEI3_BINDINGS``) set to vtol.
+    """
+    prv, found = _all_humps(humps, zeta, params)
     if humps == 1:
-        return peaks, []
-    if humps == 2:
-        return [peaks[1]], [peaks[0]]
-    return [peaks[1], peaks[2]], [peaks[0]]
+        chosen = [found[0]]
+    elif humps == 2:
+        chosen = [max(found)]
+    else:
+        chosen = [found[binding[0]], found[binding[1]]]
+    logs, grads = [], []
+    for peak, wr in chosen:
+        dc = prv.scale_gradient(wr)
+        logs.append(math.log(peak))
+        grads.append([sum(j * d for j, d in zip(row, dc)) for row in _SCALE_JACOBIAN[humps]])
+    return logs, grads, [math.log(peak) for peak, _ in found]
 
 
 def _solve_scalar(humps, zeta, vtol, start):
-    """Find eps with the constrained hump peak == vtol (one and two humps)."""
-    def residual(eps):
-        return math.log(_constrained(humps, zeta, PEIParameters(eps))[0][0] / vtol)
+    """
+    Find eps in (0, PERTURBATION_MAX) with the constrained peak == vtol, or None.
 
-    lo, hi = 0.0, None
-    eps = min(max(start, 1e-6), PERTURBATION_MAX)
-    # Bracket the root by stepping from the fit; the peak grows monotonically with eps.
-    for _ in range(60):
-        r = residual(eps)
-        if r > 0.0:
+    Safeguarded Newton with the analytic derivative; the peak grows monotonically with eps.
+    """
+    target = math.log(vtol)
+
+    def residual(eps):
+        logs, grads, _ = _conditions(humps, zeta, PEIParameters(eps))
+        return logs[0] - target, grads[0][0]
+
+    lo, hi = 0.0, PERTURBATION_MAX
+    f_hi, _ = residual(hi)
+    if f_hi < 0.0:
+        return None
+    eps = min(max(start, 1e-6), hi * 0.999)
+    for _ in range(100):
+        f, df = residual(eps)
+        if abs(f) < 1e-12:
+            return eps
+        if f > 0.0:
             hi = eps
-            if lo > 0.0 or eps <= 1e-9:
-                break
-            eps *= 0.5
-            if eps < 1e-9:
-                lo = 0.0
-                break
         else:
             lo = eps
-            if hi is not None:
-                break
-            if eps >= PERTURBATION_MAX:
-                break
-            eps = min(eps * 1.25, PERTURBATION_MAX)
-    if hi is None:
-        return None
-    if lo == 0.0:
-        lo = hi * 1e-6
-    return optimize.brentq(residual, lo, hi, xtol=1e-15, rtol=1e-14)
+        step = eps - f / df if df > 0.0 else None
+        eps = step if step is not None and lo < step < hi else 0.5 * (lo + hi)
+        if hi - lo < 1e-15:
+            return eps
+    return eps
 
 
-def _solve_pei3(zeta, vtol, start):
-    """Newton on (log Ve - log vtol, log Vd - log vtol) = 0 in (eps, delta), damped."""
-    log_vtol = math.log(vtol)
+def _newton_pei3(zeta, vtol, start, binding):
+    """Damped Newton on the two log-peak conditions in (eps, delta); None if it fails."""
+    target = math.log(vtol)
 
     def residual(x):
-        peaks, _ = _constrained(3, zeta, PEIParameters(x[0], x[1]))
-        return np.log(peaks) - log_vtol
+        logs, grads, all_logs = _conditions(3, zeta, PEIParameters(x[0], x[1]), binding)
+        return np.array(logs) - target, np.array(grads), all_logs
 
     x = np.array(start, dtype=float)
-    f = residual(x)
-    for _ in range(50):
-        if np.max(np.abs(f)) < 1e-9:
-            return x
-        h = 1e-7
-        jac = np.empty((2, 2))
-        for j in range(2):
-            xp = x.copy()
-            xp[j] += h
-            jac[:, j] = (residual(xp) - f) / h
+    if not 0.0 < x[0] < x[1] < PERTURBATION_MAX:
+        return None
+    f, jac, all_logs = residual(x)
+    for _ in range(60):
+        if np.max(np.abs(f)) < 1e-12:
+            break
         try:
             step = np.linalg.solve(jac, -f)
         except np.linalg.LinAlgError:
             return None
-        # Damp the step so the iterate stays ordered 0 < eps < delta < PERTURBATION_MAX.
         t = 1.0
-        while t > 1e-4:
+        while True:
             xn = x + t * step
             if 0.0 < xn[0] < xn[1] < PERTURBATION_MAX:
-                fn = residual(xn)
-                if np.max(np.abs(fn)) < np.max(np.abs(f)) or t < 1e-3:
+                fn, jn, ln = residual(xn)
+                if np.max(np.abs(fn)) < np.max(np.abs(f)):
                     break
             t *= 0.5
-        else:
-            return None
-        x, f = xn, fn
-    return x if np.max(np.abs(f)) < 1e-9 else None
+            if t < 1e-6:
+                return None
+        x, f, jac, all_logs = xn, fn, jn, ln
+    if np.max(np.abs(f)) > 1e-9 or max(all_logs) > target + 1e-9:
+        return None
+    return x
+
+
+def _solve_pei3(zeta, vtol, start):
+    """Solve for the first pair of binding humps whose design keeps every hump <= vtol."""
+    for binding in _PEI3_BINDINGS:
+        x = _newton_pei3(zeta, vtol, start, binding)
+        if x is not None:
+            return x
+    return None
 
 
 def _pei3_start(zeta, vtol):
-    """Start for the three-hump solver: the fit inside its region, else a scaled guess."""
-    (zmax_fit, _), (vlo, vhi) = (PEI_FIT_REGION[3][0][1], 0), PEI_FIT_REGION[3][1]
-    z = min(zeta, zmax_fit)
-    v = min(max(vtol, vlo), vhi)
+    """Start for the three-hump solver: the fit, clamped into its region and rescaled."""
+    (_, zmax), (vmin, vmax) = PEI_FIT_REGION[3]
+    z, v = min(zeta, zmax), min(max(vtol, vmin), vmax)
     eps, delta = _fit(3, z, v)
-    # Outside the region both perturbations scale roughly like sqrt(vtol) / A2.
+    # Outside the region both perturbations grow roughly like sqrt(vtol) / A2 (Theorem 1).
     scale = math.sqrt(vtol / v) * _zv_amplitudes(z)[1] / _zv_amplitudes(zeta)[1]
-    eps, delta = eps * scale, delta * scale
-    if not 0.0 < eps < delta < PERTURBATION_MAX:
-        delta = min(delta, 0.9 * PERTURBATION_MAX)
-        eps = min(eps, 0.6 * delta)
-    return eps, delta
+    delta = min(delta * scale, 0.9 * PERTURBATION_MAX)
+    return min(eps * scale, 0.6 * delta), delta
 
 
 def _pei3_exact(zeta, vtol):
-    start = _pei3_start(zeta, vtol)
-    x = _solve_pei3(zeta, vtol, start)
+    x = _solve_pei3(zeta, vtol, _pei3_start(zeta, vtol))
     if x is None:
-        # Continuation: walk vtol (and zeta) from a solvable point inside the fit region.
-        z0, v0 = min(zeta, 0.05), min(max(vtol, 0.01), 0.05)
+        # Continuation from the middle of the fit region towards (zeta, vtol).
+        z0, v0 = 0.05, 0.03
         x = _solve_pei3(z0, v0, _fit(3, z0, v0))
-        if x is None:
-            return None
-        for t in np.linspace(0.0, 1.0, 21)[1:]:
+        for t in np.linspace(0.0, 1.0, 17)[1:]:
+            if x is None:
+                return None
             z = z0 + t * (zeta - z0)
             v = math.exp(math.log(v0) + t * (math.log(vtol) - math.log(v0)))
             x = _solve_pei3(z, v, x)
-            if x is None:
-                return None
-    return PEIParameters(float(x[0]), float(x[1]))
-
-
-def _pei_limit(humps, zeta):
-    """Largest vtol for which the exact equal-hump design exists at ``zeta`` (bisection)."""
-    lo, hi = 1e-3, 0.999
-    if _solve_exact(humps, zeta, lo) is None:
-        return None
-    for _ in range(30):
-        mid = math.sqrt(lo * hi)
-        if _solve_exact(humps, zeta, mid) is None:
-            hi = mid
-        else:
-            lo = mid
-        if hi / lo < 1.001:
-            break
-    return lo
+    return None if x is None else PEIParameters(float(x[0]), float(x[1]))
 
 
 def _solve_exact(humps, zeta, vtol):
     if humps == 3:
         return _pei3_exact(zeta, vtol)
-    eps = _solve_scalar(humps, zeta, vtol, _fit(humps, zeta, vtol).eps)
+    start = _fit(humps, min(zeta, 0.1 if humps == 2 else 0.3), vtol).eps
+    eps = _solve_scalar(humps, zeta, vtol, start)
     return None if eps is None else PEIParameters(eps)
+
+
+def _pei_limit(humps, zeta):
+    """
+    Largest vtol an exact design reaches at ``zeta``, or None if none is found.
+
+    The hump peaks grow with the perturbations, so the limit is the design whose outer
+    perturbation is PERTURBATION_MAX: for three humps, the eps at delta = PERTURBATION_MAX
+    that makes the binding humps equal.
+    """
+    if humps < 3:
+        logs, _, _ = _conditions(humps, zeta, PEIParameters(PERTURBATION_MAX))
+        return math.exp(logs[0])
+    limits = []
+    for binding in _PEI3_BINDINGS:
+        def imbalance(eps):
+            logs, _, _ = _conditions(3, zeta, PEIParameters(eps, PERTURBATION_MAX), binding)
+            return logs[0] - logs[1]
+
+        lo, hi = 1e-6, PERTURBATION_MAX * (1.0 - 1e-6)
+        if (imbalance(lo) < 0.0) != (imbalance(hi) < 0.0):
+            eps = optimize.brentq(imbalance, lo, hi, xtol=1e-12)
+            _, _, all_logs = _conditions(3, zeta, PEIParameters(eps, PERTURBATION_MAX))
+            third = all_logs[3 - sum(binding)]
+            if third <= max(all_logs[i] for i in binding) + 1e-9:
+                limits.append(math.exp(max(all_logs)))
+    return max(limits, default=None)
 
 
 def _in_region(humps, zeta, vtol):
@@ -702,7 +763,8 @@ def _in_region(humps, zeta, vtol):
 
 def pei_parameters(zeta: float, vtol: float = 0.05, humps: int = 1,
                    method: str = 'exact') -> PEIParameters:
-    """Design the impulse-time perturbations of a PEI shaper.
+    """
+    Design the impulse-time perturbations of a PEI shaper.
 
     Parameters
     ----------
@@ -738,25 +800,27 @@ def pei_parameters(zeta: float, vtol: float = 0.05, humps: int = 1,
         if not _in_region(humps, zeta, vtol):
             (zlo, zhi), (vlo, vhi) = PEI_FIT_REGION[humps]
             raise ValueError(
-                f'the paper\'s {humps}-hump PEI fit is only valid for zeta in [{zlo:g}, '
+                f"the paper's {humps}-hump PEI fit is only valid for zeta in [{zlo:g}, "
                 f'{zhi:g}] and vtol in [{vlo:g}, {vhi:g}] (got zeta={zeta:g}, vtol={vtol:g}); '
-                'use method=\'exact\'')
+                "use method='exact'")
         return _fit(humps, zeta, vtol)
     params = _solve_exact(humps, zeta, vtol)
     if params is None:
         limit = _pei_limit(humps, zeta)
-        if limit is None:
-            raise ValueError(f'no {humps}-hump PEI design found at zeta={zeta:g}')
+        if limit is None or limit > vtol:
+            raise ValueError(f'the exact {humps}-hump PEI design did not converge at '
+                             f"zeta={zeta:g}, vtol={vtol:g}; try method='fit' or another vtol")
         raise ValueError(
             f'vtol={vtol:g}: {humps}-hump PEI has no solution above vtol={limit:.3g} at '
-            f'zeta={zeta:g} (the perturbation would exceed {PERTURBATION_MAX:g}); '
-            'lower vtol or use fewer humps')
+            f'zeta={zeta:g} (its perturbation would pass {PERTURBATION_MAX:g}); lower vtol '
+            'or use fewer humps')
     return params
 
 
 def pei(humps: int = 1, vtol: float = 0.05, method: str = 'exact', *,
         zeta: float, omega_n: float) -> ImpulseTrain:
-    """Return a perturbation-based extra-insensitive shaper (PEI-IS1, -IS2 or -IS3).
+    """
+    Return a perturbation-based extra-insensitive shaper (PEI-IS1, -IS2 or -IS3).
 
     PEI-IS1 is ``F1 F2`` (4 impulses, 2 tau_d), PEI-IS2 ``F0 F1 F2`` (8 impulses, 3 tau_d),
     PEI-IS3 ``F1 F2 F3 F4`` (16 impulses, 4 tau_d), with ``F0`` the ZV factor of the mode and
@@ -782,7 +846,8 @@ SHAPER_NAMES = ('pei', 'zv', 'zvd', 'zvdd', 'zvddd', 'ei', 'ei2', 'ei3', 'none')
 
 def make_shaper(shaper: str, *, zeta: float, omega_n: float, vtol: float = 0.05,
                 humps: int = 1, method: str = 'exact') -> ImpulseTrain:
-    """Build a shaper by name (one of ``SHAPER_NAMES``); arguments a shaper ignores are unused.
+    """
+    Build a shaper by name (one of ``SHAPER_NAMES``); arguments a shaper ignores are unused.
 
     ``'none'`` is the identity (no shaping); ``humps`` and ``method`` are for ``'pei'``,
     ``vtol`` for ``'pei'`` and ``'ei'`` (``'ei2'`` and ``'ei3'`` are fixed at 5 %).

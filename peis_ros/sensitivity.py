@@ -1,0 +1,243 @@
+"""
+Sensitivity analysis of input shapers: residual vibration, insensitivity, robustness.
+
+Pure numpy/scipy, no ROS. Every function takes a shaper: an
+:class:`~peis_ros.shapers.ImpulseTrain` (``times`` in s, ``amplitudes``) or a discrete shaper
+(``times`` in s, ``weights``), and a second-order mode ``wn^2 / (s^2 + 2 zeta wn s + wn^2)``.
+"""
+
+import math
+
+import numpy as np
+from scipy import integrate, optimize
+
+__all__ = ['residual_vibration', 'sensitivity_curve', 'tolerable_bands', 'insensitivity',
+           'robustness_function', 'step_response']
+
+
+def _impulses(shaper):
+    """Return (times s, amplitudes) of an ImpulseTrain or a discrete shaper."""
+    times = np.asarray(shaper.times, dtype=float)
+    amplitudes = getattr(shaper, 'amplitudes', None)
+    if amplitudes is None:
+        amplitudes = shaper.weights
+    return times, np.asarray(amplitudes, dtype=float)
+
+
+def _check_mode(zeta, omega_n=None):
+    if not (math.isfinite(zeta) and 0.0 <= zeta < 1.0):
+        raise ValueError(f'zeta={zeta!r} must be in [0, 1)')
+    if omega_n is not None and not (math.isfinite(omega_n) and omega_n > 0.0):
+        raise ValueError(f'omega_n={omega_n!r} rad/s must be finite and > 0')
+
+
+def residual_vibration(shaper, zeta, omega):
+    """
+    Percent residual vibration V of a mode of natural frequency ``omega`` (rad/s).
+
+    ``V(w) = exp(-zeta w t_N) |sum_i A_i exp(zeta w t_i) exp(j w sqrt(1 - zeta^2) t_i)|``: the
+    amplitude of the vibration left after the last impulse ``t_N``, relative to that of an
+    unshaped impulse (V = 1 without shaping, 0 at a notch).
+
+    Parameters
+    ----------
+    shaper : ImpulseTrain or discrete shaper
+        Impulse times (s) with amplitudes (or weights).
+    zeta : float
+        Damping ratio of the mode, 0 <= zeta < 1.
+    omega : float or array_like
+        Natural frequency of the mode in rad/s (scalar or any shape).
+
+    Returns
+    -------
+    float or ndarray
+        V, same shape as ``omega``.
+
+    """
+    _check_mode(zeta)
+    times, amplitudes = _impulses(shaper)
+    omega = np.asarray(omega, dtype=float)
+    w = omega[..., None]
+    # exp(zeta w (t_i - t_N)) <= 1: no overflow for long trains or high frequencies.
+    decay = np.exp(zeta * w * (times - times[-1]))
+    phase = w * math.sqrt(1.0 - zeta * zeta) * times
+    re = np.sum(amplitudes * decay * np.cos(phase), axis=-1)
+    im = np.sum(amplitudes * decay * np.sin(phase), axis=-1)
+    out = np.hypot(re, im)
+    return float(out) if out.ndim == 0 else out
+
+
+def sensitivity_curve(shaper, zeta, omega_n, ratios):
+    """
+    Residual vibration at normalized frequencies ``ratios`` = omega / omega_n.
+
+    Parameters
+    ----------
+    shaper : ImpulseTrain or discrete shaper
+        Impulse times (s) with amplitudes (or weights).
+    zeta : float
+        Damping ratio.
+    omega_n : float
+        Design (modeled) natural frequency in rad/s.
+    ratios : array_like
+        Actual over modeled natural frequency.
+
+    """
+    _check_mode(zeta, omega_n)
+    return residual_vibration(shaper, zeta, omega_n * np.asarray(ratios, dtype=float))
+
+
+def tolerable_bands(shaper, zeta, omega_n, vtol, hump_margin=0.25, max_ratio=100.0):
+    """
+    Intervals of normalized frequency around 1 on which V <= ``vtol``.
+
+    The band is walked outwards from ratio 1 (or, when V(1) is already far above ``vtol``,
+    from the lowest point of V on [0.5, 2]) on both sides until V exceeds
+    ``(1 + hump_margin) vtol``. A hump that rises above ``vtol`` by less than that (a curve
+    fit a little off, the EI family's 4-5.5 % humps at 5 %) splits the band: the stretches on
+    both sides are returned and the part above is not counted. A larger rise ends the band.
+
+    Returns
+    -------
+    list of (float, float)
+        Sorted, disjoint ``(lo, hi)`` intervals of omega / omega_n.
+
+    """
+    _check_mode(zeta, omega_n)
+    if not 0.0 < vtol < 1.0:
+        raise ValueError(f'vtol={vtol!r} must be in (0, 1)')
+    limit = (1.0 + hump_margin) * vtol
+
+    def v(r):
+        return residual_vibration(shaper, zeta, omega_n * r)
+
+    step = 1e-3
+    start = 1.0
+    if v(start) > limit:
+        grid = np.arange(0.5, 2.0, step)
+        start = float(grid[np.argmin(v(grid))])
+        if v(start) > vtol:
+            return []
+    edges = []
+    for direction in (-1.0, 1.0):
+        r = start
+        while True:
+            grid = r + direction * step * np.arange(1, 2001)
+            grid = grid[(grid > 1e-6) & (grid <= max_ratio)]
+            if grid.size == 0:
+                edges.append(r)
+                break
+            above = np.flatnonzero(v(grid) > limit)
+            if above.size:
+                edges.append(float(grid[above[0]]))
+                break
+            r = float(grid[-1])
+    lo, hi = sorted(edges)
+    grid = np.linspace(lo, hi, max(int((hi - lo) / step) + 2, 3))
+    below = v(grid) <= vtol
+
+    def crossing(i):
+        return optimize.brentq(lambda r: v(r) - vtol, grid[i], grid[i + 1], xtol=1e-13)
+
+    bands = []
+    band_start = lo if below[0] else None
+    for i in np.flatnonzero(np.diff(below.astype(np.int8))):
+        if below[i + 1]:
+            band_start = crossing(i)
+        else:
+            bands.append((band_start, crossing(i)))
+            band_start = None
+    if band_start is not None:
+        bands.append((band_start, hi))
+    return bands
+
+
+def insensitivity(shaper, zeta, omega_n, vtol, hump_margin=0.25):
+    """
+    Return the insensitivity at ``vtol`` (Rew, Ha and Kim 2013).
+
+    The width, in omega / omega_n, of the band around 1 where V <= vtol, the parts of humps
+    above ``vtol`` not counted.
+
+    See :func:`tolerable_bands` for where the band ends.
+    """
+    return float(sum(hi - lo for lo, hi in
+                     tolerable_bands(shaper, zeta, omega_n, vtol, hump_margin)))
+
+
+def _step_deflection(times, amplitudes, zeta, omega, t):
+    """Flexible deflection y - u of the mode driven by the shaped unit step (closed form)."""
+    s = math.sqrt(1.0 - zeta * zeta)
+    wd = omega * s
+    tau = t[:, None] - times
+    active = tau >= 0.0
+    tau = np.where(active, tau, 0.0)
+    # Unit step response minus the step: -exp(-zeta w tau) (cos wd tau + zeta/s sin wd tau).
+    each = -np.exp(-zeta * omega * tau) * (np.cos(wd * tau) + zeta / s * np.sin(wd * tau))
+    return np.sum(np.where(active, each, 0.0) * amplitudes, axis=1)
+
+
+def step_response(shaper, zeta, omega_n, t, ratio=1.0):
+    """
+    Response y(t) of the mode to the shaped unit step (closed form, exact).
+
+    Parameters
+    ----------
+    shaper : ImpulseTrain or discrete shaper
+        Impulse times (s) with amplitudes (or weights).
+    zeta : float
+        Damping ratio of the mode.
+    omega_n : float
+        Modeled natural frequency in rad/s.
+    t : array_like
+        Times in s (the step starts at 0).
+    ratio : float
+        Actual over modeled natural frequency (1.0: no modeling error).
+
+    Returns
+    -------
+    ndarray
+        y at ``t``; it settles on 1.
+
+    """
+    _check_mode(zeta, omega_n)
+    times, amplitudes = _impulses(shaper)
+    t = np.asarray(t, dtype=float)
+    flat = t.ravel()
+    command = np.sum(amplitudes * (flat[:, None] >= times), axis=1)
+    y = command + _step_deflection(times, amplitudes, zeta, omega_n * ratio, flat)
+    return y.reshape(t.shape)
+
+
+def robustness_function(shaper, zeta, omega_n, ratio=1.0, samples=20001):
+    """
+    Robustness function R (Kang 2011; the paper's eq. 22) for a unit step command.
+
+    ``R = int (y_IS - y_rigid)^2 dt / int (y_noIS - y_rigid)^2 dt`` over the shaper's
+    duration [0, t_N]: the transient flexible deflection while shaping, relative to that of
+    the unshaped step (the rigid motion is the command itself). Computed from the exact
+    closed-form response with Simpson's rule on ``samples`` points.
+
+    Parameters
+    ----------
+    shaper : ImpulseTrain or discrete shaper
+        Must last longer than 0 s.
+    zeta : float
+        Damping ratio of the mode.
+    omega_n : float
+        Modeled natural frequency in rad/s.
+    ratio : float
+        Actual over modeled natural frequency.
+    samples : int
+        Integration points over [0, t_N].
+
+    """
+    _check_mode(zeta, omega_n)
+    times, amplitudes = _impulses(shaper)
+    if times[-1] <= 0.0:
+        raise ValueError('the robustness function needs a shaper that lasts longer than 0 s')
+    t = np.linspace(0.0, times[-1], samples)
+    omega = omega_n * ratio
+    shaped = _step_deflection(times, amplitudes, zeta, omega, t)
+    unshaped = _step_deflection(np.zeros(1), np.ones(1), zeta, omega, t)
+    return float(integrate.simpson(shaped ** 2, x=t) / integrate.simpson(unshaped ** 2, x=t))
