@@ -24,7 +24,8 @@ from scipy import optimize
 
 __all__ = [
     'ImpulseTrain', 'ZVFactor', 'PEIParameters', 'SHAPER_NAMES',
-    'zv', 'zvd', 'ei', 'ei2', 'ei3', 'pei', 'pei_parameters', 'make_shaper',
+    'zv', 'zvd', 'ei', 'ei2', 'ei3', 'pei', 'pei_parameters', 'pei_from_perturbations',
+    'hump_peaks', 'make_shaper',
 ]
 
 # Times closer than this (relative to the train's duration) are one impulse.
@@ -376,9 +377,14 @@ def ei(vtol: float = 0.05, *, zeta: float, omega_n: float) -> ImpulseTrain:
         raise ValueError(f'vtol={vtol:g} is above {EI_MAX_VTOL:g}, the largest tolerance '
                          'the EI design fit covers')
     period = 2.0 * math.pi / (omega_n * math.sqrt(1.0 - zeta * zeta))
-    a1 = _poly([a + b * vtol for a, b in _EI1_A1], zeta)
-    a3 = _poly([a + b * vtol for a, b in _EI1_A3], zeta)
-    t2 = _poly([c + v1 * vtol + v2 * vtol * vtol for c, v1, v2 in _EI1_T2], zeta)
+    if zeta == 0.0:
+        # The closed form is exact undamped; the fit is only close to it (V(1) = 0.0488 at 5 %).
+        a1 = a3 = (1.0 + vtol) / 4.0
+        t2 = 0.5
+    else:
+        a1 = _poly([a + b * vtol for a, b in _EI1_A1], zeta)
+        a3 = _poly([a + b * vtol for a, b in _EI1_A3], zeta)
+        t2 = _poly([c + v1 * vtol + v2 * vtol * vtol for c, v1, v2 in _EI1_T2], zeta)
     return ImpulseTrain([0.0, t2 * period, period], [a1, 1.0 - a1 - a3, a3], name='ei',
                         design={'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol})
 
@@ -829,13 +835,38 @@ def pei(humps: int = 1, vtol: float = 0.05, method: str = 'exact', *,
     """
     omega_n = _check_omega_n(omega_n)
     params = pei_parameters(zeta, vtol, humps, method)
-    zeta, humps = float(zeta), int(humps)
+    return _pei_train(int(humps), params, float(zeta), omega_n, {'vtol': float(vtol)})
+
+
+def _pei_train(humps, params, zeta, omega_n, extra):
     factors = [ZVFactor(omega_n / c, zeta) for c in _factor_scales(humps, params)]
-    design = {'zeta': zeta, 'omega_n': omega_n, 'vtol': float(vtol), 'humps': humps,
-              'eps': params.eps}
+    design = dict(extra, zeta=zeta, omega_n=omega_n, humps=humps, eps=params.eps)
     if params.delta is not None:
         design['delta'] = params.delta
     return ImpulseTrain.from_factors(factors, name=f'pei{humps}', design=design)
+
+
+def pei_from_perturbations(humps: int, eps: float, delta: Optional[float] = None, *,
+                           zeta: float, omega_n: float) -> ImpulseTrain:
+    """
+    Return the PEI shaper with given perturbations (no design: e.g. to plot several eps).
+
+    ``eps`` (and ``delta`` for three humps, ``0 <= eps < delta < 1``) perturb the factor
+    delays to ``tau_d (1 -+ eps)``; ``eps = 0`` gives ZVD (one hump) or ZVDD (two humps).
+    """
+    humps = _check_humps(humps)
+    zeta = _check_zeta(zeta)
+    omega_n = _check_omega_n(omega_n)
+    eps = _real('eps', eps)
+    if humps == 3:
+        delta = _real('delta', delta if delta is not None else float('nan'))
+        if not 0.0 <= eps < delta < 1.0:
+            raise ValueError(f'eps={eps:g}, delta={delta:g}: need 0 <= eps < delta < 1')
+    else:
+        if not 0.0 <= eps < 1.0:
+            raise ValueError(f'eps={eps:g} must be in [0, 1)')
+        delta = None
+    return _pei_train(humps, PEIParameters(eps, delta), zeta, omega_n, {})
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,0 +1,424 @@
+"""Tests of the shaper design core (peis_ros.shapers): every check value computed here."""
+
+import math
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+from peis_ros import shapers
+from peis_ros.shapers import ImpulseTrain, PEIParameters
+import pytest
+from scipy import optimize
+
+WN = 2.0 * math.pi * 5.0  # a 5 Hz mode, rad/s
+
+
+def prv(train, zeta, ratio, omega_n=WN):
+    """Residual vibration from its definition, written out independently of the package."""
+    ratio = np.atleast_1d(np.asarray(ratio, dtype=float))
+    w = omega_n * ratio[:, None]
+    t = train.times
+    terms = train.amplitudes * np.exp(zeta * w * t) * np.exp(1j * w * math.sqrt(1 - zeta ** 2) * t)
+    return np.exp(-zeta * w[:, 0] * t[-1]) * np.abs(terms.sum(axis=1))
+
+
+def peak_between(train, zeta, lo, hi, n=4000):
+    """Global maximum of the PRV on [lo, hi] (normalized frequency): dense grid, then refined."""
+    r = np.linspace(lo, hi, n)
+    v = prv(train, zeta, r)
+    i = int(np.argmax(v))
+    a, b = r[max(i - 1, 0)], r[min(i + 1, n - 1)]
+    res = optimize.minimize_scalar(lambda x: -prv(train, zeta, x)[0], bounds=(a, b),
+                                   method='bounded', options={'xatol': 1e-12})
+    return max(-res.fun, v[i])
+
+
+def notches(humps, params):
+    eps, delta = params
+    scales = [1 - eps, 1 + eps]
+    if humps == 2:
+        scales.append(1.0)
+    if humps == 3:
+        scales += [1 - delta, 1 + delta]
+    return sorted(1.0 / c for c in scales)
+
+
+def hump_peaks(train, zeta, humps, params):
+    ns = notches(humps, params)
+    return [peak_between(train, zeta, lo, hi) for lo, hi in zip(ns[:-1], ns[1:])]
+
+
+def tau_d(zeta, omega_n=WN):
+    return math.pi / (omega_n * math.sqrt(1 - zeta ** 2))
+
+
+def zv_amplitudes(zeta):
+    k = math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2))
+    return 1 / (1 + k), k / (1 + k)
+
+
+# --- the check values of the shared design notes ---------------------------------------------
+
+def test_eq14_check_value():
+    params = shapers.pei_parameters(0.1, 0.05, humps=1, method='fit')
+    assert params.eps == pytest.approx(0.1676, abs=5e-5)
+    train = shapers.pei(1, 0.05, 'fit', zeta=0.1, omega_n=WN)
+    assert hump_peaks(train, 0.1, 1, params)[0] == pytest.approx(0.0496, abs=5e-5)
+
+
+@pytest.mark.parametrize('vtol, eps', [(0.01, 0.2040), (0.03, 0.2882), (0.05, 0.3402)])
+def test_pei2_fit_check_values(vtol, eps):
+    assert shapers.pei_parameters(0.1, vtol, humps=2, method='fit').eps == \
+        pytest.approx(eps, abs=5e-5)
+
+
+# --- structure of the PEI shapers ------------------------------------------------------------
+
+@pytest.mark.parametrize('method', ['fit', 'exact'])
+@pytest.mark.parametrize('humps, n_impulses', [(1, 4), (2, 8), (3, 15)])
+def test_pei_structure(humps, n_impulses, method):
+    zeta = 0.05
+    train = shapers.pei(humps, 0.03, method, zeta=zeta, omega_n=WN)
+    # PEI-IS3 has 16 products; two of them meet at 2 tau_d ((1-e)+(1+e) = (1-d)+(1+d)).
+    assert len(train) == n_impulses
+    assert math.fsum(train.amplitudes) == pytest.approx(1.0, abs=1e-15)
+    assert np.all(train.amplitudes > 0)
+    assert train.duration == pytest.approx((humps + 1) * tau_d(zeta), rel=1e-13)
+    assert train.times[0] == 0.0 and np.all(np.diff(train.times) > 0)
+    assert len(train.factors) == (2 if humps == 1 else 3 if humps == 2 else 4)
+    params = shapers.pei_parameters(zeta, 0.03, humps, method)
+    assert train.design['eps'] == params.eps
+
+
+@pytest.mark.parametrize('humps', [1, 2, 3])
+def test_pei_notches_are_exact(humps):
+    zeta = 0.08
+    params = shapers.pei_parameters(zeta, 0.04, humps)
+    train = shapers.pei(humps, 0.04, zeta=zeta, omega_n=WN)
+    v = prv(train, zeta, notches(humps, params))
+    assert np.all(v < 1e-12), v
+    if humps == 2:
+        assert prv(train, zeta, 1.0)[0] < 1e-12
+
+
+def test_pei1_amplitudes_follow_zeta_only():
+    zeta = 0.12
+    a1, a2 = zv_amplitudes(zeta)
+    train = shapers.pei(1, 0.05, zeta=zeta, omega_n=WN)
+    eps = train.design['eps']
+    np.testing.assert_allclose(train.amplitudes, [a1 * a1, a1 * a2, a1 * a2, a2 * a2],
+                               rtol=1e-13)
+    np.testing.assert_allclose(train.times / tau_d(zeta), [0, 1 - eps, 1 + eps, 2], rtol=1e-13,
+                               atol=1e-15)
+
+
+@pytest.mark.parametrize('humps', [1, 2, 3])
+def test_pei_tends_to_zvd_k(humps):
+    zeta = 0.1
+    zvd = shapers.zvd(humps, zeta=zeta, omega_n=WN)
+    for eps in (1e-3, 1e-5):
+        delta = 2 * eps if humps == 3 else 0.0
+        pei = shapers.pei_from_perturbations(humps, eps, delta if humps == 3 else None,
+                                             zeta=zeta, omega_n=WN)
+        # Collect the pei impulses onto the nearest zvd impulse time.
+        idx = np.abs(pei.times[:, None] - zvd.times[None, :]).argmin(axis=1)
+        collected = np.bincount(idx, weights=pei.amplitudes, minlength=len(zvd))
+        np.testing.assert_allclose(collected, zvd.amplitudes, atol=1e-12)
+        # Each impulse moved by at most the sum of the perturbations of its factors.
+        bound = (eps + delta if humps == 3 else eps) * tau_d(zeta)
+        assert np.max(np.abs(pei.times - zvd.times[idx])) <= bound * (1 + 1e-9)
+    exact_zero = shapers.pei_from_perturbations(humps, 0.0, 1e-300 if humps == 3 else None,
+                                                zeta=zeta, omega_n=WN)
+    if humps < 3:
+        np.testing.assert_allclose(exact_zero.times, zvd.times, rtol=1e-15)
+        np.testing.assert_allclose(exact_zero.amplitudes, zvd.amplitudes, rtol=1e-13)
+
+
+# --- the paper's fits ------------------------------------------------------------------------
+
+def test_eq14_keeps_peak_below_vtol_over_its_region():
+    worst = 0.0
+    for zeta in np.linspace(0.0, 0.3, 7):
+        for vtol in np.linspace(0.005, 0.15, 7):
+            params = shapers.pei_parameters(zeta, vtol, 1, 'fit')
+            train = shapers.pei(1, vtol, 'fit', zeta=zeta, omega_n=WN)
+            worst = max(worst, hump_peaks(train, zeta, 1, params)[0] / vtol)
+    assert worst <= 1.0
+    assert worst > 0.99  # and it is tight: the 0.9981 gain leaves little margin
+
+
+def fit_deviation(humps, zeta, vtol):
+    params = shapers.pei_parameters(zeta, vtol, humps, 'fit')
+    train = shapers.pei(humps, vtol, 'fit', zeta=zeta, omega_n=WN)
+    peaks = hump_peaks(train, zeta, humps, params)
+    return [(p - vtol) / vtol for p in peaks]
+
+
+def test_pei2_fit_within_5_3_percent_over_its_region():
+    for zeta in np.linspace(0.0, 0.1, 5):
+        for vtol in np.linspace(0.01, 0.05, 5):
+            lower, upper = fit_deviation(2, zeta, vtol)
+            assert abs(upper) <= 0.053, (zeta, vtol, upper)
+            assert lower < upper
+
+
+def test_pei3_fit_over_its_region():
+    # The paper's Table 1 fit: the middle hump stays within 5.3 % of vtol. The upper hump of
+    # the published coefficients comes out lower than vtol, by up to 26 % at the corner
+    # zeta = 0, vtol = 0.01 (never above it): the fit is conservative there.
+    for zeta in np.linspace(0.0, 0.1, 5):
+        for vtol in np.linspace(0.01, 0.05, 5):
+            lower, middle, upper = fit_deviation(3, zeta, vtol)
+            assert abs(middle) <= 0.053, (zeta, vtol, middle)
+            assert -0.30 <= upper <= 0.0, (zeta, vtol, upper)
+            assert lower < 0.0
+
+
+def test_fit_refused_outside_its_region():
+    with pytest.raises(ValueError, match="method='exact'"):
+        shapers.pei_parameters(0.2, 0.05, 2, 'fit')
+    with pytest.raises(ValueError, match='only valid'):
+        shapers.pei_parameters(0.05, 0.1, 3, 'fit')
+
+
+# --- exact design ----------------------------------------------------------------------------
+
+def constrained_peaks(humps, peaks):
+    if humps == 1:
+        return peaks
+    if humps == 2:
+        return [max(peaks)]
+    return None  # three humps: the binding pair depends on the design
+
+
+@pytest.mark.parametrize('humps', [1, 2, 3])
+@pytest.mark.parametrize('zeta, vtol', [(0.0, 0.05), (0.1, 0.05), (0.05, 0.01), (0.1, 0.03),
+                                        (0.3, 0.001), (0.2, 0.02)])
+def test_exact_design_sets_humps_to_vtol(humps, zeta, vtol):
+    params = shapers.pei_parameters(zeta, vtol, humps)
+    train = shapers.pei(humps, vtol, zeta=zeta, omega_n=WN)
+    peaks = hump_peaks(train, zeta, humps, params)
+    assert max(peaks) == pytest.approx(vtol, rel=1e-6)
+    if humps == 3:
+        # Two humps sit at vtol, the third below it.
+        at_vtol = [p for p in peaks if abs(p - vtol) <= 1e-6 * vtol]
+        assert len(at_vtol) >= 2, peaks
+    else:
+        assert constrained_peaks(humps, peaks)[0] == pytest.approx(vtol, rel=1e-6)
+
+
+def test_exact_matches_paper_conditions_inside_fit_region():
+    # Inside the region the paper's own conditions hold: the upper hump (two humps) and the
+    # middle and upper humps (three) at vtol, the lower ones below.
+    zeta, vtol = 0.06, 0.03
+    p2 = shapers.pei_parameters(zeta, vtol, 2)
+    low, high = hump_peaks(shapers.pei(2, vtol, zeta=zeta, omega_n=WN), zeta, 2, p2)
+    assert high == pytest.approx(vtol, rel=1e-6) and low < vtol
+    p3 = shapers.pei_parameters(zeta, vtol, 3)
+    low, mid, high = hump_peaks(shapers.pei(3, vtol, zeta=zeta, omega_n=WN), zeta, 3, p3)
+    assert mid == pytest.approx(vtol, rel=1e-6) and high == pytest.approx(vtol, rel=1e-6)
+    assert low < vtol
+    # and the fit is close to the exact solution there
+    assert p2.eps == pytest.approx(shapers.pei_parameters(zeta, vtol, 2, 'fit').eps, rel=0.05)
+
+
+def test_exact_design_refuses_unreachable_vtol_naming_the_limit():
+    with pytest.raises(ValueError, match=r'no solution above vtol=0\.\d+ at zeta=0\.1') as err:
+        shapers.pei_parameters(0.1, 0.3, 3)
+    limit = float(str(err.value).split('above vtol=')[1].split()[0])
+    # the limit is real: just below it a design exists, just above it none
+    shapers.pei_parameters(0.1, limit * 0.97, 3)
+    with pytest.raises(ValueError):
+        shapers.pei_parameters(0.1, limit * 1.03, 3)
+
+
+domain = {'zeta': st.floats(0.0, 0.5), 'vtol': st.floats(0.001, 0.2),
+          'humps': st.sampled_from([1, 2, 3])}
+
+
+@settings(max_examples=60, deadline=None)
+@given(**domain)
+def test_exact_design_never_exceeds_vtol(zeta, vtol, humps):
+    try:
+        params = shapers.pei_parameters(zeta, vtol, humps)
+    except ValueError as err:
+        assert 'vtol' in str(err)
+        return
+    train = shapers.pei(humps, vtol, zeta=zeta, omega_n=WN)
+    peaks = hump_peaks(train, zeta, humps, params)
+    assert max(peaks) <= vtol * (1 + 1e-6)
+    assert max(peaks) >= vtol * (1 - 1e-6)
+    assert np.all(prv(train, zeta, notches(humps, params)) < 1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(zeta=st.floats(0.0, 0.3), vtol=st.floats(0.001, 0.15))
+def test_eq14_property(zeta, vtol):
+    params = shapers.pei_parameters(zeta, vtol, 1, 'fit')
+    train = shapers.pei(1, vtol, 'fit', zeta=zeta, omega_n=WN)
+    assert hump_peaks(train, zeta, 1, params)[0] <= vtol
+
+
+# --- ZV, ZVD^k -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('k', [0, 1, 2, 3, 5])
+def test_zvd_k_is_binomial_and_cancels(k):
+    zeta = 0.07
+    a1, a2 = zv_amplitudes(zeta)
+    train = shapers.zvd(k, zeta=zeta, omega_n=WN)
+    n = k + 1
+    expected = [math.comb(n, i) * a1 ** (n - i) * a2 ** i for i in range(n + 1)]
+    np.testing.assert_allclose(train.amplitudes, expected, rtol=1e-13)
+    np.testing.assert_allclose(train.times, np.arange(n + 1) * tau_d(zeta), rtol=1e-13)
+    assert prv(train, zeta, 1.0)[0] < 1e-13
+    assert train.factors == (shapers.ZVFactor(WN, zeta),) * n
+
+
+def test_zv_name_and_constructor():
+    assert shapers.zv(zeta=0.0, omega_n=1.0) == shapers.zvd(0, zeta=0.0, omega_n=1.0)
+    assert shapers.zv(zeta=0.0, omega_n=1.0).name == 'zv'
+
+
+# --- EI family -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('vtol', [0.02, 0.05, 0.1])
+def test_ei_undamped_closed_form(vtol):
+    train = shapers.ei(vtol, zeta=0.0, omega_n=WN)
+    np.testing.assert_allclose(train.amplitudes, [(1 + vtol) / 4, (1 - vtol) / 2, (1 + vtol) / 4])
+    assert prv(train, 0.0, 1.0)[0] == pytest.approx(vtol, rel=1e-12)
+    assert peak_between(train, 0.0, 0.9, 1.1) == pytest.approx(vtol, rel=1e-9)
+
+
+@pytest.mark.parametrize('zeta', [0.05, 0.1, 0.2, 0.3, 0.4])
+@pytest.mark.parametrize('vtol', [0.05, 0.1])
+def test_ei_damped_fit_peaks_near_vtol(zeta, vtol):
+    train = shapers.ei(vtol, zeta=zeta, omega_n=WN)
+    assert train.duration == pytest.approx(2 * tau_d(zeta), rel=1e-12)
+    # The damped fit puts the hump near the design frequency at about vtol (within 10 %),
+    # with a notch on either side.
+    assert peak_between(train, zeta, 0.9, 1.1) == pytest.approx(vtol, rel=0.1)
+    assert prv(train, zeta, np.linspace(0.5, 0.95, 2000)).min() < 0.2 * vtol
+    assert prv(train, zeta, np.linspace(1.05, 1.6, 2000)).min() < 0.2 * vtol
+
+
+def local_maxima(train, zeta, lo, hi, ceiling):
+    r = np.linspace(lo, hi, 20001)
+    v = prv(train, zeta, r)
+    i = np.flatnonzero((v[1:-1] > v[:-2]) & (v[1:-1] > v[2:])) + 1
+    return v[i][v[i] < ceiling]
+
+
+@pytest.mark.parametrize('humps, zetas', [(2, [0.0, 0.1, 0.2, 0.3]), (3, [0.0, 0.1, 0.2])])
+def test_multi_hump_ei_structure(humps, zetas):
+    for zeta in zetas:
+        train = (shapers.ei2 if humps == 2 else shapers.ei3)(zeta=zeta, omega_n=WN)
+        assert len(train) == humps + 2
+        assert math.fsum(train.amplitudes) == pytest.approx(1.0, abs=1e-15)
+        # Duration (humps + 1) / 2 undamped periods, as the fits' last time says.
+        assert train.duration == pytest.approx((humps + 1) / 2 * 2 * math.pi / WN, rel=0.05)
+        # `humps` humps between 0.4 and 1.8, each at 4-5.6 % (the fits are not exact).
+        peaks = local_maxima(train, zeta, 0.4, 1.8, 0.2)
+        assert len(peaks) == humps, peaks
+        assert np.all((peaks > 0.04) & (peaks < 0.056)), peaks
+
+
+def test_ei_family_refuses_damping_outside_fit():
+    with pytest.raises(ValueError, match='0.4'):
+        shapers.ei(0.05, zeta=0.45, omega_n=WN)
+    with pytest.raises(ValueError, match='0.3'):
+        shapers.ei2(zeta=0.31, omega_n=WN)
+    with pytest.raises(ValueError, match='0.2'):
+        shapers.ei3(zeta=0.25, omega_n=WN)
+
+
+# --- ImpulseTrain ----------------------------------------------------------------------------
+
+def test_multi_mode_convolution_cancels_both_modes():
+    w1, w2, z1, z2 = 2 * math.pi * 2.0, 2 * math.pi * 7.3, 0.02, 0.1
+    a = shapers.pei(2, 0.05, zeta=z1, omega_n=w1)
+    b = shapers.zvd(1, zeta=z2, omega_n=w2)
+    both = a.convolve(b)
+    assert len(both) == len(a) * len(b)
+    assert both.duration == pytest.approx(a.duration + b.duration)
+    assert math.fsum(both.amplitudes) == pytest.approx(1.0, abs=1e-15)
+    assert prv(both, z1, 1.0, w1)[0] < 1e-12
+    assert prv(both, z2, 1.0, w2)[0] < 1e-12
+    # and the product keeps the robustness of each: V at +-10 % of w1 is a's.
+    for r in (0.9, 1.1):
+        assert prv(both, z1, r, w1)[0] <= prv(a, z1, r, w1)[0] * 1.0 + 1e-12
+    assert both.factors == a.factors + b.factors
+    assert a.convolve(shapers.ei(zeta=0.1, omega_n=w2)).factors is None
+
+
+def test_convolve_equal_times_are_collected():
+    zv = shapers.zv(zeta=0.1, omega_n=WN)
+    zvd = shapers.zvd(1, zeta=0.1, omega_n=WN)
+    squared = zv.convolve(zv)
+    assert len(squared) == 3
+    np.testing.assert_allclose(squared.times, zvd.times, rtol=1e-15)
+    np.testing.assert_allclose(squared.amplitudes, zvd.amplitudes, rtol=1e-14)
+    assert squared.factors == zvd.factors
+
+
+def test_impulse_train_is_immutable_and_validated():
+    train = shapers.zvd(1, zeta=0.1, omega_n=WN)
+    with pytest.raises(ValueError):
+        train.times[0] = 1.0
+    with pytest.raises(AttributeError):
+        train.extra = 1
+    with pytest.raises(TypeError):
+        train.design['zeta'] = 0.3
+    for times, amplitudes, match in [([0.1, 0.2], [0.5, 0.5], 't=0'),
+                                     ([0.0, 0.0], [0.5, 0.5], 'increasing'),
+                                     ([0.0, 1.0], [0.5, 0.6], 'sum to 1'),
+                                     ([0.0, np.nan], [0.5, 0.5], 'finite'),
+                                     ([0.0, 1.0], [1.0], 'equal length')]:
+        with pytest.raises(ValueError, match=match):
+            ImpulseTrain(times, amplitudes)
+    identity = ImpulseTrain.identity()
+    assert len(identity) == 1 and identity.duration == 0.0 and identity.factors == ()
+
+
+# --- argument checks -------------------------------------------------------------------------
+
+@pytest.mark.parametrize('kwargs, match', [
+    ({'zeta': 1.0}, r'zeta=1 is outside \[0, 1\)'),
+    ({'zeta': -0.1}, 'outside'),
+    ({'zeta': float('nan')}, 'finite'),
+    ({'omega_n': 0.0}, 'omega_n=0 rad/s must be > 0'),
+    ({'omega_n': float('inf')}, 'finite'),
+    ({'omega_n': '10'}, 'real number'),
+    ({'vtol': 0.0}, r'vtol=0 is outside \(0, 1\)'),
+    ({'vtol': 1.0}, 'outside'),
+    ({'humps': 4}, 'humps=4 must be 1, 2 or 3'),
+    ({'humps': True}, 'humps'),
+    ({'method': 'newton'}, "method='newton' must be 'exact'"),
+])
+def test_bad_arguments_raise_actionable_errors(kwargs, match):
+    args = {'zeta': 0.1, 'omega_n': WN, 'vtol': 0.05, 'humps': 2, 'method': 'exact'}
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        shapers.pei(args['humps'], args['vtol'], args['method'], zeta=args['zeta'],
+                    omega_n=args['omega_n'])
+
+
+def test_make_shaper_covers_every_name():
+    for name in shapers.SHAPER_NAMES:
+        train = shapers.make_shaper(name, zeta=0.05, omega_n=WN, vtol=0.05, humps=2)
+        assert math.fsum(train.amplitudes) == pytest.approx(1.0, abs=1e-15)
+    assert shapers.make_shaper('zvdd', zeta=0.05, omega_n=WN) == \
+        shapers.zvd(2, zeta=0.05, omega_n=WN)
+    assert len(shapers.make_shaper('none', zeta=0.05, omega_n=WN)) == 1
+    with pytest.raises(ValueError, match='is not one of'):
+        shapers.make_shaper('zvx', zeta=0.05, omega_n=WN)
+    with pytest.raises(ValueError, match='k=-1'):
+        shapers.zvd(-1, zeta=0.05, omega_n=WN)
+
+
+def test_hump_peaks_agrees_with_dense_grid():
+    zeta = 0.1
+    for humps in (1, 2, 3):
+        params = shapers.pei_parameters(zeta, 0.05, humps)
+        train = shapers.pei(humps, 0.05, zeta=zeta, omega_n=WN)
+        np.testing.assert_allclose(shapers.hump_peaks(humps, zeta, params),
+                                   hump_peaks(train, zeta, humps, params), rtol=1e-9)
+    assert shapers.hump_peaks(1, 0.0, PEIParameters(0.2))[0] > 0.05
