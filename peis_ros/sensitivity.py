@@ -216,7 +216,8 @@ def robustness_function(shaper, zeta, omega_n, ratio=1.0, samples=20001):
     ``R = int (y_IS - y_rigid)^2 dt / int (y_noIS - y_rigid)^2 dt`` over the shaper's
     duration [0, t_N]: the transient flexible deflection while shaping, relative to that of
     the unshaped step (the rigid motion is the command itself). Computed from the exact
-    closed-form response with Simpson's rule on ``samples`` points.
+    closed-form response with Simpson's rule, piece by piece between impulses (``samples``
+    points in all).
 
     Parameters
     ----------
@@ -236,8 +237,15 @@ def robustness_function(shaper, zeta, omega_n, ratio=1.0, samples=20001):
     times, amplitudes = _impulses(shaper)
     if times[-1] <= 0.0:
         raise ValueError('the robustness function needs a shaper that lasts longer than 0 s')
-    t = np.linspace(0.0, times[-1], samples)
     omega = omega_n * ratio
-    shaped = _step_deflection(times, amplitudes, zeta, omega, t)
-    unshaped = _step_deflection(np.zeros(1), np.ones(1), zeta, omega, t)
-    return float(integrate.simpson(shaped ** 2, x=t) / integrate.simpson(unshaped ** 2, x=t))
+    # Integrate piece by piece between impulse times: each piece is smooth, and the impulse
+    # at the end of a piece is not yet acting on it.
+    n = max(int(samples) // len(times), 33) | 1
+    shaped = unshaped = 0.0
+    for k in range(len(times) - 1):
+        t = np.linspace(times[k], times[k + 1], n)
+        d_shaped = _step_deflection(times[:k + 1], amplitudes[:k + 1], zeta, omega, t)
+        d_unshaped = _step_deflection(times[:1], np.ones(1), zeta, omega, t)
+        shaped += integrate.simpson(d_shaped ** 2, x=t)
+        unshaped += integrate.simpson(d_unshaped ** 2, x=t)
+    return float(shaped / unshaped)

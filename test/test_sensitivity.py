@@ -1,0 +1,218 @@
+"""Tests of peis_ros.sensitivity against closed forms and independent simulations."""
+
+import math
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+from peis_ros import sensitivity, shapers
+from peis_ros.shapers import ImpulseTrain
+import pytest
+from scipy import integrate
+
+WN = 2.0 * math.pi * 3.0
+
+
+def test_single_impulse_leaves_all_vibration():
+    identity = ImpulseTrain.identity()
+    omega = np.linspace(0.1, 100.0, 50)
+    np.testing.assert_allclose(sensitivity.residual_vibration(identity, 0.2, omega), 1.0,
+                               rtol=1e-15)
+
+
+def test_residual_vibration_matches_definition_for_random_trains():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        n = rng.integers(1, 12)
+        times = np.concatenate(([0.0], np.cumsum(rng.uniform(0.01, 0.3, n - 1))))
+        amplitudes = rng.uniform(0.1, 1.0, n)
+        amplitudes /= amplitudes.sum()
+        train = ImpulseTrain(times, amplitudes)
+        zeta = rng.uniform(0.0, 0.6)
+        omega = rng.uniform(0.5, 60.0, 7)
+        wd = omega * math.sqrt(1 - zeta ** 2)
+        # Residual vibration of the impulse responses' sum, relative to one unit impulse:
+        # complex amplitude of sum_i A_i e^{-zeta w (t - t_i)} e^{j wd (t - t_i)} at t = t_N.
+        expected = [abs(sum(a * np.exp(-zeta * w * (times[-1] - t) + 1j * d * (times[-1] - t))
+                            for a, t in zip(amplitudes, times))) for w, d in zip(omega, wd)]
+        np.testing.assert_allclose(sensitivity.residual_vibration(train, zeta, omega), expected,
+                                   rtol=1e-12)
+
+
+def test_shapes_and_scalars():
+    train = shapers.zv(zeta=0.1, omega_n=WN)
+    assert isinstance(sensitivity.residual_vibration(train, 0.1, WN), float)
+    assert sensitivity.residual_vibration(train, 0.1, np.ones((3, 4))).shape == (3, 4)
+    assert sensitivity.sensitivity_curve(train, 0.1, WN, [0.5, 1.0]).shape == (2,)
+    assert sensitivity.sensitivity_curve(train, 0.1, WN, 1.0) < 1e-14
+
+
+def test_discrete_shapers_are_accepted():
+    class Taps:
+        times = np.array([0.0, 0.01, 0.02])
+        weights = np.array([0.25, 0.5, 0.25])
+
+    expected = sensitivity.residual_vibration(ImpulseTrain(Taps.times, Taps.weights), 0.0, 40.0)
+    assert sensitivity.residual_vibration(Taps(), 0.0, 40.0) == expected
+
+
+@pytest.mark.parametrize('vtol', [0.01, 0.05, 0.1])
+def test_insensitivity_of_undamped_zv_and_zvd_closed_form(vtol):
+    # Undamped ZV: V = |cos(pi r / 2)|; ZVD: V = cos^2(pi r / 2). V <= vtol on
+    # |r - 1| <= 1 - 2 arccos(x) / pi with x = vtol (ZV) or sqrt(vtol) (ZVD).
+    zv = shapers.zv(zeta=0.0, omega_n=WN)
+    zvd = shapers.zvd(1, zeta=0.0, omega_n=WN)
+    assert sensitivity.insensitivity(zv, 0.0, WN, vtol) == \
+        pytest.approx(2 * (1 - 2 * math.acos(vtol) / math.pi), rel=1e-9)
+    assert sensitivity.insensitivity(zvd, 0.0, WN, vtol) == \
+        pytest.approx(2 * (1 - 2 * math.acos(math.sqrt(vtol)) / math.pi), rel=1e-9)
+
+
+def test_band_edges_are_vtol_crossings():
+    zeta, vtol = 0.05, 0.05
+    train = shapers.pei(2, vtol, zeta=zeta, omega_n=WN)
+    bands = sensitivity.tolerable_bands(train, zeta, WN, vtol)
+    assert len(bands) == 1
+    lo, hi = bands[0]
+    for edge in (lo, hi):
+        assert sensitivity.sensitivity_curve(train, zeta, WN, edge) == \
+            pytest.approx(vtol, rel=1e-9)
+    # inside the band V <= vtol, just outside it above
+    inside = np.linspace(lo, hi, 5001)
+    assert np.all(sensitivity.sensitivity_curve(train, zeta, WN, inside) <= vtol * (1 + 1e-9))
+    assert sensitivity.sensitivity_curve(train, zeta, WN, lo * 0.999) > vtol
+    assert sensitivity.sensitivity_curve(train, zeta, WN, hi * 1.001) > vtol
+
+
+def test_hump_above_vtol_is_not_counted():
+    # The one-hump PEI with eps a little larger than its design has a hump above vtol: the band
+    # splits in two and the width above vtol is left out.
+    zeta, vtol = 0.0, 0.05
+    design = shapers.pei_parameters(zeta, vtol, 1)
+    wide = shapers.pei_from_perturbations(1, design.eps * 1.05, zeta=zeta, omega_n=WN)
+    bands = sensitivity.tolerable_bands(wide, zeta, WN, vtol)
+    assert len(bands) == 2
+    (a, b), (c, d) = bands
+    r = np.linspace(b, c, 1001)[1:-1]
+    assert np.all(sensitivity.sensitivity_curve(wide, zeta, WN, r) > vtol)
+    assert sensitivity.insensitivity(wide, zeta, WN, vtol) == pytest.approx((b - a) + (d - c))
+    # A hump far above vtol ends the band instead.
+    far = shapers.pei_from_perturbations(1, design.eps * 2.0, zeta=zeta, omega_n=WN)
+    assert len(sensitivity.tolerable_bands(far, zeta, WN, vtol)) == 1
+
+
+@pytest.mark.parametrize('humps', [1, 2, 3])
+def test_pei_more_insensitive_than_zvd_and_ei(humps):
+    # The paper's claim, at its design point: same duration as ZVD^k, wider band than ZVD^k
+    # and the EI shaper of the same hump count.
+    zeta, vtol = 0.05, 0.05
+    pei = shapers.pei(humps, vtol, zeta=zeta, omega_n=WN)
+    zvd = shapers.zvd(humps, zeta=zeta, omega_n=WN)
+    ei = {1: lambda: shapers.ei(vtol, zeta=zeta, omega_n=WN),
+          2: lambda: shapers.ei2(zeta=zeta, omega_n=WN),
+          3: lambda: shapers.ei3(zeta=zeta, omega_n=WN)}[humps]()
+    i_pei = sensitivity.insensitivity(pei, zeta, WN, vtol)
+    assert i_pei > sensitivity.insensitivity(zvd, zeta, WN, vtol)
+    assert i_pei > sensitivity.insensitivity(ei, zeta, WN, vtol)
+    assert pei.duration == pytest.approx(zvd.duration, rel=1e-12)
+
+
+def simulated_step_response(train, zeta, omega, t):
+    """
+    Integrate y'' + 2 zeta w y' + w^2 y = w^2 u(t) with the shaped staircase u (independent).
+
+    The integration restarts at every impulse time so that each piece has a constant input.
+    Returns y and y' at ``t``.
+    """
+    edges = list(train.times) + [t[-1] + 1.0]
+    state = np.zeros(2)
+    y = np.zeros((2, t.size))
+    for k in range(len(train)):
+        level = float(np.sum(train.amplitudes[:k + 1]))
+
+        def rhs(_, x, level=level):
+            return [x[1], omega ** 2 * (level - x[0]) - 2 * zeta * omega * x[1]]
+
+        inside = (t >= edges[k]) & (t < edges[k + 1])
+        sol = integrate.solve_ivp(rhs, (edges[k], edges[k + 1]), state, t_eval=t[inside],
+                                  rtol=1e-11, atol=1e-13, dense_output=True)
+        y[:, inside] = sol.y
+        state = sol.sol(edges[k + 1])
+    return y
+
+
+@pytest.mark.parametrize('ratio', [0.7, 1.0, 1.3])
+def test_step_response_and_residual_vibration_match_simulation(ratio):
+    zeta = 0.05
+    omega = WN * ratio
+    train = shapers.pei(2, 0.05, zeta=zeta, omega_n=WN)
+    t = np.linspace(0.0, 2.0, 4001)
+    y, dy = simulated_step_response(train, zeta, omega, t)
+    np.testing.assert_allclose(sensitivity.step_response(train, zeta, WN, t, ratio=ratio), y,
+                               atol=1e-8)
+    # After the last impulse the deflection x = y - 1 is a damped sinusoid with envelope
+    # sqrt(x^2 + ((x' + sigma x) / wd)^2); shaped over unshaped envelope is
+    # |sum A_i e^{sigma t_i} e^{j wd t_i}| = V e^{sigma t_N} (V relative to an impulse at t_N).
+    sigma, wd = zeta * omega, omega * math.sqrt(1 - zeta ** 2)
+    y0, dy0 = simulated_step_response(ImpulseTrain.identity(), zeta, omega, t)
+    late = t > train.duration + 0.1
+
+    def envelope(x, dx):
+        return np.sqrt(x ** 2 + ((dx + sigma * x) / wd) ** 2)
+
+    measured = envelope(y[late] - 1, dy[late]) / envelope(y0[late] - 1, dy0[late])
+    v = sensitivity.sensitivity_curve(train, zeta, WN, ratio)
+    np.testing.assert_allclose(measured, v * math.exp(sigma * train.duration), rtol=1e-5,
+                               atol=1e-7)
+
+
+def test_step_response_settles_on_one():
+    train = shapers.pei(3, 0.05, zeta=0.1, omega_n=WN)
+    y = sensitivity.step_response(train, 0.1, WN, np.array([-1.0, 0.0, 50.0]))
+    assert y[0] == 0.0
+    assert y[-1] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_robustness_function_of_zv_is_a1_squared():
+    # During [0, tau_d) only ZV's first impulse acts: the deflection is A1 times the unshaped
+    # one, at any frequency error, so R = A1^2.
+    for zeta in (0.0, 0.1):
+        a1 = 1 / (1 + math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2)))
+        train = shapers.zv(zeta=zeta, omega_n=WN)
+        for ratio in (0.8, 1.0, 1.25):
+            assert sensitivity.robustness_function(train, zeta, WN, ratio) == \
+                pytest.approx(a1 ** 2, rel=1e-6)
+
+
+def test_robustness_function_ranks_pei_below_zvd():
+    zeta = 0.05
+    for humps in (1, 2, 3):
+        pei = shapers.pei(humps, 0.05, zeta=zeta, omega_n=WN)
+        zvd = shapers.zvd(humps, zeta=zeta, omega_n=WN)
+        r_pei = sensitivity.robustness_function(pei, zeta, WN, 1.0)
+        r_zvd = sensitivity.robustness_function(zvd, zeta, WN, 1.0)
+        assert 0.0 < r_pei < 1.0 and 0.0 < r_zvd < 1.0
+    with pytest.raises(ValueError, match='longer than 0 s'):
+        sensitivity.robustness_function(ImpulseTrain.identity(), zeta, WN)
+
+
+@settings(max_examples=30, deadline=None)
+@given(zeta=st.floats(0.0, 0.3), vtol=st.floats(0.005, 0.1), humps=st.sampled_from([1, 2]))
+def test_exact_design_band_contains_every_notch(zeta, vtol, humps):
+    train = shapers.pei(humps, vtol, zeta=zeta, omega_n=WN)
+    eps = train.design['eps']
+    bands = sensitivity.tolerable_bands(train, zeta, WN, vtol)
+    lo, hi = bands[0][0], bands[-1][1]
+    assert lo < 1 / (1 + eps) and 1 / (1 - eps) < hi
+    width = sensitivity.insensitivity(train, zeta, WN, vtol)
+    assert width == pytest.approx(sum(b - a for a, b in bands))
+    assert width > 1 / (1 - eps) - 1 / (1 + eps)
+
+
+def test_bad_mode_arguments():
+    train = shapers.zv(zeta=0.1, omega_n=WN)
+    with pytest.raises(ValueError, match='zeta'):
+        sensitivity.residual_vibration(train, 1.0, WN)
+    with pytest.raises(ValueError, match='omega_n'):
+        sensitivity.sensitivity_curve(train, 0.1, -1.0, [1.0])
+    with pytest.raises(ValueError, match='vtol'):
+        sensitivity.insensitivity(train, 0.1, WN, 0.0)
