@@ -14,6 +14,7 @@ paper's design formulas (eq. 14, Table 1); ``method='exact'`` solves the paper's
 numerically so the constrained hump peaks equal ``vtol``.
 """
 
+import functools
 import math
 import numbers
 import types
@@ -210,7 +211,10 @@ class ImpulseTrain:
             a1, a2 = factor.amplitudes
             times = np.concatenate((times, times + factor.delay))
             amplitudes = np.concatenate((amplitudes * a1, amplitudes * a2))
-            times, amplitudes = _merge(times, amplitudes)
+            if times.size > 256:
+                # Long products (ZVD^k, large k) have many equal times: collect as we go.
+                times, amplitudes = _merge(times, amplitudes)
+        times, amplitudes = _merge(times, amplitudes)
         amplitudes = amplitudes / amplitudes.sum()
         return cls(times, amplitudes, factors=factors, name=name, design=design)
 
@@ -543,7 +547,10 @@ class _ProductPRV:
         for wi, vi, gi in zip(w, values, slopes):
             i = int(np.argmax(vi))
             best = (float(vi[i]), float(wi[i]))
-            for i in np.flatnonzero((gi[:-1] > 0.0) & (gi[1:] <= 0.0)):
+            rising = (gi[:-1] > 0.0) & (gi[1:] <= 0.0)
+            # Only maxima that could be the largest are worth refining.
+            candidates = rising & (np.maximum(vi[:-1], vi[1:]) >= 0.5 * best[0])
+            for i in np.flatnonzero(candidates):
                 peak = float(wi[i + 1])
                 if gi[i + 1] < 0.0:
                     peak = optimize.brentq(self.dlog, wi[i], wi[i + 1], xtol=1e-15,
@@ -715,6 +722,10 @@ def _pei3_start(zeta, vtol):
 def _pei3_exact(zeta, vtol):
     x = _solve_pei3(zeta, vtol, _pei3_start(zeta, vtol))
     if x is None:
+        limit = _pei_limit(3, zeta)
+        if limit is None or vtol > limit:
+            # Beyond the limit no design exists: skip the slow continuation.
+            return None
         # Continuation from the middle of the fit region towards (zeta, vtol).
         z0, v0 = 0.05, 0.03
         x = _solve_pei3(z0, v0, _fit(3, z0, v0))
@@ -735,6 +746,7 @@ def _solve_exact(humps, zeta, vtol):
     return None if eps is None else PEIParameters(eps)
 
 
+@functools.lru_cache(maxsize=512)
 def _pei_limit(humps, zeta):
     """
     Largest vtol an exact design reaches at ``zeta``, or None if none is found.
@@ -754,7 +766,7 @@ def _pei_limit(humps, zeta):
 
         lo, hi = 1e-6, PERTURBATION_MAX * (1.0 - 1e-6)
         if (imbalance(lo) < 0.0) != (imbalance(hi) < 0.0):
-            eps = optimize.brentq(imbalance, lo, hi, xtol=1e-12)
+            eps = optimize.brentq(imbalance, lo, hi, xtol=1e-9)
             _, _, all_logs = _conditions(3, zeta, PEIParameters(eps, PERTURBATION_MAX))
             third = all_logs[3 - sum(binding)]
             if third <= max(all_logs[i] for i in binding) + 1e-9:
@@ -813,7 +825,7 @@ def pei_parameters(zeta: float, vtol: float = 0.05, humps: int = 1,
     params = _solve_exact(humps, zeta, vtol)
     if params is None:
         limit = _pei_limit(humps, zeta)
-        if limit is None or limit > vtol:
+        if limit is None or limit >= vtol:
             raise ValueError(f'the exact {humps}-hump PEI design did not converge at '
                              f"zeta={zeta:g}, vtol={vtol:g}; try method='fit' or another vtol")
         raise ValueError(

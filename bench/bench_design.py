@@ -1,0 +1,115 @@
+#!/usr/bin/env python3
+"""
+Benchmark of shaper design: time to design PEI shapers, exact and fit, against a baseline.
+
+The baseline, timed in the same run, is what one would write without the package's solver:
+scipy.optimize.fsolve on hump peaks read off a dense frequency grid (2000 points per hump).
+
+Targets (issue 2): pei(humps=3, method='exact') median <= 5 ms inside the fit region and
+<= 50 ms anywhere a design exists; method='fit' <= 100 us.
+
+Usage: python bench/bench_design.py [--repeat N]
+"""
+
+import argparse
+import math
+import platform
+import statistics
+import time
+
+import numpy as np
+from peis_ros import sensitivity, shapers
+from scipy import optimize
+
+WN = 2.0 * math.pi * 5.0
+
+
+def timed(fn, repeat):
+    """Return the list of wall times (s) of ``repeat`` calls of fn."""
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def naive_pei3(zeta, vtol):
+    """Baseline: fsolve on the middle/upper hump peaks taken as maxima on a dense grid."""
+    def peaks(x):
+        eps, delta = x
+        train = shapers.pei_from_perturbations(3, eps, delta, zeta=zeta, omega_n=WN)
+        out = []
+        for lo, hi in ((1 / (1 + eps), 1 / (1 - eps)), (1 / (1 - eps), 1 / (1 - delta))):
+            r = np.linspace(lo, hi, 2000)
+            out.append(np.max(sensitivity.sensitivity_curve(train, zeta, WN, r)))
+        return np.log(out) - math.log(vtol)
+
+    start = shapers.pei_parameters(min(zeta, 0.1), min(max(vtol, 0.01), 0.05), 3, 'fit')
+    return optimize.fsolve(peaks, start, xtol=1e-10)
+
+
+def row(label, times_s):
+    ms = [t * 1e3 for t in times_s]
+    return (f'| {label:<46} | {statistics.median(ms):9.3f} | {np.percentile(ms, 90):9.3f} | '
+            f'{max(ms):9.3f} | {len(ms):5d} |')
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--repeat', type=int, default=5, help='calls per design point')
+    args = parser.parse_args()
+    print(f'# Shaper design benchmark — {platform.processor() or platform.machine()}, '
+          f'Python {platform.python_version()}, numpy {np.__version__}\n')
+    print('| case | median ms | p90 ms | max ms | calls |')
+    print('|---|---:|---:|---:|---:|')
+    inside = [(z, v) for z in np.linspace(0.0, 0.1, 5) for v in np.linspace(0.01, 0.05, 5)]
+    rng = np.random.default_rng(1)
+    anywhere = [(rng.uniform(0.0, 0.5), math.exp(rng.uniform(math.log(0.001), math.log(0.2))))
+                for _ in range(40)]
+    results = {}
+    for humps in (1, 2, 3):
+        for region, points in (('fit region', inside), ('anywhere (feasible)', anywhere)):
+            times, refused = [], []
+            for zeta, vtol in points:
+                def design(z=zeta, v=vtol, h=humps):
+                    return shapers.pei(h, v, 'exact', zeta=z, omega_n=WN)
+                try:
+                    design()
+                except ValueError:
+                    refused.extend(timed(lambda: _refused(design), 1))
+                    continue
+                times.extend(timed(design, args.repeat))
+            results[(humps, region)] = times
+            print(row(f'pei humps={humps} exact, {region}', times))
+            if refused:
+                print(row(f'pei humps={humps} exact, refused (error path)', refused))
+    for humps in (1, 2, 3):
+        fit_times = []
+        for zeta, vtol in inside:
+            fit_times.extend(timed(lambda z=zeta, v=vtol, h=humps:
+                                   shapers.pei_parameters(z, v, h, 'fit'), args.repeat * 20))
+        print(row(f'pei_parameters humps={humps} fit', fit_times))
+        train_times = []
+        for zeta, vtol in inside:
+            train_times.extend(timed(lambda z=zeta, v=vtol, h=humps:
+                                     shapers.pei(h, v, 'fit', zeta=z, omega_n=WN), args.repeat))
+        print(row(f'pei humps={humps} fit (with the ImpulseTrain)', train_times))
+    baseline = []
+    for zeta, vtol in inside[::3]:
+        baseline.extend(timed(lambda z=zeta, v=vtol: naive_pei3(z, v), 1))
+    print(row('baseline: fsolve on grid peaks, humps=3', baseline))
+    ours = statistics.median(results[(3, 'fit region')])
+    print(f'\nexact three-hump design vs baseline (median, fit region): '
+          f'{statistics.median(baseline) / ours:.1f}x faster')
+
+
+def _refused(design):
+    try:
+        design()
+    except ValueError:
+        pass
+
+
+if __name__ == '__main__':
+    main()
