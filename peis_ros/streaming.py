@@ -1,0 +1,480 @@
+"""
+Streaming input shaping of setpoint streams: one sample in, one shaped sample out.
+
+Pure numpy, no ROS. :class:`StreamingShaper` shapes the INCREMENTS of its input: each
+increment ``du[j] = u[j] - u[j-1]`` is spread over the following samples with the weights of
+the shaper active when it arrived, and the output is the running sum (``PEI-IS.md``, "Digital
+implementation")::
+
+    y[k] = y[k-1] + sum_i c_i du[k - n_i]
+
+For a fixed shaper that is the FIR filter ``y[k] = sum_i c_i u[k - n_i]``; a change of shaper
+never moves the output by itself (bumpless retuning and bypass), and every increment's
+vibration is still cancelled by its own shaper.
+
+How it is computed
+------------------
+The running sum is never formed. With the weights summing to 1, the increments of one shaper
+segment (the samples ``b + 1 .. e`` during which one shaper was active) still to be delivered
+at step ``k`` add up to ``sum_i c_i (u[e] - u[clip(k - n_i, b, e)])``, so::
+
+    y[k] = u[k] - sum over segments of sum_i c_i (u[e] - u[clip(k - n_i, b, e)])
+
+with ``e = k`` for the active segment. The input history lives in a ring buffer of a power
+of two >= span + 1 rows (memory O(span x axes)); a step gathers one row per tap and segment
+(cost O(taps x axes), independent of the span). Once the input has been constant for one
+span every difference is exactly zero, so the output equals the input bit for bit: no
+round-off accumulates, however long the stream. A replaced shaper's segment stays active for
+one span of its own, then is dropped.
+"""
+
+import math
+import numbers
+from typing import List, Optional, Union
+
+import numpy as np
+
+from peis_ros.discrete import DiscreteShaper, DISCRETIZATION_METHODS, discretize
+from peis_ros.shapers import ImpulseTrain
+
+__all__ = ['StreamingShaper', 'shape_signal']
+
+# Rows of the offline path processed at once: keeps the per-tap temporaries in cache.
+_BLOCK_ROWS = 8192
+
+
+def _check_sample_period(sample_period) -> float:
+    if isinstance(sample_period, bool) or not isinstance(sample_period, numbers.Real):
+        raise ValueError(f'sample_period must be a real number of seconds, got '
+                         f'{sample_period!r}')
+    sample_period = float(sample_period)
+    if not (math.isfinite(sample_period) and sample_period > 0.0):
+        raise ValueError(f'sample_period={sample_period!r} s must be finite and > 0')
+    return sample_period
+
+
+def _check_method(method) -> str:
+    if method not in DISCRETIZATION_METHODS:
+        raise ValueError(f'discretization={method!r} must be one of '
+                         f'{", ".join(DISCRETIZATION_METHODS)}')
+    return method
+
+
+def _as_discrete(shaper, sample_period: float, method: str) -> DiscreteShaper:
+    """Discretize an ImpulseTrain, or check a DiscreteShaper's sample period."""
+    if isinstance(shaper, DiscreteShaper):
+        if shaper.sample_period != sample_period:
+            raise ValueError(
+                f'the discrete shaper was made for sample_period={shaper.sample_period!r} s '
+                f'but this shaper runs at {sample_period!r} s; discretize it again')
+        return shaper
+    if isinstance(shaper, ImpulseTrain):
+        return discretize(shaper, sample_period, method)
+    raise ValueError(f'shaper must be an ImpulseTrain or a DiscreteShaper, got {type(shaper)}')
+
+
+def _ring_rows(span: int) -> int:
+    """Smallest power of two >= span + 1: rows of the input ring buffer."""
+    return 1 << int(span).bit_length()
+
+
+class _Segment:
+    """
+    One shaper's share of the pending increments: the inputs after ``begin`` up to ``end``.
+
+    ``begin`` is the index of the last input before the segment, or None when the history
+    before the segment may be used as it is (the shaper has been active for a span); ``end``
+    is None while the segment is the active one. Work arrays are preallocated so that a step
+    allocates (almost) nothing.
+    """
+
+    __slots__ = ('weights', 'span', 'view_index', 'begin', 'end', 'index', 'gathered')
+
+    def __init__(self, shaper: DiscreteShaper, begin: Optional[int], n_axes: int):
+        self.weights = shaper.weights
+        self.span = shaper.span
+        # Row of input k - n_i in the window history[base - span:base + 1] (base: row of k).
+        self.view_index = shaper.span - shaper.delays
+        self.begin = begin
+        self.end = None
+        self.index = np.empty(len(shaper), np.int64)
+        self.gathered = np.empty((len(shaper), n_axes))
+
+
+class StreamingShaper:
+    """
+    Shape a stream of setpoints sample by sample, for one or many axes.
+
+    Parameters
+    ----------
+    shaper : ImpulseTrain or DiscreteShaper
+        The shaper. An ImpulseTrain is discretized with ``discretization``; a DiscreteShaper
+        must have been made for ``sample_period``.
+    sample_period : float
+        Sample period Ts (s) of the stream.
+    n_axes : int
+        Number of axes shaped together (>= 1).
+    initial : float or array_like, optional
+        Start at rest at this value (a scalar is used for every axis). By default the shaper
+        starts at rest at the first sample it is given.
+    discretization : {'exact', 'linear', 'round'}
+        How ImpulseTrains are placed on the sample grid (see :func:`discretize`).
+
+    Notes
+    -----
+    ``step`` costs O(taps x axes) per active shaper, independent of the span; after
+    ``set_shaper`` the old shaper stays active for one span of its own. Memory is
+    O(span x axes). Bad arguments raise ValueError and leave the state untouched.
+
+    Examples
+    --------
+    >>> import math
+    >>> from peis_ros.shapers import pei
+    >>> shaper = StreamingShaper(pei(1, zeta=0.05, omega_n=2 * math.pi * 5), 0.01, n_axes=2)
+    >>> y = shaper.step([0.0, 0.0])      # starts at rest at the first sample
+    >>> y = shaper.step([1.0, -1.0])     # a step on both axes begins to pass through
+
+    """
+
+    def __init__(self, shaper, sample_period: float, n_axes: int = 1,
+                 initial=None, discretization: str = 'exact'):
+        sample_period = _check_sample_period(sample_period)
+        method = _check_method(discretization)
+        if isinstance(n_axes, bool) or not isinstance(n_axes, numbers.Integral) or n_axes < 1:
+            raise ValueError(f'n_axes={n_axes!r} must be an integer >= 1')
+        self._sample_period = sample_period
+        self._method = method
+        self._n_axes = int(n_axes)
+        self._shaper = _as_discrete(shaper, sample_period, method)
+        value = None if initial is None else self._value(initial, 'initial')
+        self._zeros = np.zeros(self._n_axes)
+        self._scalar = np.empty(1)
+        self._started = False
+        self._rest(np.zeros(self._n_axes) if value is None else value)
+        if value is None:
+            self._started = False
+            self._input_bytes = b''
+            self._output = np.full(self._n_axes, np.nan)
+
+    # ----------------------------------------------------------------------------------------
+    # Properties.
+
+    @property
+    def shaper(self) -> DiscreteShaper:
+        """Return the active discrete shaper."""
+        return self._shaper
+
+    @property
+    def n_axes(self) -> int:
+        """Return the number of axes."""
+        return self._n_axes
+
+    @property
+    def sample_period(self) -> float:
+        """Return the sample period Ts (s)."""
+        return self._sample_period
+
+    @property
+    def discretization(self) -> str:
+        """Return how ImpulseTrains given to this shaper are discretized."""
+        return self._method
+
+    @property
+    def output(self) -> np.ndarray:
+        """Return a copy of the last shaped sample (NaN before the first without ``initial``)."""
+        return self._output.copy()
+
+    @property
+    def started(self) -> bool:
+        """Return whether the shaper has a state (``initial``, a ``reset`` or a sample)."""
+        return self._started
+
+    @property
+    def settled(self) -> bool:
+        """Return True when nothing is pending: the output equals the last input, and stays."""
+        return self._step_index > self._due
+
+    # ----------------------------------------------------------------------------------------
+    # Commands.
+
+    def step(self, u) -> Union[np.ndarray, float]:
+        """
+        Shape one sample.
+
+        Parameters
+        ----------
+        u : float or array_like
+            The new input: a float (one axis only) or an array of ``n_axes`` values.
+
+        Returns
+        -------
+        float or ndarray
+            The shaped sample: a float for a float input, else a new array of ``n_axes``.
+
+        Raises
+        ------
+        ValueError
+            For a wrong shape or a non-finite value; the state is left untouched.
+
+        """
+        if isinstance(u, float) or (isinstance(u, numbers.Real) and not isinstance(u, bool)):
+            if self._n_axes != 1:
+                raise ValueError(f'step takes an array of {self._n_axes} values, got a scalar')
+            scalar = self._scalar
+            scalar[0] = u
+            return float(self._advance(scalar)[0])
+        try:
+            array = np.asarray(u, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f'step takes an array of {self._n_axes} numbers, got {u!r}') \
+                from None
+        if array.shape != self._zeros.shape:
+            raise ValueError(f'step takes an array of shape ({self._n_axes},), got shape '
+                             f'{array.shape}')
+        return self._advance(array).copy()
+
+    def set_shaper(self, shaper) -> None:
+        """
+        Switch to another shaper, bumplessly.
+
+        Increments already received finish with the old weights, new ones use the new: the
+        output does not move at the switch. ``DiscreteShaper.identity`` (or
+        ``ImpulseTrain.identity()``) is bypass. Setting the active shaper again does nothing.
+
+        Parameters
+        ----------
+        shaper : ImpulseTrain or DiscreteShaper
+            The new shaper; an ImpulseTrain is discretized with this object's method, a
+            DiscreteShaper must match ``sample_period``.
+
+        """
+        new = _as_discrete(shaper, self._sample_period, self._method)
+        if new == self._shaper:
+            return
+        if self.settled:
+            # Nothing pending: start afresh at rest at the last input (ring sized for new).
+            self._shaper = new
+            self._rest(self._last_input(), keep_index=True)
+            return
+        self._grow(max([new.span, self._current.span] + [s.span for s in self._old]))
+        last = self._step_index - 1
+        self._current.end = last
+        self._old.append(self._current)
+        self._current = _Segment(new, last, self._n_axes)
+        self._shaper = new
+
+    def reset(self, value) -> None:
+        """Forget everything and rest at ``value`` (a scalar, or an array of ``n_axes``)."""
+        self._rest(self._value(value, 'value'))
+
+    # ----------------------------------------------------------------------------------------
+    # Internals.
+
+    def _value(self, value, name: str) -> np.ndarray:
+        """Check a rest value: a scalar for every axis or an array of n_axes."""
+        try:
+            array = np.array(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f'{name} must be a number or an array of {self._n_axes} numbers, '
+                             f'got {value!r}') from None
+        if array.ndim == 0:
+            array = np.full(self._n_axes, float(array))
+        if array.shape != (self._n_axes,):
+            raise ValueError(f'{name} must be a scalar or have shape ({self._n_axes},), got '
+                             f'shape {array.shape}')
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f'{name} must be finite, got {value!r}')
+        return array
+
+    def _last_input(self) -> np.ndarray:
+        return np.frombuffer(self._input_bytes, dtype=np.float64).copy()
+
+    def _rest(self, value: np.ndarray, keep_index: bool = False) -> None:
+        """Rest at ``value``: every remembered input equals it, nothing pending."""
+        rows = _ring_rows(self._shaper.span)
+        # The ring is stored twice over (rows j and j + rows hold the same input) so that the
+        # inputs a step needs are one contiguous window: a gather with fixed indices.
+        self._rows = rows
+        self._history = np.empty((2 * rows, self._n_axes))
+        self._history[:] = value
+        if not keep_index:
+            self._step_index = 0  # index k of the next input
+        self._due = self._step_index - 1  # nothing pending once input _due is processed
+        self._last_change = self._step_index - rows  # the ring is full of the current input
+        self._current = _Segment(self._shaper, None, self._n_axes)
+        self._old: List[_Segment] = []
+        self._input_bytes = value.tobytes()
+        self._output = value.copy()
+        self._started = True
+
+    def _grow(self, span: int) -> None:
+        """Make the ring hold ``span + 1`` inputs, keeping the recent ones."""
+        rows = _ring_rows(span)
+        old_rows = self._rows
+        if rows <= old_rows:
+            return
+        history = np.empty((2 * rows, self._n_axes))
+        # Older inputs than the old ring held are never read: the segments that would read
+        # them start after them. Fill them with the last input to keep the ring's invariant
+        # (inputs since the last change equal the last input).
+        history[:] = self._last_input()
+        index = np.arange(self._step_index - old_rows, self._step_index)
+        recent = self._history[index & (old_rows - 1)]
+        history[index & (rows - 1)] = recent
+        history[(index & (rows - 1)) + rows] = recent
+        self._history = history
+        self._rows = rows
+
+    def _advance(self, u: np.ndarray) -> np.ndarray:
+        """Process input ``u`` (shape checked); return the internal output array."""
+        u_bytes = u.tobytes()
+        changed = u_bytes != self._input_bytes
+        if changed:
+            # A dot with zeros is NaN exactly when some value is not finite (and cheap).
+            if not math.isfinite(u.dot(self._zeros)):
+                raise ValueError(f'input must be finite, got {u!r}')
+            if not self._started:
+                self._rest(u.copy())
+                self._step_index = 1
+                return self._output
+        k = self._step_index
+        self._step_index = k + 1
+        due = self._due
+        rows = self._rows
+        history = self._history
+        if changed:
+            self._last_change = k
+            self._input_bytes = u_bytes
+            if k + self._current.span > due:
+                self._due = due = k + self._current.span
+        elif k > due:
+            # At rest and the input holds: the output is the input. Keep writing it until
+            # the whole ring holds it, so that the next move finds a clean history.
+            if k - self._last_change < rows:
+                row = k & (rows - 1)
+                history[row] = u
+                history[row + rows] = u
+            return self._output
+        row = k & (rows - 1)
+        history[row] = u
+        history[row + rows] = u
+        if k >= due:
+            # Every increment has been delivered: the output is the input, bit for bit.
+            self._old.clear()
+            self._output = output = u.copy()
+            return output
+        base = row + rows
+        current = self._current
+        span = current.span
+        begin = current.begin
+        if begin is not None and k - begin >= span:
+            current.begin = begin = None
+        if begin is None:
+            index = current.view_index
+        else:
+            # The active shaper started at begin + 1: older increments are not its own.
+            index = np.maximum(current.view_index, span - (k - begin), out=current.index)
+        gathered = history[base - span:base + 1].take(index, axis=0, out=current.gathered,
+                                                      mode='clip')
+        output = current.weights.dot(gathered)
+        if self._old:
+            self._old_segments(k, history, base, output)
+        self._output = output
+        return output
+
+    def _old_segments(self, k: int, history: np.ndarray, base: int, output: np.ndarray):
+        """Add what replaced shapers still deliver; drop the finished ones."""
+        keep = []
+        for segment in self._old:
+            span = segment.span
+            if k >= segment.end + span:
+                continue
+            keep.append(segment)
+            # Inputs begin + 1 .. end are this segment's: clip the taps' inputs to that range.
+            low = 0 if segment.begin is None else max(0, span - (k - segment.begin))
+            high = span - (k - segment.end)
+            index = np.clip(segment.view_index, low, high, out=segment.index)
+            gathered = history[base - span:base + 1].take(index, axis=0, out=segment.gathered,
+                                                          mode='clip')
+            # sum_i c_i (u[end] - u[...]) is still to come from it (weights sum to 1).
+            output += segment.weights.dot(gathered)
+            output -= history[base - (k - segment.end)]
+        if len(keep) != len(self._old):
+            self._old[:] = keep
+
+
+def shape_signal(shaper, signal, sample_period: float, initial=None,
+                 discretization: str = 'exact') -> np.ndarray:
+    """
+    Shape a whole signal offline: the same numbers as :class:`StreamingShaper` (to 1e-12).
+
+    Parameters
+    ----------
+    shaper : ImpulseTrain or DiscreteShaper
+        The shaper (an ImpulseTrain is discretized with ``discretization``).
+    signal : array_like
+        Samples, shape ``(N,)`` or ``(N, n_axes)``.
+    sample_period : float
+        Sample period Ts (s).
+    initial : float or array_like, optional
+        The value the signal was at rest at before its first sample; default ``signal[0]``.
+    discretization : {'exact', 'linear', 'round'}
+        See :func:`discretize`.
+
+    Returns
+    -------
+    ndarray
+        The shaped signal, the same shape as ``signal``.
+
+    Notes
+    -----
+    Product shapers are applied factor by factor in cascade (a few taps per factor instead
+    of their full product), each in the difference form ``x - sum_i c_i (x - x[k - n_i])`` so
+    that a signal at rest comes out exactly at rest.
+
+    """
+    sample_period = _check_sample_period(sample_period)
+    method = _check_method(discretization)
+    discrete = _as_discrete(shaper, sample_period, method)
+    try:
+        x = np.array(signal, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError('signal must be an array of numbers') from None
+    if x.ndim not in (1, 2) or x.shape[0] == 0:
+        raise ValueError(f'signal must have shape (N,) or (N, n_axes) with N >= 1, got shape '
+                         f'{x.shape}')
+    if not np.all(np.isfinite(x)):
+        raise ValueError('signal must be finite')
+    flat = x.ndim == 1
+    x = x.reshape(x.shape[0], -1)
+    if initial is None:
+        rest = x[0].copy()
+    else:
+        rest = np.array(initial, dtype=np.float64)
+        if rest.ndim == 0:
+            rest = np.full(x.shape[1], float(rest))
+        if rest.shape != (x.shape[1],) or not np.all(np.isfinite(rest)):
+            raise ValueError(f'initial must be a finite scalar or have shape ({x.shape[1]},)')
+    for delays, weights in discrete.stages:
+        x = _fir_stage(x, rest, delays, weights)
+    return x.reshape(-1) if flat else x
+
+
+def _fir_stage(x: np.ndarray, rest: np.ndarray, delays: np.ndarray,
+               weights: np.ndarray) -> np.ndarray:
+    """``y[k] = x[k] - sum_i c_i (x[k] - x[k - n_i])``, with ``x = rest`` before the start."""
+    span = int(delays[-1])
+    padded = np.concatenate((np.broadcast_to(rest, (span, x.shape[1])), x))
+    out = np.empty_like(x)
+    taps = [(int(n), float(c)) for n, c in zip(delays, weights) if n != 0]
+    for start in range(0, x.shape[0], _BLOCK_ROWS):
+        stop = min(start + _BLOCK_ROWS, x.shape[0])
+        block = x[start:stop]
+        pending = np.zeros_like(block)
+        scratch = np.empty_like(block)
+        for delay, weight in taps:
+            np.subtract(block, padded[span + start - delay:span + stop - delay], out=scratch)
+            scratch *= weight
+            pending += scratch
+        np.subtract(block, pending, out=out[start:stop])
+    return out
