@@ -1,0 +1,394 @@
+"""
+Conversion between setpoint messages and the value vectors the streaming shaper steps.
+
+One codec per channel type. A codec checks every input message (bad ones raise
+:class:`InputRejected` with a reason the node counts), turns it into a float64 vector whose
+layout the first accepted message (or the channel's ``axes`` / ``joints`` parameters) fixes,
+and turns shaped vectors back into messages of the same type. No node or clock here: the stamp
+of stamped outputs is passed in.
+"""
+
+import array
+from typing import Dict, Optional, Sequence, Tuple
+
+from geometry_msgs.msg import Twist, TwistStamped
+import numpy as np
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+__all__ = [
+    'DROP_REASONS', 'InputRejected', 'Codec', 'Float64Codec', 'Float64MultiArrayCodec',
+    'JointStateCodec', 'TwistCodec', 'TwistStampedCodec', 'make_codec',
+]
+
+# Why an input message was dropped; the node counts drops per channel and reason.
+DROP_REASONS = (
+    'empty',            # no values at all
+    'too_large',        # more values than max_axes
+    'wrong_length',     # a different number of values than the channel's layout
+    'non_finite',       # a NaN or an infinity
+    'unknown_joint',    # joint_state: a name the channel does not shape
+    'missing_joint',    # joint_state: a joint of the channel not in the message
+    'duplicate_joint',  # joint_state: a name given twice
+)
+
+
+class InputRejected(ValueError):
+    """An input message the channel cannot use: ``reason`` is one of DROP_REASONS."""
+
+    def __init__(self, reason: str, detail: str):
+        assert reason in DROP_REASONS, reason
+        super().__init__(detail)
+        self.reason = reason
+        self.detail = detail
+
+
+def _float_array(values: np.ndarray) -> array.array:
+    """Return a float64 vector as the array.array('d') message sequence fields hold."""
+    out = array.array('d')
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return out
+
+
+def _vector(values) -> np.ndarray:
+    return np.array(values, dtype=np.float64).reshape(-1)
+
+
+def _check_finite(values: np.ndarray, what: str) -> np.ndarray:
+    if not np.all(np.isfinite(values)):
+        bad = int(np.flatnonzero(~np.isfinite(values))[0])
+        raise InputRejected('non_finite', f'{what}[{bad}] is {values[bad]!r}')
+    return values
+
+
+class Codec:
+    """
+    Base of the channel codecs: a fixed-length vector layout, fixed at most once.
+
+    Parameters
+    ----------
+    axes : int
+        Number of values per message, 0 to take it from the first accepted message.
+    max_axes : int
+        Largest number of values a message may carry (larger ones: ``too_large``).
+
+    """
+
+    type_name = ''
+    message_type = None
+
+    def __init__(self, axes: int = 0, max_axes: int = 256):
+        self.max_axes = int(max_axes)
+        self.axes = int(axes) or None
+
+    @property
+    def size(self) -> Optional[int]:
+        """Length of the value vector, None until the layout is fixed."""
+        return self.axes
+
+    def _check_length(self, count: int, what: str) -> None:
+        if count == 0:
+            raise InputRejected('empty', f'{what} is empty')
+        if count > self.max_axes:
+            raise InputRejected('too_large', f'{what} has {count} values, more than '
+                                             f'max_axes={self.max_axes}')
+        if self.axes is not None and count != self.axes:
+            raise InputRejected('wrong_length', f'{what} has {count} values, the channel '
+                                                f'shapes {self.axes}')
+
+    def decode(self, msg) -> np.ndarray:
+        """
+        Return the values of ``msg`` as a new float64 vector, or raise InputRejected.
+
+        A rejected message leaves the codec unchanged; the first accepted one fixes the layout.
+        """
+        raise NotImplementedError
+
+    def encode(self, values: np.ndarray, stamp=None):
+        """Return a message of the channel's type carrying ``values`` (stamped at ``stamp``)."""
+        raise NotImplementedError
+
+
+class Float64Codec(Codec):
+    """std_msgs/Float64: one value."""
+
+    type_name = 'float64'
+    message_type = Float64
+
+    def __init__(self, axes: int = 0, max_axes: int = 256):
+        super().__init__(1, max_axes)
+
+    def decode(self, msg: Float64) -> np.ndarray:
+        """Return ``[msg.data]``."""
+        return _check_finite(np.array([msg.data], dtype=np.float64), 'data')
+
+    def encode(self, values: np.ndarray, stamp=None) -> Float64:
+        """Return a Float64 with ``values[0]``."""
+        return Float64(data=float(values[0]))
+
+
+class Float64MultiArrayCodec(Codec):
+    """
+    std_msgs/Float64MultiArray (forward_command_controller): the data array.
+
+    The layout of the latest accepted input is copied to the output, so its dimensions still
+    describe the data.
+    """
+
+    type_name = 'float64_multi_array'
+    message_type = Float64MultiArray
+
+    def __init__(self, axes: int = 0, max_axes: int = 256):
+        super().__init__(axes, max_axes)
+        self._layout = None
+
+    def decode(self, msg: Float64MultiArray) -> np.ndarray:
+        """Return the data array."""
+        self._check_length(len(msg.data), 'data')
+        values = _check_finite(_vector(msg.data), 'data')
+        self.axes = values.size
+        self._layout = msg.layout
+        return values
+
+    def encode(self, values: np.ndarray, stamp=None) -> Float64MultiArray:
+        """Return a Float64MultiArray with ``values`` and the latest input's layout."""
+        msg = Float64MultiArray(data=_float_array(values))
+        if self._layout is not None:
+            msg.layout = self._layout
+        return msg
+
+
+class _TwistValues:
+    """The six values of a geometry_msgs/Twist: linear x, y, z then angular x, y, z."""
+
+    @staticmethod
+    def read(twist: Twist) -> np.ndarray:
+        values = np.array([twist.linear.x, twist.linear.y, twist.linear.z,
+                           twist.angular.x, twist.angular.y, twist.angular.z])
+        return _check_finite(values, 'twist (linear x y z, angular x y z)')
+
+    @staticmethod
+    def write(values: np.ndarray, twist: Twist) -> None:
+        (twist.linear.x, twist.linear.y, twist.linear.z,
+         twist.angular.x, twist.angular.y, twist.angular.z) = (float(v) for v in values[:6])
+
+
+class TwistCodec(Codec):
+    """geometry_msgs/Twist: six values, linear x y z then angular x y z."""
+
+    type_name = 'twist'
+    message_type = Twist
+
+    def __init__(self, axes: int = 0, max_axes: int = 256):
+        super().__init__(6, max_axes)
+
+    def decode(self, msg: Twist) -> np.ndarray:
+        """Return the six velocity components."""
+        return _TwistValues.read(msg)
+
+    def encode(self, values: np.ndarray, stamp=None) -> Twist:
+        """Return a Twist with ``values``."""
+        msg = Twist()
+        _TwistValues.write(values, msg)
+        return msg
+
+
+class TwistStampedCodec(Codec):
+    """geometry_msgs/TwistStamped: six values; the output keeps the input's frame_id."""
+
+    type_name = 'twist_stamped'
+    message_type = TwistStamped
+
+    def __init__(self, axes: int = 0, max_axes: int = 256):
+        super().__init__(6, max_axes)
+        self._frame_id = ''
+
+    def decode(self, msg: TwistStamped) -> np.ndarray:
+        """Return the six velocity components."""
+        values = _TwistValues.read(msg.twist)
+        self._frame_id = msg.header.frame_id
+        return values
+
+    def encode(self, values: np.ndarray, stamp=None) -> TwistStamped:
+        """Return a TwistStamped with ``values``, stamped ``stamp``, the latest frame_id."""
+        msg = TwistStamped()
+        if stamp is not None:
+            msg.header.stamp = stamp
+        msg.header.frame_id = self._frame_id
+        _TwistValues.write(values, msg.twist)
+        return msg
+
+
+class JointStateCodec(Codec):
+    """
+    sensor_msgs/JointState: positions and velocities shaped, mapped by joint name.
+
+    The value vector is the positions followed by the velocities of the channel's joints, in
+    the channel's joint order (``joints``, else the first message's names). Which of position
+    and velocity the channel shapes is fixed by the first accepted message (a non-empty array
+    is shaped, an empty one is not); later messages must carry the same arrays, for exactly the
+    channel's joints, in any order. Effort is not a setpoint the shaper delays consistently
+    with the motion, so it is not forwarded. A first message without names fixes an index
+    layout: later messages must have no names either.
+
+    Parameters
+    ----------
+    axes : int
+        Number of joints, 0 to take it from ``joints`` or the first message.
+    joints : sequence of str
+        Joint names in output order; empty to take them from the first message.
+
+    """
+
+    type_name = 'joint_state'
+    message_type = JointState
+
+    def __init__(self, axes: int = 0, max_axes: int = 256, joints: Sequence[str] = ()):
+        super().__init__(axes, max_axes)
+        joints = tuple(joints)
+        # Mapping joint name -> index in channel order; None for an index layout or until the
+        # first message fixes the names.
+        self._index: Optional[Dict[str, int]] = None
+        # True: inputs are mapped by name; False: by index; None: not fixed yet.
+        self._by_name: Optional[bool] = None
+        if joints:
+            if len(set(joints)) != len(joints):
+                raise ValueError(f'joints {list(joints)} name a joint twice')
+            if self.axes is not None and self.axes != len(joints):
+                raise ValueError(f'axes={self.axes} but joints names {len(joints)} joints')
+            if len(joints) > self.max_axes:
+                raise ValueError(f'joints names {len(joints)} joints, more than '
+                                 f'max_axes={self.max_axes}')
+            self.axes = len(joints)
+            self._index = {name: i for i, name in enumerate(joints)}
+            self._by_name = True
+        self.joints: Optional[Tuple[str, ...]] = joints or None
+        self._fields: Optional[Tuple[str, ...]] = None
+        self._frame_id = ''
+
+    @property
+    def size(self) -> Optional[int]:
+        """Length of the value vector (joints times shaped fields), None until fixed."""
+        if self.axes is None or self._fields is None:
+            return None
+        return self.axes * len(self._fields)
+
+    @property
+    def fields(self) -> Optional[Tuple[str, ...]]:
+        """Return the JointState arrays shaped: ('position',), ('velocity',) or both."""
+        return self._fields
+
+    def _order_by_name(self, names):
+        """Return the channel index of each name in message order, checking the names."""
+        if self._by_name is False:
+            raise InputRejected('unknown_joint', f'the message names joints {names}; the '
+                                                 'channel was set up by index (its first '
+                                                 'message named no joints)')
+        if len(names) > self.max_axes:
+            raise InputRejected('too_large', f'name has {len(names)} joints, more than '
+                                             f'max_axes={self.max_axes}')
+        if len(set(names)) != len(names):
+            duplicate = next(n for n in names if names.count(n) > 1)
+            raise InputRejected('duplicate_joint', f'joint {duplicate!r} is named twice')
+        if self._index is None:
+            self._check_length(len(names), 'name')
+            return np.arange(len(names))
+        unknown = [n for n in names if n not in self._index]
+        if unknown:
+            raise InputRejected('unknown_joint', f'joints {unknown} are not shaped by the '
+                                                 f'channel (it shapes {list(self.joints)})')
+        if len(names) != len(self._index):
+            missing = [n for n in self.joints if n not in names]
+            raise InputRejected('missing_joint', f'joints {missing} are missing')
+        return np.array([self._index[n] for n in names])
+
+    def decode(self, msg: JointState) -> np.ndarray:
+        """Return positions then velocities in channel joint order."""
+        names = list(msg.name)
+        arrays = {'position': msg.position, 'velocity': msg.velocity}
+        lengths = {field: len(values) for field, values in arrays.items()}
+        if not names and not any(lengths.values()):
+            raise InputRejected('empty', 'the message has no names, positions or velocities')
+        if names:
+            order = self._order_by_name(names)
+            count = len(names)
+        else:
+            if self._by_name:
+                raise InputRejected('missing_joint', 'the message names no joints; the channel '
+                                                     f'shapes {list(self.joints)}')
+            count = max(lengths.values())
+            self._check_length(count, 'position/velocity')
+            order = None
+        fields = self._fields
+        if fields is None:
+            fields = tuple(f for f in ('position', 'velocity') if lengths[f])
+            if not fields:
+                raise InputRejected('empty', 'the message has no positions or velocities')
+        for field in ('position', 'velocity'):
+            expected = count if field in fields else 0
+            if lengths[field] != expected:
+                shaped = 'shapes' if field in fields else 'does not shape'
+                raise InputRejected('wrong_length', f'{field} has {lengths[field]} values for '
+                                                    f'{count} joints; the channel {shaped} '
+                                                    f'{field}')
+        values = np.empty((len(fields), count))
+        for row, field in enumerate(fields):
+            data = _check_finite(_vector(arrays[field]), field)
+            if order is None:
+                values[row] = data
+            else:
+                values[row, order] = data
+        if self._fields is None:
+            # The first accepted message fixes the layout.
+            self._fields = fields
+            self.axes = count
+            self._by_name = bool(names)
+            if names and self._index is None:
+                self.joints = tuple(names)
+                self._index = {name: i for i, name in enumerate(self.joints)}
+        self._frame_id = msg.header.frame_id
+        return values.reshape(-1)
+
+    def encode(self, values: np.ndarray, stamp=None) -> JointState:
+        """Return a JointState with the channel's names, shaped arrays, stamped ``stamp``."""
+        msg = JointState()
+        if stamp is not None:
+            msg.header.stamp = stamp
+        msg.header.frame_id = self._frame_id
+        if self.joints is not None:
+            msg.name = list(self.joints)
+        rows = np.asarray(values, dtype=np.float64).reshape(len(self._fields), -1)
+        for field, row in zip(self._fields, rows):
+            setattr(msg, field, _float_array(row))
+        return msg
+
+
+_CODECS = {codec.type_name: codec for codec in (
+    Float64Codec, Float64MultiArrayCodec, JointStateCodec, TwistCodec, TwistStampedCodec)}
+
+
+def make_codec(type_name: str, *, axes: int = 0, max_axes: int = 256,
+               joints: Sequence[str] = ()) -> Codec:
+    """
+    Return the codec of channel type ``type_name`` (one of the CHANNEL_TYPES).
+
+    Raises
+    ------
+    ValueError
+        For an unknown type, an ``axes`` the type cannot have, or ``joints`` on a type other
+        than joint_state.
+
+    """
+    try:
+        codec_type = _CODECS[type_name]
+    except KeyError:
+        raise ValueError(f'type {type_name!r} is not one of: {", ".join(_CODECS)}') from None
+    if joints and codec_type is not JointStateCodec:
+        raise ValueError(f'joints are only for joint_state channels, not {type_name}')
+    fixed = {Float64Codec: 1, TwistCodec: 6, TwistStampedCodec: 6}.get(codec_type)
+    if fixed is not None and axes not in (0, fixed):
+        raise ValueError(f'axes={axes} but a {type_name} message has {fixed} values '
+                         f'(use 0 or {fixed})')
+    if codec_type is JointStateCodec:
+        return JointStateCodec(axes, max_axes, joints)
+    return codec_type(axes, max_axes)

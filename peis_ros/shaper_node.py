@@ -1,0 +1,516 @@
+"""
+The peis_shaper node: shapes setpoint streams live with the node's input shaper.
+
+Every channel subscribes to a setpoint topic (``<name>`` unless ``<name>.input_topic`` says
+otherwise) and publishes the shaped setpoints on ``<name>_shaped``. The node only translates:
+messages to vectors (:mod:`peis_ros.channels`), parameters to a shaper design
+(:mod:`peis_ros.params`), and samples to :class:`peis_ros.streaming.StreamingShaper` steps.
+
+Run it with ``ros2 run peis_ros peis_shaper --ros-args --params-file config/peis_shaper.yaml``
+or ``python -m peis_ros.shaper_node --ros-args ...``; see docs/node.md for the parameters.
+"""
+
+from collections import Counter, deque
+import math
+import sys
+from typing import Dict, List, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+from peis_ros.channels import Codec, DROP_REASONS, InputRejected, make_codec
+from peis_ros.discrete import min_sample_rate
+from peis_ros.params import build_shaper, channel_parameters, check_channel_name, check_value
+from peis_ros.params import ConfigError, NODE_PARAMETERS, OUTPUT_PARAMETERS, ParameterSpec
+from peis_ros.params import SHAPER_PARAMETERS, ShaperConfig, ShaperDesign
+from peis_ros.streaming import StreamingShaper
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
+import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+__all__ = ['ShaperNode', 'main', 'ConfigError']
+
+# Message mode: warn when the measured arrival rate is off rate_hz by more than this fraction.
+RATE_TOLERANCE = 0.2
+# Message mode: arrivals the rate is measured over (and the fewest before judging it).
+RATE_WINDOW = 50
+RATE_MIN_SAMPLES = 10
+# Timer mode: a tick later than this fraction of a period counts as a timer overrun.
+OVERRUN_FRACTION = 0.5
+# Seconds between repeats of the same warning.
+WARN_THROTTLE_S = 5.0
+DIAGNOSTICS_PERIOD_S = 1.0
+
+_SHAPER_NAMES = frozenset(spec.name for spec in SHAPER_PARAMETERS)
+_WRITABLE = {spec.name: spec for spec in SHAPER_PARAMETERS + OUTPUT_PARAMETERS}
+_TYPE_NAMES = {
+    ParameterType.PARAMETER_NOT_SET: 'unset', ParameterType.PARAMETER_BOOL: 'a bool',
+    ParameterType.PARAMETER_INTEGER: 'an integer', ParameterType.PARAMETER_DOUBLE: 'a double',
+    ParameterType.PARAMETER_STRING: 'a string',
+}
+
+
+def _type_name(parameter_type: int) -> str:
+    return _TYPE_NAMES.get(parameter_type, 'an array')
+
+
+def _format(value) -> str:
+    """Return a parameter value as a user would write it in YAML."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_format(v) for v in value) + ']'
+    return str(value)
+
+
+def table_message(rows: Dict[str, np.ndarray], column_label: str) -> Float64MultiArray:
+    """
+    Return equal-length rows as a row-major Float64MultiArray with a labelled layout.
+
+    ``dim[0]`` is the rows (its label the row names joined by commas, e.g.
+    ``'time_s,amplitude'``), ``dim[1]`` the columns (``column_label``).
+    """
+    names = list(rows)
+    data = np.vstack([np.asarray(rows[name], dtype=np.float64) for name in names])
+    columns = data.shape[1]
+    msg = Float64MultiArray()
+    msg.layout.dim = [
+        MultiArrayDimension(label=','.join(names), size=len(names), stride=data.size),
+        MultiArrayDimension(label=column_label, size=columns, stride=columns),
+    ]
+    msg.data = data.ravel().tolist()
+    return msg
+
+
+class _Channel:
+    """One shaped setpoint stream: its codec, topics, streaming shaper and counters."""
+
+    def __init__(self, name: str, codec: Codec):
+        self.name = name
+        self.codec = codec
+        self.subscription = None
+        self.publisher = None
+        # Created by the first accepted input, at rest at its value.
+        self.stream: Optional[StreamingShaper] = None
+        self.latest: Optional[np.ndarray] = None
+        self.last_output: Optional[np.ndarray] = None
+        self.received = 0
+        self.published = 0
+        self.dropped: Counter = Counter()
+        self.dropped_at_last_report = 0
+        # Message mode: receive times (ns, node clock) of the latest messages.
+        self.arrivals: deque = deque(maxlen=RATE_WINDOW)
+        self.arrival_rate_hz = math.nan
+
+    @property
+    def dropped_total(self) -> int:
+        """Return the number of input messages dropped so far."""
+        return sum(self.dropped.values())
+
+
+class ShaperNode(Node):
+    """
+    Shape one or more setpoint streams with one input shaper, retunable at run time.
+
+    Parameters are declared with descriptors (``ros2 param describe``); the shaper parameters
+    are writable: a change is checked by designing and discretizing the new shaper and swapped
+    in bumplessly, or rejected with the reason and nothing changed.
+
+    Raises
+    ------
+    ConfigError
+        When a parameter value (from YAML or the command line) is unusable; the node is
+        destroyed and the message names the value and why.
+
+    """
+
+    def __init__(self, node_name: str = 'peis_shaper', **kwargs):
+        super().__init__(node_name, **kwargs)
+        try:
+            self._setup()
+        except ConfigError:
+            self.destroy_node()
+            raise
+
+    # ----------------------------------------------------------------------------------------
+    # Start-up.
+
+    def _setup(self) -> None:
+        values = {spec.name: self._declare(spec) for spec in NODE_PARAMETERS}
+        self._rate_hz = float(values['rate_hz'])
+        self._sample_period = 1.0 / self._rate_hz
+        self._mode = values['mode']
+        self._publish_when_settled = bool(values['publish_when_settled'])
+        try:
+            self._design = build_shaper(ShaperConfig.from_mapping(values), self._sample_period)
+        except ConfigError as error:
+            summary = ShaperConfig.from_mapping(values).summary()
+            raise ConfigError(f'cannot build the configured shaper ({summary}, rate_hz='
+                              f'{self._rate_hz:g}): {error}') from None
+        self._pending_design: Optional[ShaperDesign] = None
+
+        channel_names = list(values['channels'])
+        if not channel_names:
+            raise ConfigError('channels=[]: name at least one channel')
+        if len(set(channel_names)) != len(channel_names):
+            raise ConfigError(f'channels={_format(channel_names)} names a channel twice')
+        qos = QoSProfile(
+            depth=int(values['qos_depth']), history=HistoryPolicy.KEEP_LAST,
+            reliability=(ReliabilityPolicy.RELIABLE if values['qos_reliability'] == 'reliable'
+                         else ReliabilityPolicy.BEST_EFFORT))
+        self._channels: List[_Channel] = []
+        for name in channel_names:
+            self._channels.append(self._make_channel(name, int(values['max_axes']), qos))
+
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             reliability=ReliabilityPolicy.RELIABLE)
+        self._train_publisher = self.create_publisher(
+            Float64MultiArray, '~/impulse_train', latched)
+        self._taps_publisher = self.create_publisher(
+            Float64MultiArray, '~/discrete_taps', latched)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+
+        self._timer_overruns = 0
+        self._last_tick = None
+        self._tick_timer = None
+        if self._mode == 'timer':
+            self._tick_timer = self.create_timer(self._sample_period, self._on_tick)
+        self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD_S,
+                                                    self._publish_diagnostics)
+
+        # Registered last: the declarations above are checked by _setup itself.
+        self.add_pre_set_parameters_callback(self._convert_parameters)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        self._publish_shaper()
+        self.get_logger().info(
+            f'shaping {", ".join(self._describe_channel(c) for c in self._channels)} with '
+            f'{self._describe_design(self._design)} at {self._rate_hz:g} Hz, mode {self._mode}')
+
+    def _declare(self, spec: ParameterSpec):
+        """Declare ``spec``; return its value, or raise ConfigError naming the bad value."""
+        default = spec.default if spec.default is not None else Parameter.Type(
+            spec.parameter_type)
+        try:
+            value = self.declare_parameter(spec.name, default, spec.descriptor()).value
+        except (InvalidParameterTypeException, InvalidParameterValueException):
+            value = self._declare_given_value(spec)
+        if value is not None:
+            try:
+                check_value(spec, value)
+            except ConfigError as error:
+                raise ConfigError(f'{error} ({spec.description})') from None
+        return value
+
+    def _declare_given_value(self, spec: ParameterSpec):
+        """
+        Declare ``spec`` whose given value failed the descriptor; convert it or explain.
+
+        The given value is read through a dynamically typed declaration (the only public way
+        to see an override rclpy refused). An integer for a double parameter, the commonest
+        slip (``zeta: 0``), is taken as that double.
+        """
+        probe = self.declare_parameter(spec.name, None, ParameterDescriptor(dynamic_typing=True))
+        given, given_type = probe.value, probe.type_.value
+        self.undeclare_parameter(spec.name)
+        expected = spec.parameter_type
+        if given_type == ParameterType.PARAMETER_INTEGER and \
+                expected == ParameterType.PARAMETER_DOUBLE:
+            value = float(given)
+            self.get_logger().info(f'{spec.name}: integer {given} read as {value!r}')
+        elif given_type != expected:
+            hint = ''
+            if given_type == ParameterType.PARAMETER_DOUBLE and \
+                    expected == ParameterType.PARAMETER_INTEGER and float(given).is_integer():
+                hint = f' (write {int(given)})'
+            raise ConfigError(
+                f'{spec.name}={_format(given)} is {_type_name(given_type)}; it must be '
+                f'{spec.type_word()}{hint}: {spec.description}')
+        else:
+            value = given
+        try:
+            return self.declare_parameter(spec.name, value, spec.descriptor(),
+                                          ignore_override=True).value
+        except InvalidParameterValueException:
+            raise ConfigError(
+                f'{spec.name}={_format(value)} is outside [{spec.minimum:g}, {spec.maximum:g}]: '
+                f'{spec.description}') from None
+
+    def _make_channel(self, name: str, max_axes: int, qos: QoSProfile) -> _Channel:
+        check_channel_name(name)
+        values = {spec.name.split('.', 1)[1]: self._declare(spec)
+                  for spec in channel_parameters(name, max_axes)}
+        try:
+            codec = make_codec(values['type'], axes=int(values['axes']), max_axes=max_axes,
+                               joints=tuple(values['joints'] or ()))
+        except ValueError as error:
+            raise ConfigError(f'channel {name!r}: {error}') from None
+        channel = _Channel(name, codec)
+        try:
+            channel.publisher = self.create_publisher(
+                codec.message_type, values['output_topic'], qos)
+            channel.subscription = self.create_subscription(
+                codec.message_type, values['input_topic'],
+                lambda msg, channel=channel: self._on_input(channel, msg), qos)
+        except Exception as error:  # rclpy raises several types for invalid topic names.
+            raise ConfigError(
+                f'channel {name!r}: input_topic={values["input_topic"]!r} or output_topic='
+                f'{values["output_topic"]!r} is not a valid topic name: {error}') from None
+        return channel
+
+    @staticmethod
+    def _describe_channel(channel: _Channel) -> str:
+        return (f'{channel.name} ({channel.codec.type_name}: {channel.subscription.topic_name}'
+                f' -> {channel.publisher.topic_name})')
+
+    @staticmethod
+    def _describe_design(design: ShaperDesign) -> str:
+        if not design.config.enabled:
+            return f'shaping disabled (bypass; configured {design.train.name})'
+        train = design.train
+        extra = ''.join(f', {key}={train.design[key]:.6g}' for key in ('eps', 'delta')
+                        if key in train.design)
+        return (f'{train.name} ({len(train)} impulses over {train.duration:.6g} s{extra}; '
+                f'{len(design.discrete)} taps)')
+
+    # ----------------------------------------------------------------------------------------
+    # Parameters at run time.
+
+    def _convert_parameters(self, parameters: List[Parameter]) -> List[Parameter]:
+        """Take an integer sent to a double parameter (``ros2 param set ... zeta 0``) as double."""
+        converted = []
+        for parameter in parameters:
+            if parameter.type_ == Parameter.Type.INTEGER and self.has_parameter(parameter.name) \
+                    and self.describe_parameter(parameter.name).type == \
+                    ParameterType.PARAMETER_DOUBLE:
+                parameter = Parameter(parameter.name, Parameter.Type.DOUBLE,
+                                      float(parameter.value))
+            converted.append(parameter)
+        return converted
+
+    def _check_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
+        """Check a change by building the shaper it gives; keep it for _apply_parameters."""
+        self._pending_design = None
+        changes = {p.name: p.value for p in parameters if p.name in _WRITABLE}
+        if not changes:
+            return SetParametersResult(successful=True)
+        for name, value in changes.items():
+            try:
+                check_value(_WRITABLE[name], value)
+            except ConfigError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+        shaper_changes = {n: v for n, v in changes.items() if n in _SHAPER_NAMES}
+        if shaper_changes:
+            current = self._design.config
+            config = current._replace(**shaper_changes)
+            try:
+                design = build_shaper(config, self._sample_period)
+            except ConfigError as error:
+                asked = ', '.join(f'{n}={_format(v)}' for n, v in shaper_changes.items())
+                reason = str(error)
+                if not reason.startswith(asked):
+                    reason = f'{asked}: {reason}'
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'{reason}. Not applied; the node keeps running {current.summary()}'
+                           f' at rate_hz={self._rate_hz:g}')
+            self._pending_design = design
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: List[Parameter]) -> None:
+        """Apply a checked change: swap the shaper in bumplessly, before the next sample."""
+        for parameter in parameters:
+            if parameter.name == 'publish_when_settled':
+                self._publish_when_settled = bool(parameter.value)
+        design, self._pending_design = self._pending_design, None
+        if design is None:
+            return
+        self._design = design
+        active = design.active_discrete
+        for channel in self._channels:
+            if channel.stream is not None:
+                channel.stream.set_shaper(active)
+        self._publish_shaper()
+        self.get_logger().info(f'now shaping with {self._describe_design(design)}')
+
+    # ----------------------------------------------------------------------------------------
+    # Samples.
+
+    def _on_input(self, channel: _Channel, msg) -> None:
+        try:
+            values = channel.codec.decode(msg)
+        except InputRejected as rejected:
+            channel.dropped[rejected.reason] += 1
+            self.get_logger().warn(
+                f'channel {channel.name}: dropped a message on {channel.subscription.topic_name}'
+                f' ({rejected.reason}: {rejected.detail}); {channel.dropped_total} dropped so '
+                'far', throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        channel.received += 1
+        channel.latest = values
+        if channel.stream is None:
+            # At rest at the first input: never command a move towards zero at start-up.
+            channel.stream = StreamingShaper(
+                self._design.active_discrete, self._sample_period, n_axes=values.size,
+                initial=values)
+        if self._mode == 'message':
+            now = self.get_clock().now()
+            self._measure_arrival(channel, now.nanoseconds)
+            self._step(channel, now.to_msg(), publish_always=True)
+
+    def _measure_arrival(self, channel: _Channel, now_ns: int) -> None:
+        channel.arrivals.append(now_ns)
+        if len(channel.arrivals) < RATE_MIN_SAMPLES:
+            return
+        span_s = (channel.arrivals[-1] - channel.arrivals[0]) * 1e-9
+        if span_s <= 0.0:
+            return
+        channel.arrival_rate_hz = (len(channel.arrivals) - 1) / span_s
+        if abs(channel.arrival_rate_hz / self._rate_hz - 1.0) > RATE_TOLERANCE:
+            self.get_logger().warn(
+                f'channel {channel.name}: messages arrive at {channel.arrival_rate_hz:.4g} Hz, '
+                f'more than {RATE_TOLERANCE:.0%} off rate_hz={self._rate_hz:g}; mode message '
+                "takes every message as one sample at 1/rate_hz, so the shaper's delays are "
+                "scaled by the mismatch: set rate_hz to the publisher's rate or use mode timer",
+                throttle_duration_sec=WARN_THROTTLE_S)
+
+    def _on_tick(self) -> None:
+        now = self.get_clock().now()
+        if self._last_tick is not None:
+            elapsed_s = (now - self._last_tick).nanoseconds * 1e-9
+            if elapsed_s > (1.0 + OVERRUN_FRACTION) * self._sample_period:
+                self._timer_overruns += 1
+        self._last_tick = now
+        stamp = now.to_msg()
+        for channel in self._channels:
+            if channel.stream is not None:
+                self._step(channel, stamp, publish_always=self._publish_when_settled)
+
+    def _step(self, channel: _Channel, stamp, publish_always: bool) -> None:
+        output = channel.stream.step(channel.latest)
+        moving = (channel.last_output is None or not channel.stream.settled
+                  or not np.array_equal(output, channel.last_output))
+        channel.last_output = output
+        if moving or publish_always:
+            channel.publisher.publish(channel.codec.encode(output, stamp))
+            channel.published += 1
+
+    # ----------------------------------------------------------------------------------------
+    # Reporting.
+
+    def _publish_shaper(self) -> None:
+        train = self._design.active_train
+        discrete = self._design.active_discrete
+        self._train_publisher.publish(table_message(
+            {'time_s': train.times, 'amplitude': train.amplitudes}, 'impulse'))
+        delays = np.asarray(discrete.delays, dtype=np.float64)
+        self._taps_publisher.publish(table_message(
+            {'delay_samples': delays, 'time_s': delays * discrete.sample_period,
+             'weight': discrete.weights}, 'tap'))
+
+    def _publish_diagnostics(self) -> None:
+        stamp = self.get_clock().now().to_msg()
+        array = DiagnosticArray()
+        array.header.stamp = stamp
+        array.status = [self._shaper_status()] + [self._channel_status(c)
+                                                  for c in self._channels]
+        self._diagnostics_publisher.publish(array)
+
+    def _shaper_status(self) -> DiagnosticStatus:
+        design = self._design
+        config = design.config
+        train = design.train
+        discrete = design.active_discrete
+        values = {
+            'active': train.name if config.enabled else 'none',
+            'shaper': config.shaper, 'enabled': _format(config.enabled),
+            'humps': str(config.humps), 'zeta': repr(config.zeta),
+            'omega_n_rad_s': repr(config.omega_n), 'vtol': repr(config.vtol),
+            'design': config.design, 'discretization': config.discretization,
+            'eps': repr(float(train.design['eps'])) if 'eps' in train.design else '',
+            'delta': repr(float(train.design['delta'])) if 'delta' in train.design else '',
+            'duration_s': repr(design.active_train.duration),
+            'impulses': str(len(design.active_train)),
+            'taps': str(len(discrete)),
+            'rate_hz': repr(self._rate_hz),
+            'min_rate_hz': repr(float(min_sample_rate(train))) if config.shaper != 'none'
+            else '0.0',
+            'mode': self._mode,
+            'timer_overruns': str(self._timer_overruns),
+        }
+        return DiagnosticStatus(
+            level=DiagnosticStatus.OK, name=f'{self.get_name()}: shaper',
+            message=self._describe_design(design), hardware_id=self.get_fully_qualified_name(),
+            values=[KeyValue(key=k, value=v) for k, v in values.items()])
+
+    def _channel_status(self, channel: _Channel) -> DiagnosticStatus:
+        total = channel.dropped_total
+        new_drops = total - channel.dropped_at_last_report
+        channel.dropped_at_last_report = total
+        level = DiagnosticStatus.OK
+        if channel.stream is None:
+            message = 'waiting for the first input'
+        else:
+            message = 'shaping'
+        if new_drops:
+            level = DiagnosticStatus.WARN
+            reasons = ', '.join(f'{r} {channel.dropped[r]}' for r in DROP_REASONS
+                                if channel.dropped[r])
+            message = f'dropped {new_drops} input messages since the last report ({reasons})'
+        elif self._mode == 'message' and not math.isnan(channel.arrival_rate_hz) and \
+                abs(channel.arrival_rate_hz / self._rate_hz - 1.0) > RATE_TOLERANCE:
+            level = DiagnosticStatus.WARN
+            message = (f'messages arrive at {channel.arrival_rate_hz:.4g} Hz, rate_hz is '
+                       f'{self._rate_hz:g}')
+        values = {
+            'type': channel.codec.type_name,
+            'input_topic': channel.subscription.topic_name,
+            'output_topic': channel.publisher.topic_name,
+            'values': str(channel.codec.size or 0),
+            'received': str(channel.received),
+            'published': str(channel.published),
+            'dropped': str(total),
+        }
+        values.update({f'dropped_{r}': str(channel.dropped[r]) for r in DROP_REASONS})
+        if self._mode == 'message':
+            values['arrival_rate_hz'] = repr(channel.arrival_rate_hz)
+        return DiagnosticStatus(
+            level=level, name=f'{self.get_name()}: channel {channel.name}', message=message,
+            hardware_id=self.get_fully_qualified_name(),
+            values=[KeyValue(key=k, value=v) for k, v in values.items()])
+
+
+def main(args=None) -> int:
+    """Run the peis_shaper node until SIGINT/SIGTERM; return 1 if its parameters are unusable."""
+    try:
+        rclpy.init(args=args)
+    except Exception as error:  # rcl's argument or params-file parse error
+        print(f'peis_shaper: cannot start ROS: {error}', file=sys.stderr)
+        return 1
+    node = None
+    try:
+        node = ShaperNode()
+        rclpy.spin(node)
+    except ConfigError as error:
+        rclpy.logging.get_logger('peis_shaper').fatal(f'refusing to start: {error}')
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,366 @@
+"""
+Helpers of the node tests: the peis_shaper node as a subprocess, and a test-side ROS graph.
+
+Every ROS process here keeps discovery on loopback and gets its own ROS_DOMAIN_ID, reserved
+with the same lock files as the ``ros_domain_id`` fixture of conftest.py.
+"""
+
+import contextlib
+import fcntl
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from geometry_msgs.msg import Twist, TwistStamped
+import numpy as np
+from peis_ros.discrete import discretize
+from peis_ros.shapers import make_shaper
+from peis_ros.streaming import shape_signal
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIG_DIR = os.path.join(REPO, 'config')
+SHAPER_PARAMETER_NAMES = ('shaper', 'humps', 'zeta', 'omega_n', 'vtol', 'design',
+                          'discretization', 'enabled')
+# Reliable and deep enough that a burst of test messages is never thinned out.
+DEEP_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE)
+
+
+@contextlib.contextmanager
+def reserved_domain_id():
+    """Hold a ROS_DOMAIN_ID (1..200) no other test uses, for the ``with`` block."""
+    ids = list(range(1, 201))
+    random.shuffle(ids)
+    for domain_id in ids:
+        lock = open(os.path.join('/tmp', f'peis_ros_domain_{domain_id}.lock'), 'w')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        try:
+            yield domain_id
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+            lock.close()
+        return
+    raise RuntimeError('no free ROS_DOMAIN_ID in 1..200')
+
+
+def ros_env(domain_id, **extra):
+    """Return the environment of a ROS process on ``domain_id``, discovery on loopback."""
+    env = dict(os.environ)
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain_id),
+               ROS_PYTHON_CHECK_FIELDS='1', PYTHONUNBUFFERED='1')
+    env.update(extra)
+    return env
+
+
+class NodeProcess:
+    """
+    The peis_shaper node in its own process group, its output in a temporary file.
+
+    ``command`` defaults to ``python -m peis_ros.shaper_node``; ``ros_args`` follow
+    ``--ros-args``. Use as a context manager: it is stopped with SIGINT (SIGKILL if it does
+    not exit) on leaving.
+    """
+
+    def __init__(self, domain_id, ros_args=(), command=None, env=None):
+        self.domain_id = domain_id
+        if command is None:
+            command = [sys.executable, '-m', 'peis_ros.shaper_node']
+        self.args = list(command) + ['--ros-args'] + list(ros_args)
+        self.env = ros_env(domain_id) if env is None else env
+        self.log = tempfile.NamedTemporaryFile(prefix='peis_shaper_', suffix='.log')
+        self.process = None
+        self.returncode = None
+
+    def start(self):
+        """Start the process."""
+        self.process = subprocess.Popen(
+            self.args, stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT,
+            env=self.env, cwd=REPO, start_new_session=True)
+        return self
+
+    def wait(self, timeout):
+        """Wait for the process to exit by itself; return its exit code."""
+        self.returncode = self.process.wait(timeout)
+        return self.returncode
+
+    def running(self):
+        """Return True while the process runs."""
+        return self.process is not None and self.process.poll() is None
+
+    def stop(self, timeout=10.0):
+        """End the process group with SIGINT, then SIGKILL; return the exit code."""
+        if self.process is None:
+            return None
+        if self.process.poll() is None:
+            try:
+                os.killpg(self.process.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+            try:
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait(timeout)
+        self.returncode = self.process.returncode
+        return self.returncode
+
+    def output(self):
+        """Return everything the process wrote so far."""
+        with open(self.log.name, errors='replace') as log:
+            return log.read()
+
+    def __enter__(self):
+        """Start the process."""
+        return self.start()
+
+    def __exit__(self, *exc):
+        """Stop the process and delete its log."""
+        try:
+            self.stop()
+        finally:
+            self.log.close()
+
+
+class Graph:
+    """
+    A test node in its own rclpy context on ``domain_id``, spun from the calling thread.
+
+    Every wait spins the executor, so subscriptions fill their lists while the test waits.
+    """
+
+    def __init__(self, domain_id, name='peis_test'):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._clients = {}
+
+    def close(self):
+        """Destroy the node and shut the context down."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+    def spin(self, seconds):
+        """Process callbacks for ``seconds``."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.01, max(end - time.monotonic(), 0.0)))
+
+    def spin_until(self, predicate, timeout=10.0, message='condition'):
+        """Process callbacks until ``predicate()`` is true; fail after ``timeout`` seconds."""
+        end = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > end:
+                raise AssertionError(f'timed out after {timeout} s waiting for {message}')
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def subscribe(self, msg_type, topic, qos=DEEP_QOS):
+        """Subscribe to ``topic``; return the list the messages are appended to."""
+        received = []
+        self.node.create_subscription(msg_type, topic, received.append, qos)
+        return received
+
+    def publisher(self, msg_type, topic, qos=DEEP_QOS, subscribers=1, timeout=15.0):
+        """Return a publisher on ``topic`` once ``subscribers`` subscriptions matched it."""
+        publisher = self.node.create_publisher(msg_type, topic, qos)
+        self.spin_until(lambda: publisher.get_subscription_count() >= subscribers, timeout,
+                        f'a subscriber on {topic}')
+        return publisher
+
+    def wait_for_publisher(self, topic, timeout=15.0):
+        """Wait until something publishes on ``topic`` (a matched subscription)."""
+        self.spin_until(lambda: self.node.count_publishers(topic) >= 1, timeout,
+                        f'a publisher on {topic}')
+
+    def parameters(self, node_name='peis_shaper'):
+        """Return the AsyncParameterClient of ``node_name``, its services ready."""
+        if node_name not in self._clients:
+            client = AsyncParameterClient(self.node, node_name)
+            self.spin_until(client.services_are_ready, 15.0, f'parameter services of {node_name}')
+            self._clients[node_name] = client
+        return self._clients[node_name]
+
+    def call(self, future, timeout=10.0):
+        """Spin until ``future`` is done; return its result."""
+        self.spin_until(future.done, timeout, 'a service response')
+        return future.result()
+
+    def set_parameters(self, parameters, node_name='peis_shaper'):
+        """Set parameters one by one (as ``ros2 param set`` does); return the results."""
+        response = self.call(self.parameters(node_name).set_parameters(parameters))
+        return list(response.results)
+
+    def get_parameter_values(self, names, node_name='peis_shaper'):
+        """Return {name: rcl_interfaces ParameterValue} of the node's current values."""
+        response = self.call(self.parameters(node_name).get_parameters(list(names)))
+        return dict(zip(names, response.values))
+
+    def get_parameters(self, names, node_name='peis_shaper'):
+        """Return {name: Python value} of the node's current values."""
+        return {name: parameter_value_to_python(value) for name, value in
+                self.get_parameter_values(names, node_name).items()}
+
+    def shaper_parameters(self, node_name='peis_shaper'):
+        """Return {name: value} of the node's shaper parameters and rate_hz."""
+        return self.get_parameters(SHAPER_PARAMETER_NAMES + ('rate_hz',), node_name)
+
+
+def oracle_shaper(parameters):
+    """Return the core's DiscreteShaper for the node parameters ``parameters`` (a dict)."""
+    sample_period = 1.0 / parameters['rate_hz']
+    if not parameters['enabled'] or parameters['shaper'] == 'none':
+        return make_shaper('none', zeta=0.0, omega_n=1.0), sample_period
+    train = make_shaper(parameters['shaper'], zeta=parameters['zeta'],
+                        omega_n=parameters['omega_n'], vtol=parameters['vtol'],
+                        humps=parameters['humps'], method=parameters['design'])
+    return discretize(train, sample_period, parameters['discretization']), sample_period
+
+
+def oracle(parameters, signal, initial=None):
+    """Return the core's ``shape_signal`` of ``signal`` with the node's shaper."""
+    shaper, sample_period = oracle_shaper(parameters)
+    return shape_signal(shaper, np.asarray(signal, dtype=np.float64), sample_period,
+                        initial=initial)
+
+
+def signals_for(n_axes, rng, length=40):
+    """Return {'step', 'ramp', 'random_steps'}: (length, n_axes) test signals."""
+    t = np.arange(length)[:, None]
+    offsets = rng.uniform(-1.0, 1.0, n_axes)
+    gains = rng.uniform(0.5, 2.0, n_axes) * rng.choice([-1.0, 1.0], n_axes)
+    step = offsets + gains * (t >= 3)
+    ramp = offsets + gains * np.clip(t - 3, 0, 20) / 20.0
+    levels = rng.uniform(-2.0, 2.0, (8, n_axes))
+    random_steps = levels[np.minimum(t[:, 0] // 5, 7)]
+    return {'step': step, 'ramp': ramp, 'random_steps': random_steps}
+
+
+def build_message(channel_type, values, joints=None, order=None, frame_id='base'):
+    """
+    Return a ``channel_type`` input message carrying the vector ``values``.
+
+    joint_state: ``values`` is the positions then the velocities of ``joints``; ``order`` (a
+    permutation) lists the joints in that message order (the node maps by name).
+    """
+    values = [float(v) for v in values]
+    if channel_type == 'float64':
+        return Float64(data=values[0])
+    if channel_type == 'float64_multi_array':
+        return Float64MultiArray(data=values)
+    if channel_type in ('twist', 'twist_stamped'):
+        twist = Twist()
+        (twist.linear.x, twist.linear.y, twist.linear.z,
+         twist.angular.x, twist.angular.y, twist.angular.z) = values
+        if channel_type == 'twist':
+            return twist
+        msg = TwistStamped(twist=twist)
+        msg.header.frame_id = frame_id
+        return msg
+    assert channel_type == 'joint_state'
+    n = len(joints)
+    order = list(range(n)) if order is None else list(order)
+    positions, velocities = values[:n], values[n:]
+    msg = JointState(name=[joints[i] for i in order],
+                     position=[positions[i] for i in order])
+    if velocities:
+        msg.velocity = [velocities[i] for i in order]
+    msg.header.frame_id = frame_id
+    return msg
+
+
+def read_message(channel_type, msg):
+    """Return the vector a shaped ``channel_type`` message carries (joint_state: as sent)."""
+    if channel_type == 'float64':
+        return np.array([msg.data])
+    if channel_type == 'float64_multi_array':
+        return np.array(msg.data)
+    if channel_type == 'twist_stamped':
+        msg = msg.twist
+    if channel_type in ('twist', 'twist_stamped'):
+        return np.array([msg.linear.x, msg.linear.y, msg.linear.z,
+                         msg.angular.x, msg.angular.y, msg.angular.z])
+    assert channel_type == 'joint_state'
+    return np.concatenate((np.array(msg.position), np.array(msg.velocity)))
+
+
+MESSAGE_TYPES = {'float64': Float64, 'float64_multi_array': Float64MultiArray,
+                 'joint_state': JointState, 'twist': Twist, 'twist_stamped': TwistStamped}
+
+
+class ChannelDriver:
+    """
+    One channel of a peis_shaper node in message mode: publish samples, collect shaped ones.
+
+    ``rest`` is the value the node's stream rests at (None before the first sample); drive
+    signals that end held for longer than the shaper's span, so the next one starts at rest.
+    """
+
+    def __init__(self, graph, channel_type, input_topic, output_topic, n_axes, joints=None,
+                 rng=None):
+        self.graph = graph
+        self.channel_type = channel_type
+        self.n_axes = n_axes
+        self.joints = joints
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        msg_type = MESSAGE_TYPES[channel_type]
+        self.received = graph.subscribe(msg_type, output_topic)
+        graph.wait_for_publisher(output_topic)
+        self.publisher = graph.publisher(msg_type, input_topic)
+        self.rest = None
+
+    def message(self, values):
+        """Return the input message of ``values`` (joint_state: joints in a random order)."""
+        order = None
+        if self.channel_type == 'joint_state':
+            order = self.rng.permutation(len(self.joints))
+        return build_message(self.channel_type, values, self.joints, order)
+
+    def publish_raw(self, msg):
+        """Publish any message on the input topic."""
+        self.publisher.publish(msg)
+
+    def drive(self, signal, timeout=20.0):
+        """Publish every row of ``signal``; return the shaped rows (one per input row)."""
+        signal = np.asarray(signal, dtype=np.float64).reshape(len(signal), self.n_axes)
+        start = len(self.received)
+        for row in signal:
+            self.publisher.publish(self.message(row))
+        self.graph.spin_until(lambda: len(self.received) >= start + len(signal), timeout,
+                              f'{len(signal)} shaped messages')
+        self.graph.spin(0.05)
+        assert len(self.received) == start + len(signal), 'more outputs than inputs'
+        return np.array([read_message(self.channel_type, m)
+                         for m in self.received[start:]])
+
+    def drive_settled(self, signal, hold):
+        """
+        Drive ``signal`` followed by ``hold`` samples of its last row.
+
+        Returns (inputs, outputs, rest before): the full input, the node's outputs and the
+        rest value the stream started from (for ``oracle(..., initial=...)``).
+        """
+        signal = np.asarray(signal, dtype=np.float64).reshape(len(signal), self.n_axes)
+        full = np.vstack([signal, np.repeat(signal[-1:], hold, axis=0)])
+        before = self.rest
+        outputs = self.drive(full)
+        self.rest = full[-1].copy()
+        return full, outputs, before
