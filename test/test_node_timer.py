@@ -1,0 +1,295 @@
+"""
+The peis_shaper node in timer mode, on the shipped configs as they are.
+
+Timer mode samples the latest input at rate_hz (zero-order hold), so which tick first sees a
+new input depends on timing; from that tick on, the output of a step is exactly the core's
+step response, which is what is checked. The crane config runs on simulated time: the test
+drives /clock one period at a time, which makes every tick deterministic.
+"""
+
+import contextlib
+import os
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+import numpy as np
+import pytest
+from rcl_interfaces.msg import ParameterType
+from rclpy.parameter import Parameter
+from rclpy.time import Time
+from ros_helpers import build_message, CONFIG_DIR, Graph, NodeProcess, oracle, oracle_shaper
+from ros_helpers import read_message, reserved_domain_id
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+pytestmark = pytest.mark.ros
+
+
+@contextlib.contextmanager
+def _start(config, extra_args=()):
+    """Start the node on ``config`` for the test class; yield (process, graph)."""
+    with reserved_domain_id() as domain_id:
+        args = ['--params-file', os.path.join(CONFIG_DIR, config)] + list(extra_args)
+        with NodeProcess(domain_id, args) as process:
+            graph = Graph(domain_id)
+            try:
+                try:
+                    graph.parameters()
+                except AssertionError as error:
+                    raise AssertionError(f'{error}\nnode output:\n{process.output()}')
+                yield process, graph
+            finally:
+                graph.close()
+            assert process.running(), f'the node died:\n{process.output()}'
+
+
+def _first_change(outputs, value):
+    """Return the index of the first output that differs from ``value``."""
+    for i, output in enumerate(outputs):
+        if not np.array_equal(output, value):
+            return i
+    raise AssertionError('the output never moved')
+
+
+def _step_response(parameters, start, target, samples):
+    """Return the core's shaped samples after a held input changes from start to target."""
+    signal = np.vstack([start[None], np.repeat(target[None], samples, axis=0)])
+    return oracle(parameters, signal, initial=start)[1:]
+
+
+CRANE_START_S = 1000  # simulated time (s) the crane test's /clock starts at
+
+
+@pytest.fixture(scope='class')
+def default_node():
+    """Start the node; subscribe to its output before anything is published."""
+    with _start('peis_shaper.yaml') as (process, graph):
+        outputs = graph.subscribe(Float64MultiArray, '/setpoint_shaped')
+        diagnostics = graph.subscribe(DiagnosticArray, '/diagnostics')
+        graph.wait_for_publisher('/setpoint_shaped')
+        publisher = graph.publisher(Float64MultiArray, '/setpoint')
+        yield {'process': process, 'graph': graph, 'outputs': outputs,
+               'diagnostics': diagnostics, 'publisher': publisher,
+               'parameters': graph.shaper_parameters()}
+
+
+@pytest.fixture(scope='class')
+def arm_node():
+    """Start the node; publisher and subscription on its joint_command topics."""
+    with _start('arm_joint_state.yaml') as (process, graph):
+        outputs = graph.subscribe(JointState, '/joint_command_shaped')
+        graph.wait_for_publisher('/joint_command_shaped')
+        publisher = graph.publisher(JointState, '/joint_command')
+        yield {'process': process, 'graph': graph, 'outputs': outputs,
+               'publisher': publisher, 'parameters': graph.shaper_parameters()}
+
+
+@pytest.fixture(scope='class')
+def crane_node():
+    """Start the node on simulated time, with the integer zeta:=0."""
+    with _start('crane_twist_stamped.yaml',
+                ['-p', 'use_sim_time:=true', '-p', 'zeta:=0']) as (process, graph):
+        outputs = graph.subscribe(TwistStamped, '/cmd_vel_shaped')
+        graph.wait_for_publisher('/cmd_vel_shaped')
+        publisher = graph.publisher(TwistStamped, '/cmd_vel')
+        clock = graph.publisher(Clock, '/clock')
+        node = {'process': process, 'graph': graph, 'outputs': outputs,
+                'publisher': publisher, 'clock': clock, 'tick': 0,
+                'parameters': graph.shaper_parameters()}
+        _advance_clock(node, expect_output=False)
+        yield node
+
+
+def _clock_now(node):
+    period_ns = round(1e9 / node['parameters']['rate_hz'])
+    return Time(nanoseconds=CRANE_START_S * 10**9 + node['tick'] * period_ns)
+
+
+def _advance_clock(node, expect_output=True):
+    """Publish the next /clock tick; return the output of that tick (or None)."""
+    node['tick'] += 1
+    now = _clock_now(node)
+    count = len(node['outputs'])
+    node['clock'].publish(Clock(clock=now.to_msg()))
+    if not expect_output:
+        node['graph'].spin(0.1)
+        return None
+    node['graph'].spin_until(lambda: len(node['outputs']) > count, 5.0,
+                             f'the output of tick {node["tick"]}')
+    msg = node['outputs'][-1]
+    assert len(node['outputs']) == count + 1
+    assert Time.from_msg(msg.header.stamp).nanoseconds == now.nanoseconds, \
+        'not stamped with the simulated time'
+    return read_message('twist_stamped', msg)
+
+
+class TestDefaultConfigTimerMode:
+    """config/peis_shaper.yaml unchanged: timer mode at 100 Hz, Float64MultiArray."""
+
+    @pytest.fixture
+    def node(self, default_node):
+        """Return the class's node."""
+        return default_node
+
+    def _wait_outputs(self, node, count, timeout=10.0):
+        node['graph'].spin_until(lambda: len(node['outputs']) >= count, timeout,
+                                 f'{count} outputs')
+
+    def test_no_output_before_the_first_input(self, node):
+        node['graph'].spin_until(lambda: node['diagnostics'], 5.0, '/diagnostics')
+        node['graph'].spin(0.3)
+        assert node['outputs'] == []
+        channel = node['diagnostics'][-1].status[1]
+        assert channel.message == 'waiting for the first input'
+
+    def test_first_input_is_held_at_rest(self, node):
+        start = np.array([0.3, -1.2, 2.0])
+        node['publisher'].publish(Float64MultiArray(data=start.tolist()))
+        self._wait_outputs(node, 20)
+        for msg in node['outputs']:
+            np.testing.assert_array_equal(msg.data, start)
+        node['start'] = start
+
+    def test_step_is_the_core_step_response_from_the_tick_that_sees_it(self, node):
+        start = node['start']
+        target = start + np.array([1.0, 0.5, -2.0])
+        shaper, _ = oracle_shaper(node['parameters'])
+        count = len(node['outputs'])
+        node['publisher'].publish(Float64MultiArray(data=target.tolist()))
+        self._wait_outputs(node, count + shaper.span + 20)
+        outputs = np.array([m.data for m in node['outputs'][count:]])
+        k = _first_change(outputs, start)
+        moved = outputs[k:k + shaper.span + 10]
+        expected = _step_response(node['parameters'], start, target, len(moved))
+        np.testing.assert_allclose(moved, expected, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(moved[-1], target)
+        node['start'] = target
+
+    def test_keeps_publishing_at_rate_when_settled(self, node):
+        count = len(node['outputs'])
+        node['graph'].spin(1.0)
+        published = len(node['outputs']) - count
+        assert 70 <= published <= 130, published
+        np.testing.assert_array_equal(node['outputs'][-1].data, node['start'])
+
+    def test_publish_when_settled_false_publishes_only_moves(self, node):
+        graph = node['graph']
+        [result] = graph.set_parameters([Parameter('publish_when_settled', value=False)])
+        assert result.successful, result.reason
+        try:
+            graph.spin(0.1)
+            count = len(node['outputs'])
+            graph.spin(0.5)
+            assert len(node['outputs']) == count, 'published while settled'
+            start = node['start']
+            target = start - 1.0
+            shaper, _ = oracle_shaper(node['parameters'])
+            node['publisher'].publish(Float64MultiArray(data=target.tolist()))
+            self._wait_outputs(node, count + shaper.span)
+            graph.spin(0.5 + shaper.span * 0.01)
+            outputs = np.array([m.data for m in node['outputs'][count:]])
+            # Every tick of the move, up to and including the one reaching the target.
+            assert len(outputs) <= shaper.span + 1
+            np.testing.assert_array_equal(outputs[-1], target)
+            expected = _step_response(node['parameters'], start, target, len(outputs))
+            np.testing.assert_allclose(outputs, expected, rtol=0, atol=1e-9)
+            node['start'] = target
+        finally:
+            graph.set_parameters([Parameter('publish_when_settled', value=True)])
+
+    def test_diagnostics_count_timer_overruns(self, node):
+        count = len(node['diagnostics'])
+        node['graph'].spin_until(lambda: len(node['diagnostics']) > count, 5.0, '/diagnostics')
+        shaper = node['diagnostics'][-1].status[0]
+        values = {kv.key: kv.value for kv in shaper.values}
+        assert values['mode'] == 'timer'
+        assert int(values['timer_overruns']) >= 0
+
+
+class TestArmJointStateConfig:
+    """config/arm_joint_state.yaml: six joints by name, positions and velocities, 125 Hz."""
+
+    @pytest.fixture
+    def node(self, arm_node):
+        """Return the class's node."""
+        return arm_node
+
+    JOINTS = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
+              'wrist_2_joint', 'wrist_3_joint']
+
+    def _publish(self, node, values, order):
+        node['publisher'].publish(build_message('joint_state', values, self.JOINTS, order))
+
+    def test_joint_step_mapped_by_name_is_the_core_step_response(self, node):
+        graph = node['graph']
+        assert node['parameters']['rate_hz'] == 125.0
+        rng = np.random.default_rng(5)
+        start = rng.uniform(-1.0, 1.0, 12)  # 6 positions, 6 velocities
+        self._publish(node, start, rng.permutation(6))
+        graph.spin_until(lambda: len(node['outputs']) >= 5, 10.0, 'outputs')
+        outputs = [read_message('joint_state', m) for m in node['outputs']]
+        for output in outputs:
+            np.testing.assert_array_equal(output, start)
+        assert list(node['outputs'][-1].name) == self.JOINTS
+        target = start + rng.uniform(-0.5, 0.5, 12)
+        shaper, _ = oracle_shaper(node['parameters'])
+        count = len(node['outputs'])
+        self._publish(node, target, rng.permutation(6))
+        graph.spin_until(lambda: len(node['outputs']) >= count + shaper.span + 15, 10.0,
+                         'the step')
+        outputs = np.array([read_message('joint_state', m) for m in node['outputs'][count:]])
+        k = _first_change(outputs, start)
+        moved = outputs[k:k + shaper.span + 5]
+        np.testing.assert_allclose(
+            moved, _step_response(node['parameters'], start, target, len(moved)),
+            rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(moved[-1], target)
+
+    def test_unknown_joint_is_dropped(self, node):
+        graph = node['graph']
+        held = read_message('joint_state', node['outputs'][-1])
+        message = build_message('joint_state', np.zeros(12), self.JOINTS)
+        message.name = self.JOINTS[:5] + ['gripper_joint']
+        diagnostics = graph.subscribe(DiagnosticArray, '/diagnostics')
+        node['publisher'].publish(message)
+        graph.spin_until(lambda: len(diagnostics) >= 2, 5.0, '/diagnostics')
+        values = {kv.key: kv.value for kv in diagnostics[-1].status[1].values}
+        assert values['dropped_unknown_joint'] == '1'
+        np.testing.assert_array_equal(read_message('joint_state', node['outputs'][-1]), held)
+
+
+class TestCraneConfigOnSimulatedTime:
+    """config/crane_twist_stamped.yaml with use_sim_time: ticks follow /clock; zeta given as 0."""
+
+    @pytest.fixture
+    def node(self, crane_node):
+        """Return the class's node."""
+        return crane_node
+
+    def test_integer_zeta_in_parameters_is_read_as_double(self, node):
+        value = node['graph'].get_parameter_values(['zeta'])['zeta']
+        assert value.type == ParameterType.PARAMETER_DOUBLE and value.double_value == 0.0
+        assert 'zeta: integer 0 read as 0.0' in node['process'].output()
+
+    def test_no_tick_without_input(self, node):
+        for _ in range(3):
+            assert _advance_clock(node, expect_output=False) is None
+        assert node['outputs'] == []
+
+    def test_every_clock_tick_is_one_sample(self, node):
+        start = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        msg = build_message('twist_stamped', start)
+        node['publisher'].publish(msg)
+        node['graph'].spin(0.2)  # delivered while simulated time stands still
+        np.testing.assert_array_equal(_advance_clock(node), start)
+        target = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])  # trolley at 0.5 m/s
+        node['publisher'].publish(build_message('twist_stamped', target))
+        node['graph'].spin(0.2)
+        shaper, _ = oracle_shaper(node['parameters'])
+        moved = np.array([_advance_clock(node) for _ in range(shaper.span + 2)])
+        np.testing.assert_allclose(
+            moved, _step_response(node['parameters'], start, target, len(moved)),
+            rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(moved[-1], target)
+        assert node['outputs'][-1].header.frame_id == 'base'
