@@ -147,14 +147,12 @@ class StreamingShaper:
         self._n_axes = int(n_axes)
         self._shaper = _as_discrete(shaper, sample_period, method)
         value = None if initial is None else self._value(initial, 'initial')
-        self._zeros = np.zeros(self._n_axes)
+        self._shape = (self._n_axes,)
         self._scalar = np.empty(1)
-        self._started = False
-        self._rest(np.zeros(self._n_axes) if value is None else value)
         if value is None:
-            self._started = False
-            self._input_bytes = b''
-            self._output = np.full(self._n_axes, np.nan)
+            self._wait_for_first_sample()
+        else:
+            self._rest(value)
 
     # ----------------------------------------------------------------------------------------
     # Properties.
@@ -217,7 +215,8 @@ class StreamingShaper:
             For a wrong shape or a non-finite value; the state is left untouched.
 
         """
-        if isinstance(u, float) or (isinstance(u, numbers.Real) and not isinstance(u, bool)):
+        if not isinstance(u, np.ndarray) and (
+                isinstance(u, float) or (isinstance(u, numbers.Real) and not isinstance(u, bool))):
             if self._n_axes != 1:
                 raise ValueError(f'step takes an array of {self._n_axes} values, got a scalar')
             scalar = self._scalar
@@ -228,7 +227,7 @@ class StreamingShaper:
         except (TypeError, ValueError):
             raise ValueError(f'step takes an array of {self._n_axes} numbers, got {u!r}') \
                 from None
-        if array.shape != self._zeros.shape:
+        if array.shape != self._shape:
             raise ValueError(f'step takes an array of shape ({self._n_axes},), got shape '
                              f'{array.shape}')
         return self._advance(array).copy()
@@ -254,7 +253,10 @@ class StreamingShaper:
         if self.settled:
             # Nothing pending: start afresh at rest at the last input (ring sized for new).
             self._shaper = new
-            self._rest(self._last_input(), keep_index=True)
+            if self._started:
+                self._rest(self._last_input(), keep_index=True)
+            else:
+                self._wait_for_first_sample()
             return
         self._grow(max([new.span, self._current.span] + [s.span for s in self._old]))
         last = self._step_index - 1
@@ -307,6 +309,13 @@ class StreamingShaper:
         self._output = value.copy()
         self._started = True
 
+    def _wait_for_first_sample(self) -> None:
+        """No state yet: the first sample will be the rest value."""
+        self._rest(np.zeros(self._n_axes))
+        self._started = False
+        self._input_bytes = b''  # differs from every sample: the first one is 'changed'
+        self._output = np.full(self._n_axes, np.nan)
+
     def _grow(self, span: int) -> None:
         """Make the ring hold ``span + 1`` inputs, keeping the recent ones."""
         rows = _ring_rows(span)
@@ -330,8 +339,9 @@ class StreamingShaper:
         u_bytes = u.tobytes()
         changed = u_bytes != self._input_bytes
         if changed:
-            # A dot with zeros is NaN exactly when some value is not finite (and cheap).
-            if not math.isfinite(u.dot(self._zeros)):
+            # (math.isfinite over a list is the cheapest check for a few axes.)
+            if not (all(map(math.isfinite, u.tolist())) if u.size <= 32
+                    else np.isfinite(u).all()):
                 raise ValueError(f'input must be finite, got {u!r}')
             if not self._started:
                 self._rest(u.copy())
