@@ -1,0 +1,93 @@
+"""
+The package builds with colcon in a scratch workspace, and the installed peis_shaper runs.
+
+The package files are copied into ``<tmp>/src/peis_ros`` (so the build never sees .venv or
+writes into the repository); build, install and log directories are in ``<tmp>`` too. Then
+the installed ``lib/peis_ros/peis_shaper`` is started on the installed default config, shapes
+a setpoint and is stopped with SIGINT.
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+from ros_helpers import Graph, NodeProcess, REPO, ros_env
+from std_msgs.msg import Float64MultiArray
+
+pytestmark = pytest.mark.ros
+
+PACKAGE_FILES = ['package.xml', 'setup.py', 'setup.cfg', 'resource', 'peis_ros', 'config',
+                 'launch']
+
+
+@pytest.fixture(scope='module')
+def install(tmp_path_factory):
+    """Build the package with colcon; return the install directory of the workspace."""
+    colcon = os.path.join(os.path.dirname(sys.executable), 'colcon')
+    if not os.access(colcon, os.X_OK):
+        colcon = shutil.which('colcon')
+    assert colcon, 'colcon is not installed (requirements.txt: colcon-common-extensions)'
+    workspace = tmp_path_factory.mktemp('colcon_ws')
+    source = workspace / 'src' / 'peis_ros'
+    source.mkdir(parents=True)
+    for name in PACKAGE_FILES:
+        path = os.path.join(REPO, name)
+        if os.path.isdir(path):
+            shutil.copytree(path, source / name,
+                            ignore=shutil.ignore_patterns('__pycache__', '*.pyc'))
+        else:
+            shutil.copy2(path, source / name)
+    build = subprocess.run(
+        [colcon, '--log-base', str(workspace / 'log'), 'build',
+         '--base-paths', str(workspace / 'src'), '--build-base', str(workspace / 'build'),
+         '--install-base', str(workspace / 'install')],
+        cwd=workspace, capture_output=True, text=True, timeout=300)
+    assert build.returncode == 0, f'colcon build failed:\n{build.stdout}\n{build.stderr}'
+    return workspace / 'install'
+
+
+def test_colcon_installs_executable_configs_and_launch_file(install):
+    share = install / 'peis_ros' / 'share' / 'peis_ros'
+    assert (install / 'peis_ros' / 'lib' / 'peis_ros' / 'peis_shaper').is_file()
+    for config in ('peis_shaper.yaml', 'arm_joint_state.yaml', 'crane_twist_stamped.yaml'):
+        assert (share / 'config' / config).is_file()
+    assert (share / 'launch' / 'peis_shaper.launch.py').is_file()
+    assert (share / 'package.xml').is_file()
+    assert (install / 'share' / 'ament_index' / 'resource_index' / 'packages' /
+            'peis_ros').is_file() or \
+        (install / 'peis_ros' / 'share' / 'ament_index' / 'resource_index' / 'packages' /
+         'peis_ros').is_file()
+
+
+def test_installed_peis_shaper_runs_and_shapes(install, ros_domain_id):
+    prefix = install / 'peis_ros'
+    site_packages = next((prefix / 'lib').glob('python3*/site-packages'))
+    # What sourcing install/setup.bash would add: the installed package comes first.
+    env = ros_env(ros_domain_id, PYTHONPATH=os.pathsep.join(
+        [str(site_packages)] + [p for p in [os.environ.get('PYTHONPATH')] if p]),
+        AMENT_PREFIX_PATH=str(prefix))
+    where = subprocess.run([sys.executable, '-c', 'import peis_ros.shaper_node as m; '
+                            'print(m.__file__)'], env=env, capture_output=True, text=True,
+                           cwd=str(install))
+    assert where.stdout.strip().startswith(str(site_packages)), where
+    config = prefix / 'share' / 'peis_ros' / 'config' / 'peis_shaper.yaml'
+    process = NodeProcess(ros_domain_id, ['--params-file', str(config)],
+                          command=[str(prefix / 'lib' / 'peis_ros' / 'peis_shaper')], env=env)
+    with process:
+        graph = Graph(ros_domain_id)
+        try:
+            outputs = graph.subscribe(Float64MultiArray, '/setpoint_shaped')
+            try:
+                graph.wait_for_publisher('/setpoint_shaped')
+            except AssertionError as error:
+                raise AssertionError(f'{error}\n{process.output()}')
+            publisher = graph.publisher(Float64MultiArray, '/setpoint')
+            publisher.publish(Float64MultiArray(data=[1.0, 2.0]))
+            graph.spin_until(lambda: len(outputs) >= 10, 10.0, 'shaped setpoints')
+            assert all(list(m.data) == [1.0, 2.0] for m in outputs)
+        finally:
+            graph.close()
+        assert process.stop() == 0, process.output()
+        assert 'Traceback' not in process.output()

@@ -1,0 +1,100 @@
+"""
+The peis_shaper node refuses to start on unusable parameters, saying which value and why.
+
+Every case is a parameter file with one bad value; all cases run at once, each node process
+on its own ROS_DOMAIN_ID. The node must exit with status 1, print the reason, and no traceback.
+"""
+
+import contextlib
+import signal
+import subprocess
+import time
+
+import pytest
+from ros_helpers import NodeProcess, reserved_domain_id
+
+pytestmark = pytest.mark.ros
+
+# name: (the parameters, as YAML lines, phrases the error must contain)
+CASES = {
+    'zeta_out_of_range': ('zeta: 1.5', ['zeta=1.5 is outside [0, 0.99]']),
+    'unknown_shaper': ('shaper: pie', ["shaper='pie' is not one of: pei, zv"]),
+    'double_for_integer': ('humps: 2.0',
+                           ['humps=2.0 is a double; it must be an integer (write 2)']),
+    'string_for_double': ('omega_n: fast', ["omega_n='fast' is a string; it must be a double"]),
+    'no_pei_solution': ('humps: 3\nzeta: 0.05\nvtol: 0.4',
+                        ['cannot build the configured shaper', 'vtol=0.4: 3-hump PEI has no '
+                         'solution above vtol=0.313']),
+    'rate_too_low': ('omega_n: 400.0\nrate_hz: 20.0',
+                     ['rate_hz=20', 'sample rate 20 Hz is too low', 'need >= 184 Hz']),
+    'unknown_mode': ('mode: fast', ["mode='fast' is not one of: timer, message"]),
+    'unknown_channel_type': ('channels: [arm]\narm:\n  type: pose',
+                             ["arm.type='pose' is not one of: float64"]),
+    'bad_channel_name': ("channels: ['1st']", ["'1st' is not a valid channel name"]),
+    'axes_of_a_twist': ('channels: [base]\nbase:\n  type: twist\n  axes: 3',
+                        ['axes=3 but a twist message has 6 values']),
+    'joints_on_an_array': ('channels: [arm]\narm:\n  joints: [a, b]',
+                           ['joints are only for joint_state channels']),
+}
+
+
+def _yaml(parameters):
+    """Return a parameter file for any node name holding the YAML lines ``parameters``."""
+    body = ''.join(f'    {line}\n' for line in parameters.split('\n'))
+    return '/**:\n  ros__parameters:\n' + body
+
+
+@pytest.fixture(scope='module')
+def refused(tmp_path_factory):
+    """Start the node on every bad file at once; return {case: (exit code, output)}."""
+    directory = tmp_path_factory.mktemp('startup')
+    results = {}
+    with contextlib.ExitStack() as stack:
+        processes = {}
+        for name, (parameters, _) in CASES.items():
+            path = directory / f'{name}.yaml'
+            path.write_text(_yaml(parameters))
+            domain_id = stack.enter_context(reserved_domain_id())
+            processes[name] = stack.enter_context(
+                NodeProcess(domain_id, ['--params-file', str(path)]))
+        for name, process in processes.items():
+            try:
+                code = process.wait(60.0)
+            except subprocess.TimeoutExpired:
+                code = 'still running'
+            results[name] = (code, process.output())
+    return results
+
+
+@pytest.mark.parametrize('case', list(CASES))
+def test_bad_value_refuses_start_up(refused, case):
+    code, output = refused[case]
+    assert code == 1, f'exit {code}:\n{output}'
+    assert 'refusing to start' in output, output
+    for phrase in CASES[case][1]:
+        assert phrase in output, output
+    assert 'Traceback' not in output, output
+
+
+def test_unparsable_parameter_file_refuses_start_up(tmp_path, ros_domain_id):
+    path = tmp_path / 'broken.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    zeta: [0.1\n')
+    with NodeProcess(ros_domain_id, ['--params-file', str(path)]) as process:
+        code = process.wait(30.0)
+        output = process.output()
+    assert code == 1, output
+    assert 'cannot start ROS' in output and 'Traceback' not in output, output
+
+
+@pytest.mark.parametrize('signal_number', [signal.SIGINT, signal.SIGTERM])
+def test_sigint_and_sigterm_end_the_node_cleanly(ros_domain_id, signal_number):
+    with NodeProcess(ros_domain_id) as process:
+        deadline = time.monotonic() + 30.0
+        while 'shaping setpoint' not in process.output() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert process.running(), process.output()
+        process.process.send_signal(signal_number)
+        code = process.wait(10.0)
+        output = process.output()
+        assert code == 0, f'{signal_number!r}: exit {code}\n{output}'
+        assert 'Traceback' not in output, output
