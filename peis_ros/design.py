@@ -1,0 +1,611 @@
+"""
+peis_design: design an input shaper, print or export it, plot it, make the paper's figures.
+
+``peis_design --zeta 0.1 --omega-n 62.83 --vtol 0.05 --shaper pei --humps 2`` prints the impulse
+table, the perturbations, the duration and the insensitivity; ``--rate-hz`` adds the discrete
+taps the node would run and their residual vibration at the design notches; ``--json`` and
+``--yaml`` (a parameter file for the ``peis_shaper`` node) are for machines; ``--plot`` and
+``--step-plot`` draw the sensitivity curve and step responses. ``peis_design figures OUTDIR``
+regenerates the comparison figures in the style of Rew, Ha and Kim (Automatica 2013).
+
+Also runnable as ``python -m peis_ros.design``. Pure numpy/scipy/matplotlib: no ROS needed.
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+from peis_ros.discrete import DISCRETIZATION_METHODS, discretize, min_sample_rate
+from peis_ros.sensitivity import residual_vibration, tolerable_bands
+from peis_ros.shapers import ei, ei2, ei3, ImpulseTrain, make_shaper, pei, pei_parameters
+from peis_ros.shapers import pei_from_perturbations, zvd
+from scipy import optimize
+
+__all__ = ['DESIGN_SHAPERS', 'shaper_label', 'hump_count', 'comparison_shapers',
+           'design_notches', 'hump_peaks_between', 'report', 'format_text', 'format_yaml',
+           'write_sensitivity_plot', 'write_step_plot', 'make_figures', 'FIGURES', 'main']
+
+PROG = 'peis_design'
+DESIGN_SHAPERS = ('pei', 'zv', 'zvd', 'zvdd', 'zvddd', 'ei', 'ei2', 'ei3')
+# Frequency errors of --step-plot: actual / modeled natural frequency.
+STEP_PLOT_RATIOS = (0.7, 1.0, 1.3)
+# A local minimum of a non-product shaper's V below this counts as a design notch.
+NOTCH_THRESHOLD = 1e-2
+
+_LABELS = {'zv': 'ZV', 'zvd': 'ZVD', 'zvdd': 'ZVDD', 'zvddd': 'ZVDDD', 'ei': 'EI',
+           'ei2': '2H-EI', 'ei3': '3H-EI'}
+_HUMPS = {'zv': 1, 'zvd': 1, 'zvdd': 2, 'zvddd': 3, 'ei': 1, 'ei2': 2, 'ei3': 3}
+
+
+class DesignError(Exception):
+    """A user error: bad arguments or a design the core refuses. Reported on one line."""
+
+
+def shaper_label(train: ImpulseTrain) -> str:
+    """Return the display name of a designed shaper: 'PEI-IS2', 'ZVDD', '2H-EI'..."""
+    if train.name.startswith('pei'):
+        return f'PEI-IS{train.name[3:]}'
+    return _LABELS.get(train.name, train.name)
+
+
+def hump_count(shaper: str, humps: int) -> int:
+    """Return the hump count a shaper is compared at: ``humps`` for pei, fixed for the others."""
+    return humps if shaper == 'pei' else _HUMPS[shaper]
+
+
+def comparison_shapers(humps: int, zeta: float, omega_n: float, vtol: float,
+                       method: str = 'exact') -> List[Tuple[str, Optional[ImpulseTrain], str]]:
+    """
+    Return the shapers of one hump count the paper compares: ZVD^k, EI and PEI-IS.
+
+    Each entry is ``(label, train, reason)``; ``train`` is None (and ``reason`` says why) when
+    the shaper is not defined at these values (the EI fits have damping limits, for example).
+    """
+    makers = [
+        (_LABELS[('zvd', 'zvdd', 'zvddd')[humps - 1]], lambda: zvd(humps, zeta=zeta,
+                                                                   omega_n=omega_n)),
+        (_LABELS[('ei', 'ei2', 'ei3')[humps - 1]],
+         lambda: (ei(vtol, zeta=zeta, omega_n=omega_n) if humps == 1 else
+                  (ei2 if humps == 2 else ei3)(zeta=zeta, omega_n=omega_n))),
+        (f'PEI-IS{humps}', lambda: pei(humps, vtol, method, zeta=zeta, omega_n=omega_n)),
+    ]
+    out = []
+    for label, make in makers:
+        try:
+            out.append((label, make(), ''))
+        except ValueError as error:
+            out.append((label, None, str(error)))
+    return out
+
+
+def design_notches(train: ImpulseTrain, zeta: float, omega_n: float) -> np.ndarray:
+    """
+    Return the normalized frequencies omega / omega_n where the design has V = 0, sorted.
+
+    Product shapers (ZVD^k, PEI): the frequencies their ZV factors cancel, exactly. Others
+    (EI family): the local minima of V on [0.2, 4] that reach below ``NOTCH_THRESHOLD``.
+    """
+    if train.factors is not None:
+        return np.array(sorted({round(f.omega_n / omega_n, 12) for f in train.factors}))
+    ratios = np.linspace(0.2, 4.0, 7601)
+    values = residual_vibration(train, zeta, omega_n * ratios)
+    minima = np.flatnonzero((values[1:-1] < values[:-2]) & (values[1:-1] <= values[2:])) + 1
+    notches = []
+    for i in minima:
+        found = optimize.minimize_scalar(
+            lambda r: residual_vibration(train, zeta, omega_n * r),
+            bounds=(ratios[i - 1], ratios[i + 1]), method='bounded',
+            options={'xatol': 1e-10})
+        if found.fun < NOTCH_THRESHOLD:
+            notches.append(float(found.x))
+    return np.array(notches)
+
+
+def hump_peaks_between(shaper, zeta: float, omega_n: float, notches: Sequence[float],
+                       samples: int = 2001) -> List[Tuple[float, float]]:
+    """Return ``(peak V, omega / omega_n at it)`` of V on each interval between notches."""
+    peaks = []
+    for lo, hi in zip(notches[:-1], notches[1:]):
+        ratios = np.linspace(lo, hi, samples)
+        values = residual_vibration(shaper, zeta, omega_n * ratios)
+        i = int(np.argmax(values))
+        if 0 < i < samples - 1:
+            found = optimize.minimize_scalar(
+                lambda r: -residual_vibration(shaper, zeta, omega_n * r),
+                bounds=(ratios[i - 1], ratios[i + 1]), method='bounded',
+                options={'xatol': 1e-10})
+            peaks.append((float(-found.fun), float(found.x)))
+        else:
+            peaks.append((float(values[i]), float(ratios[i])))
+    return peaks
+
+
+def _band_summary(shaper, zeta, omega_n, vtol):
+    bands = tolerable_bands(shaper, zeta, omega_n, vtol)
+    return [[float(lo), float(hi)] for lo, hi in bands], float(sum(hi - lo for lo, hi in bands))
+
+
+def report(train: ImpulseTrain, *, shaper: str, zeta: float, omega_n: float, vtol: float,
+           humps: int, method: str, rate_hz: Optional[float] = None,
+           discretization: str = 'exact') -> Dict:
+    """
+    Return every number the CLI shows about a design, as plain JSON-ready values.
+
+    Keys: the inputs, ``label``, ``eps``/``delta`` (PEI), ``duration_s``, ``tau_d_s``,
+    ``bands`` and ``insensitivity`` (at ``vtol``), ``notches`` and ``humps_peaks`` of the
+    continuous design, ``impulses`` and ``min_rate_hz``; with ``rate_hz``, ``discrete``: the
+    taps and the discrete design's V at every notch, its humps and insensitivity.
+    """
+    tau_d = math.pi / (omega_n * math.sqrt(1.0 - zeta * zeta))
+    bands, width = _band_summary(train, zeta, omega_n, vtol)
+    notches = design_notches(train, zeta, omega_n)
+    out = {
+        'shaper': shaper, 'label': shaper_label(train), 'name': train.name,
+        'zeta': zeta, 'omega_n': omega_n, 'frequency_hz': omega_n / (2.0 * math.pi),
+        'vtol': vtol, 'design': method,
+        'humps': hump_count(shaper, humps),
+        'eps': train.design.get('eps'), 'delta': train.design.get('delta'),
+        'duration_s': train.duration, 'tau_d_s': tau_d,
+        'duration_tau_d': train.duration / tau_d,
+        'insensitivity': width, 'bands': bands,
+        'notches': [float(r) for r in notches],
+        'hump_peaks': [{'peak': p, 'ratio': r}
+                       for p, r in hump_peaks_between(train, zeta, omega_n, notches)],
+        'impulses': [{'time_s': float(t), 'amplitude': float(a)}
+                     for t, a in zip(train.times, train.amplitudes)],
+        'min_rate_hz': min_sample_rate(train),
+    }
+    if rate_hz is not None:
+        discrete = discretize(train, 1.0 / rate_hz, method=discretization)
+        d_bands, d_width = _band_summary(discrete, zeta, omega_n, vtol)
+        out['discrete'] = {
+            'rate_hz': rate_hz, 'sample_period_s': 1.0 / rate_hz,
+            'discretization': discretization,
+            'span_samples': discrete.span, 'duration_s': discrete.span / rate_hz,
+            'taps': [{'sample': int(n), 'time_s': float(t), 'weight': float(w)}
+                     for n, t, w in zip(discrete.delays, discrete.times, discrete.weights)],
+            'notches': [{'ratio': float(r), 'omega': float(r * omega_n),
+                         'continuous': float(residual_vibration(train, zeta, r * omega_n)),
+                         'discrete': float(residual_vibration(discrete, zeta, r * omega_n))}
+                        for r in notches],
+            'hump_peaks': [{'peak': p, 'ratio': r}
+                           for p, r in hump_peaks_between(discrete, zeta, omega_n, notches)],
+            'insensitivity': d_width, 'bands': d_bands,
+        }
+    return out
+
+
+def _percent(value: float) -> str:
+    return f'{100.0 * value:.4g} %'
+
+
+def _bands_text(bands) -> str:
+    if not bands:
+        return 'none'
+    return ', '.join(f'[{lo:.4f}, {hi:.4f}]' for lo, hi in bands)
+
+
+def format_text(data: Dict) -> str:
+    """Return the human-readable design report the CLI prints."""
+    lines = [
+        f"{data['label']} ({data['shaper']}, {data['humps']} hump"
+        f"{'s' if data['humps'] > 1 else ''}"
+        f"{', design ' + data['design'] if data['shaper'] == 'pei' else ''})",
+        f"mode: zeta = {data['zeta']:g}, omega_n = {data['omega_n']:.6g} rad/s "
+        f"({data['frequency_hz']:.6g} Hz), tau_d = {data['tau_d_s']:.9f} s",
+    ]
+    if data['eps'] is not None:
+        lines.append(f"eps = {data['eps']:.9f}")
+    if data['delta'] is not None:
+        lines.append(f"delta = {data['delta']:.9f}")
+    lines += [
+        f"duration = {data['duration_s']:.9f} s ({data['duration_tau_d']:.4g} tau_d)",
+        f"insensitivity at vtol = {_percent(data['vtol'])}: {data['insensitivity']:.6f} "
+        f"(omega/omega_n in {_bands_text(data['bands'])})",
+        'notches (omega/omega_n): ' + (', '.join(f'{r:.6f}' for r in data['notches'])
+                                       or 'none'),
+    ]
+    if data['hump_peaks']:
+        lines.append('hump peaks: ' + ', '.join(
+            f"{_percent(h['peak'])} at {h['ratio']:.4f}" for h in data['hump_peaks']))
+    lines.append(f"lowest usable sample rate: {data['min_rate_hz']:.6g} Hz")
+    lines.append(f"impulses ({len(data['impulses'])}):")
+    lines.append('      #       time (s)       amplitude')
+    for index, impulse in enumerate(data['impulses'], start=1):
+        lines.append(f"  {index:5d}  {impulse['time_s']:13.9f}  {impulse['amplitude']:14.10f}")
+    discrete = data.get('discrete')
+    if discrete is not None:
+        lines += [
+            f"discrete taps at {discrete['rate_hz']:g} Hz (Ts = {discrete['sample_period_s']:g}"
+            f" s, discretization {discrete['discretization']}): {len(discrete['taps'])} taps "
+            f"over {discrete['span_samples']} samples ({discrete['duration_s']:.6g} s)",
+            '      #   sample       time (s)          weight',
+        ]
+        for index, tap in enumerate(discrete['taps'], start=1):
+            lines.append(f"  {index:5d}  {tap['sample']:7d}  {tap['time_s']:13.9f}  "
+                         f"{tap['weight']:14.10f}")
+        lines.append('residual vibration at the design notches (continuous vs discrete):')
+        lines.append('   omega/omega_n   omega (rad/s)    continuous V      discrete V')
+        for notch in discrete['notches']:
+            lines.append(f"  {notch['ratio']:14.6f}  {notch['omega']:14.6g}  "
+                         f"{notch['continuous']:14.3e}  {notch['discrete']:14.3e}")
+        if discrete['hump_peaks']:
+            lines.append('discrete hump peaks: ' + ', '.join(
+                f"{_percent(h['peak'])} at {h['ratio']:.4f}" for h in discrete['hump_peaks']))
+        lines.append(
+            f"discrete insensitivity at vtol = {_percent(data['vtol'])}: "
+            f"{discrete['insensitivity']:.6f} (omega/omega_n in "
+            f"{_bands_text(discrete['bands'])})")
+    return '\n'.join(lines) + '\n'
+
+
+def _yaml_float(value: float) -> str:
+    """Format a float so every YAML loader (PyYAML, rcl) reads a double: it has a '.'."""
+    text = repr(float(value))
+    mantissa, _, exponent = text.partition('e')
+    if '.' not in mantissa:
+        mantissa += '.0'
+    return mantissa + ('e' + exponent if exponent else '')
+
+
+def format_yaml(data: Dict) -> str:
+    """
+    Return a parameter file for the peis_shaper node with this design.
+
+    Only the shaper parameters (and ``rate_hz`` when given), under ``/**`` as in
+    config/peis_shaper.yaml: the other parameters keep the node's defaults, or those of a
+    parameter file given before this one on the command line.
+    """
+    summary = f"{data['label']}"
+    if data['eps'] is not None:
+        summary += f" (eps = {data['eps']:.6g}"
+        summary += f", delta = {data['delta']:.6g})" if data['delta'] is not None else ')'
+    discrete = data.get('discrete')
+    lines = [
+        f'# peis_shaper parameters designed by peis_design: {summary}',
+        f"# for zeta = {data['zeta']:g}, omega_n = {data['omega_n']:.6g} rad/s "
+        f"({data['frequency_hz']:.6g} Hz): insensitivity {data['insensitivity']:.4f}",
+        f"# at vtol = {_percent(data['vtol'])}, duration {data['duration_s']:.6g} s, "
+        f"lowest usable rate_hz {data['min_rate_hz']:.4g}.",
+        '# The other parameters (channels, mode...) keep the node defaults, or those of a',
+        '# parameter file given before this one (the later file wins):',
+        '#   python -m peis_ros.shaper_node --ros-args --params-file config/peis_shaper.yaml \\',
+        '#     --params-file THIS_FILE',
+        '/**:',
+        '  ros__parameters:',
+        f"    shaper: {data['shaper']}",
+        f"    humps: {int(data['humps'])}",
+        f"    zeta: {_yaml_float(data['zeta'])}",
+        f"    omega_n: {_yaml_float(data['omega_n'])}",
+        f"    vtol: {_yaml_float(data['vtol'])}",
+        f"    design: {data['design']}",
+    ]
+    if discrete is not None:
+        lines += [f"    discretization: {discrete['discretization']}",
+                  f"    rate_hz: {_yaml_float(discrete['rate_hz'])}"]
+    else:
+        lines.append('    discretization: exact')
+    return '\n'.join(lines) + '\n'
+
+
+# --------------------------------------------------------------------------------------------
+# Plots of one design.
+
+def _ratio_range(notches: Sequence[float], bands) -> Tuple[float, float]:
+    """Frequency range of a sensitivity plot: every notch and band edge, with a margin."""
+    edges = list(notches) + [edge for band in bands for edge in band]
+    lo = min([0.5] + [0.9 * r for r in edges])
+    hi = max([1.6] + [1.1 * r for r in edges])
+    return max(lo, 0.2), min(hi, 3.0)
+
+
+def write_sensitivity_plot(path: str, train: ImpulseTrain, data: Dict, *, log: bool = False,
+                           samples: int = 1500) -> str:
+    """Write the sensitivity curve of ``train`` against ZVD^k, EI and PEI of its hump count."""
+    from peis_ros import plotting
+    zeta, omega_n, vtol = data['zeta'], data['omega_n'], data['vtol']
+    shapers = [(data['label'], train)]
+    styles = [{}]
+    if 'discrete' in data:
+        rate = data['discrete']['rate_hz']
+        discrete = discretize(train, 1.0 / rate, method=data['discrete']['discretization'])
+        shapers.append((f"{data['label']} discrete, {rate:g} Hz", discrete))
+        styles.append({'linestyle': '--', 'color': plotting.COLORS[0], 'linewidth': 1.4})
+    for label, other, _ in comparison_shapers(data['humps'], zeta, omega_n, vtol,
+                                              data['design']):
+        if other is not None and label != data['label']:
+            shapers.append((label, other))
+            styles.append({})
+    lo, hi = _ratio_range(data['notches'], data['bands'])
+    figure = plotting.sensitivity_figure(
+        shapers, zeta, omega_n, vtol, np.linspace(lo, hi, samples), log=log, styles=styles,
+        title=(f"Sensitivity of {data['label']} vs {data['humps']}-hump shapers "
+               f'(ζ = {zeta:g}, Vtol = {100 * vtol:g} %)'))
+    return plotting.save(figure, path)
+
+
+def write_step_plot(path: str, train: ImpulseTrain, data: Dict, samples: int = 1500) -> str:
+    """Write the shaped step responses at nominal frequency and +-30 % frequency error."""
+    from peis_ros import plotting
+    zeta, omega_n = data['zeta'], data['omega_n']
+    shapers = [(data['label'], train)]
+    for label, other, _ in comparison_shapers(data['humps'], zeta, omega_n, data['vtol'],
+                                              data['design']):
+        if other is not None and label != data['label']:
+            shapers.append((label, other))
+    period = 2.0 * math.pi / omega_n
+    figure = plotting.step_figure(
+        shapers, zeta, omega_n, STEP_PLOT_RATIOS, duration=train.duration + 3.0 * period,
+        samples=samples, title=f"Unit step shaped by {data['label']} under frequency error")
+    return plotting.save(figure, path)
+
+
+# --------------------------------------------------------------------------------------------
+# The paper-style figures.
+
+# Mode of the sensitivity and step figures: the paper's check values are at zeta = 0.1.
+FIGURE_ZETA = 0.1
+FIGURE_VTOL = 0.05
+# Step figures use a 1 Hz mode so the time axis reads in periods.
+FIGURE_OMEGA_N = 2.0 * math.pi
+# Frequency error of the step figures per hump count, inside each PEI-IS band at 5 %.
+FIGURE_STEP_ERRORS = {1: 0.2, 2: 0.3, 3: 0.4}
+# Hump tolerances the several-eps sensitivity figures design for (0: ZVD^k).
+FIGURE_TOLERANCES = (0.0, 0.01, 0.03, 0.05, 0.1)
+
+FIGURES = tuple(
+    [f'sensitivity_pei{h}.png' for h in (1, 2, 3)]
+    + [f'insensitivity_{h}hump.png' for h in (1, 2, 3)]
+    + [f'step_{h}hump.png' for h in (1, 2, 3)]
+    + ['discrete_pei3.png'])
+
+
+def _several_eps(humps: int, zeta: float, omega_n: float):
+    """PEI shapers of one hump count designed for several hump heights (0: ZVD^k), styled."""
+    shapers, styles = [], []
+    for vtol in FIGURE_TOLERANCES[::-1]:
+        if vtol == 0.0:
+            label = f"ε = 0 ({_LABELS[('zvd', 'zvdd', 'zvddd')[humps - 1]]})"
+            train = zvd(humps, zeta=zeta, omega_n=omega_n)
+        else:
+            params = pei_parameters(zeta, vtol, humps)
+            train = pei_from_perturbations(humps, params.eps, params.delta, zeta=zeta,
+                                           omega_n=omega_n)
+            label = f'ε = {params.eps:.3f}'
+            if params.delta is not None:
+                label += f', δ = {params.delta:.3f}'
+            label += f'  (humps {100 * vtol:g} %)'
+        shapers.append((label, train))
+        # The design at the figure's Vtol line stands out.
+        styles.append({'linewidth': 2.6 if vtol == FIGURE_VTOL else 1.4})
+    return shapers, styles
+
+
+def _insensitivity_sweep(humps: int, zetas) -> List[Tuple[str, List[float]]]:
+    curves = {}
+    for zeta in zetas:
+        for label, train, _ in comparison_shapers(humps, float(zeta), 1.0, FIGURE_VTOL):
+            value = math.nan
+            if train is not None:
+                value = sum(hi - lo for lo, hi in tolerable_bands(train, float(zeta), 1.0,
+                                                                  FIGURE_VTOL))
+            curves.setdefault(label, []).append(value)
+    # PEI first: it is the subject of the figure.
+    return sorted(curves.items(), key=lambda item: not item[0].startswith('PEI'))
+
+
+def make_figures(outdir: str, quick: bool = False) -> List[str]:
+    """
+    Write the paper-style figures (names in ``FIGURES``) to ``outdir``; return their paths.
+
+    ``quick`` lowers the resolution (fewer frequencies, damping values and time samples, a
+    lower dpi) for tests; the figures show the same curves.
+    """
+    from peis_ros import plotting
+    os.makedirs(outdir, exist_ok=True)
+    samples = 300 if quick else 1500
+    dpi = 50 if quick else plotting.DPI
+    zetas = np.linspace(0.0, 0.1, 3 if quick else 11)
+    paths = []
+    zeta, omega_n = FIGURE_ZETA, FIGURE_OMEGA_N
+
+    def save(figure, name):
+        paths.append(plotting.save(figure, os.path.join(outdir, name), dpi=dpi))
+
+    ranges = {1: (0.5, 1.6), 2: (0.4, 1.9), 3: (0.3, 3.0)}
+    for humps in (1, 2, 3):
+        shapers, styles = _several_eps(humps, zeta, omega_n)
+        figure = plotting.sensitivity_figure(
+            shapers, zeta, omega_n, FIGURE_VTOL, np.linspace(*ranges[humps], samples),
+            band_of=None, styles=styles, ylim=0.25 if humps == 1 else 0.2,
+            title=f'PEI-IS{humps}: sensitivity curves for several perturbations '
+                  f'(ζ = {zeta:g}; cf. Fig. {1 if humps == 1 else 3} of the paper)')
+        save(figure, f'sensitivity_pei{humps}.png')
+    paper_figures = {1: 6, 2: 9, 3: 12}
+    for humps in (1, 2, 3):
+        figure = plotting.insensitivity_figure(
+            zetas, _insensitivity_sweep(humps, zetas), vtol=FIGURE_VTOL,
+            title=f'{humps}-hump shapers: insensitivity vs damping '
+                  f'(cf. Fig. {paper_figures[humps]} of the paper)')
+        save(figure, f'insensitivity_{humps}hump.png')
+    paper_figures = {1: 4, 2: 7, 3: 10}
+    for humps in (1, 2, 3):
+        error = FIGURE_STEP_ERRORS[humps]
+        shapers = [(label, train) for label, train, _ in
+                   comparison_shapers(humps, zeta, omega_n, FIGURE_VTOL) if train is not None]
+        shapers = shapers[-1:] + shapers[:-1]
+        duration = max(train.duration for _, train in shapers) + 3.0
+        figure = plotting.step_figure(
+            shapers, zeta, omega_n, (1.0 - error, 1.0, 1.0 + error), duration=duration,
+            samples=samples * 2,
+            title=f'{humps}-hump shapers: unit step of a 1 Hz mode (ζ = {zeta:g}) under '
+                  f'±{100 * error:g} % frequency error (cf. Fig. {paper_figures[humps]} of '
+                  'the paper)')
+        save(figure, f'step_{humps}hump.png')
+    save(_discrete_figure(samples), 'discrete_pei3.png')
+    return paths
+
+
+def _discrete_figure(samples: int):
+    """PEI-IS3 of a 5 Hz mode realized at 100 Hz and 50 Hz: exact factors vs linear vs round."""
+    from peis_ros import plotting
+    zeta, omega_n = 0.1, 2.0 * math.pi * 5.0
+    train = pei(3, FIGURE_VTOL, zeta=zeta, omega_n=omega_n)
+    colors = {'exact': plotting.COLORS[0], 'linear': plotting.COLORS[2],
+              'round': plotting.COLORS[1]}
+    figure = plotting.new_figure(10.5, 8.0)
+    axes = figure.subplots(2, 1, sharex=True)
+    for axis, rate in zip(axes, (100.0, 50.0)):
+        shapers = [('continuous design', train)]
+        styles = [{'color': '0.2', 'linewidth': 2.6}]
+        for method in DISCRETIZATION_METHODS:
+            shapers.append((f'{method}, {rate:g} Hz', discretize(train, 1.0 / rate, method)))
+            styles.append({'color': colors[method], 'linewidth': 1.4})
+        plotting.draw_sensitivity(
+            axis, shapers, zeta, omega_n, FIGURE_VTOL, np.linspace(0.3, 3.2, samples * 2),
+            log=True, band_of=None, styles=styles,
+            title=f'realized at {rate:g} Hz ({rate / 5.0:g} samples per period of the mode)')
+    axes[0].set_xlabel('')
+    figure.suptitle('PEI-IS3 of a 5 Hz mode (ζ = 0.1, Vtol = 5 %) on a sample grid: '
+                    'discretization methods')
+    return figure
+
+
+# --------------------------------------------------------------------------------------------
+# Command line.
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser that reports errors on one line (exit 2) instead of usage + error."""
+
+    def error(self, message):
+        """Raise DesignError: main() prints it on one line and exits 2."""
+        raise DesignError(f'{message} (see {self.prog} --help)')
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f'{text!r} must be a finite number > 0')
+    return value
+
+
+def _number(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f'{text!r} must be finite')
+    return value
+
+
+def _design_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog=PROG,
+        description='Design an input shaper for a second-order mode and show it: impulse '
+                    'table, perturbations, duration, insensitivity, discrete taps, plots. '
+                    f'"{PROG} figures OUTDIR" writes the paper-style comparison figures '
+                    f'(see "{PROG} figures --help").',
+        epilog=f'example: {PROG} --zeta 0.1 --omega-n 62.83 --vtol 0.05 --shaper pei '
+               '--humps 2 --rate-hz 200 --plot pei2.png')
+    mode = parser.add_argument_group('mode (required)')
+    mode.add_argument('--zeta', type=_number, required=True,
+                      help='damping ratio of the mode, 0 <= zeta < 1')
+    frequency = mode.add_mutually_exclusive_group(required=True)
+    frequency.add_argument('--omega-n', type=_positive, metavar='RAD_S',
+                           help='natural frequency of the mode in rad/s')
+    frequency.add_argument('--freq-hz', type=_positive, metavar='HZ',
+                           help='natural frequency of the mode in Hz (instead of --omega-n)')
+    shaping = parser.add_argument_group('shaper')
+    shaping.add_argument('--shaper', choices=DESIGN_SHAPERS, default='pei',
+                         help='shaper family (default: pei)')
+    shaping.add_argument('--humps', type=int, choices=(1, 2, 3), default=2,
+                         help='humps of a pei shaper (default: 2); the other shapers have '
+                              'theirs fixed and are compared at their own count')
+    shaping.add_argument('--vtol', type=_number, default=0.05,
+                         help='tolerable residual vibration as a fraction (default 0.05 = 5 %%):'
+                              ' the hump height of pei and ei, and the level insensitivity is '
+                              'measured at for all')
+    shaping.add_argument('--design', choices=('exact', 'fit'), default='exact',
+                         help='pei design: exact (hump peaks solved to vtol, default) or fit '
+                              "(the paper's formulas, on their region only)")
+    digital = parser.add_argument_group('digital implementation')
+    digital.add_argument('--rate-hz', type=_positive, metavar='HZ',
+                         help='sample rate: print the discrete taps and their residual '
+                              'vibration at the design notches')
+    digital.add_argument('--discretization', choices=DISCRETIZATION_METHODS, default='exact',
+                         help='how impulses between samples are realized (default: exact)')
+    output = parser.add_argument_group('output')
+    formats = output.add_mutually_exclusive_group()
+    formats.add_argument('--json', action='store_true', help='print the design as JSON')
+    formats.add_argument('--yaml', action='store_true',
+                         help='print a parameter file for the peis_shaper node')
+    output.add_argument('--plot', metavar='FILE.png',
+                        help='write the sensitivity curve vs ZVD^k and EI of the same hump '
+                             'count, with the vtol line and the insensitivity band')
+    output.add_argument('--log', action='store_true',
+                        help='log-scale residual vibration axis for --plot')
+    output.add_argument('--step-plot', metavar='FILE.png',
+                        help='write step responses at nominal and +-30 %% frequency error')
+    return parser
+
+
+def _figures_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog=f'{PROG} figures',
+        description='Write the paper-style figures (sensitivity curves for several '
+                    'perturbations, insensitivity vs damping, step responses under frequency '
+                    'error, discretization methods) as PNG files.')
+    parser.add_argument('outdir', help='directory to write the PNG files to')
+    parser.add_argument('--quick', action='store_true',
+                        help='lower resolution (for tests): same figures, fewer points')
+    return parser
+
+
+def _run_design(args) -> int:
+    omega_n = args.omega_n if args.omega_n is not None else 2.0 * math.pi * args.freq_hz
+    if args.shaper != 'pei' and args.design != 'exact':
+        raise DesignError(f'--design applies to --shaper pei only (got --shaper {args.shaper})')
+    train = make_shaper(args.shaper, zeta=args.zeta, omega_n=omega_n, vtol=args.vtol,
+                        humps=args.humps, method=args.design)
+    data = report(train, shaper=args.shaper, zeta=args.zeta, omega_n=omega_n, vtol=args.vtol,
+                  humps=args.humps, method=args.design, rate_hz=args.rate_hz,
+                  discretization=args.discretization)
+    if args.json:
+        sys.stdout.write(json.dumps(data, indent=2) + '\n')
+    elif args.yaml:
+        sys.stdout.write(format_yaml(data))
+    else:
+        sys.stdout.write(format_text(data))
+    if args.plot:
+        print(f'wrote {write_sensitivity_plot(args.plot, train, data, log=args.log)}',
+              file=sys.stderr)
+    if args.step_plot:
+        print(f'wrote {write_step_plot(args.step_plot, train, data)}', file=sys.stderr)
+    return 0
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run the CLI on ``argv`` (default: sys.argv[1:]); return the exit status (2: error)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if argv and argv[0] == 'figures':
+            args = _figures_parser().parse_args(argv[1:])
+            for path in make_figures(args.outdir, quick=args.quick):
+                print(f'wrote {path}')
+            return 0
+        return _run_design(_design_parser().parse_args(argv))
+    except (DesignError, ValueError, OSError) as error:
+        print(f'{PROG}: error: {error}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())
