@@ -39,6 +39,9 @@ RATE_TOLERANCE = 0.2
 # Message mode: arrivals the rate is measured over (and the fewest before judging it).
 RATE_WINDOW = 50
 RATE_MIN_SAMPLES = 10
+# Message mode: a gap longer than this many periods while the output is settled is a pause
+# between moves, not a rate error (nothing was pending): the rate is measured afresh after it.
+PAUSE_PERIODS = 10
 # Timer mode: a tick later than this fraction of a period counts as a timer overrun.
 OVERRUN_FRACTION = 0.5
 # Seconds between repeats of the same warning.
@@ -368,6 +371,9 @@ class ShaperNode(Node):
             self._step(channel, now.to_msg(), publish_always=True)
 
     def _measure_arrival(self, channel: _Channel, now_ns: int) -> None:
+        if channel.arrivals and channel.stream.settled and \
+                (now_ns - channel.arrivals[-1]) * 1e-9 > PAUSE_PERIODS * self._sample_period:
+            channel.arrivals.clear()
         channel.arrivals.append(now_ns)
         if len(channel.arrivals) < RATE_MIN_SAMPLES:
             return

@@ -73,17 +73,20 @@ def test_installed_peis_shaper_runs_and_shapes(install, ros_domain_id):
                            cwd=str(install))
     assert where.stdout.strip().startswith(str(site_packages)), where
     config = prefix / 'share' / 'peis_ros' / 'config' / 'peis_shaper.yaml'
-    process = NodeProcess(ros_domain_id, ['--params-file', str(config)],
+    # Between a teleop and a forward_command_controller, as docs/node.md shows it.
+    remaps = ['-r', 'setpoint:=/teleop/commands',
+              '-r', 'setpoint_shaped:=/forward_position_controller/commands']
+    process = NodeProcess(ros_domain_id, ['--params-file', str(config)] + remaps,
                           command=[str(prefix / 'lib' / 'peis_ros' / 'peis_shaper')], env=env)
     with process:
         graph = Graph(ros_domain_id)
         try:
-            outputs = graph.subscribe(Float64MultiArray, '/setpoint_shaped')
+            outputs = graph.subscribe(Float64MultiArray, '/forward_position_controller/commands')
             try:
-                graph.wait_for_publisher('/setpoint_shaped')
+                graph.wait_for_publisher('/forward_position_controller/commands')
             except AssertionError as error:
                 raise AssertionError(f'{error}\n{process.output()}')
-            publisher = graph.publisher(Float64MultiArray, '/setpoint')
+            publisher = graph.publisher(Float64MultiArray, '/teleop/commands')
             publisher.publish(Float64MultiArray(data=[1.0, 2.0]))
             graph.spin_until(lambda: len(outputs) >= 10, 10.0, 'shaped setpoints')
             assert all(list(m.data) == [1.0, 2.0] for m in outputs)
