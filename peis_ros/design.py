@@ -603,7 +603,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return 0
         return _run_design(_design_parser().parse_args(argv))
     except (DesignError, ValueError, OSError) as error:
-        print(f'{PROG}: error: {error}', file=sys.stderr)
+        # The core names its options as Python arguments; say them as this CLI's flags.
+        message = str(error).replace("method='exact'", '--design exact')
+        message = message.replace("method='fit'", '--design fit')
+        print(f'{PROG}: error: {message}', file=sys.stderr)
         return 2
 
 

@@ -1,0 +1,102 @@
+"""
+Test of the live demo: a short run of the real node, raw vs shaped, against the design.
+
+The demo's printed residual vibration (shaped / raw, per mode) must be the reduction the design
+predicts: the discrete shaper's residual vibration V at each mode's frequency, computed here
+from the core and the node's config file (never read from the demo's output).
+"""
+
+import math
+import os
+import re
+import subprocess
+import sys
+
+from peis_ros import demo
+from peis_ros.discrete import discretize
+from peis_ros.sensitivity import residual_vibration
+from peis_ros.shapers import make_shaper
+import pytest
+import yaml
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIG = os.path.join(REPO, 'config', 'peis_shaper.yaml')
+ROW = re.compile(r'^\s+([-+]?[\d.]+) %\s+([\d.]+)\s+([\d.]+)\s+([\d.]+)\s+([\d.]+) %\s+'
+                 r'([\d.]+) %$')
+# Measured shaped/raw may exceed the prediction by this factor plus this absolute margin.
+# In lockstep the demo's plant is exact (ZOH discretization of a held command) and the ratio
+# equals V to rounding; the margin covers a tick that missed its input under heavy load, which
+# perturbs one sample of one move (a few % of the raw vibration, itself shaped by V).
+FACTOR, MARGIN = 1.5, 0.002
+
+
+def predicted_reduction(errors_percent, shaper=None, humps=None):
+    """V of the node's discrete shaper (config/peis_shaper.yaml) at each frequency error."""
+    with open(CONFIG) as stream:
+        parameters = yaml.safe_load(stream)['/**']['ros__parameters']
+    if shaper is not None:
+        parameters['shaper'] = shaper
+    if humps is not None:
+        parameters['humps'] = humps
+    train = make_shaper(parameters['shaper'], zeta=parameters['zeta'],
+                        omega_n=parameters['omega_n'], vtol=parameters['vtol'],
+                        humps=parameters['humps'], method=parameters['design'])
+    discrete = discretize(train, 1.0 / parameters['rate_hz'], parameters['discretization'])
+    return [residual_vibration(discrete, parameters['zeta'],
+                               parameters['omega_n'] * (1.0 + e / 100.0))
+            for e in errors_percent]
+
+
+def test_short_demo_reduces_vibration_as_designed(ros_domain_id, tmp_path):
+    """``python -m peis_ros.demo --short``: exit 0, table within the design's prediction."""
+    output = tmp_path / 'demo.png'
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+    done = subprocess.run(
+        [sys.executable, '-m', 'peis_ros.demo', '--short', '--shaper', 'pei', '--humps', '2',
+         '--output', str(output)],
+        capture_output=True, text=True, timeout=120, env=env, cwd=REPO)
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = [ROW.match(line) for line in done.stdout.splitlines()]
+    rows = [[float(v) for v in match.groups()] for match in rows if match]
+    errors = [row[0] for row in rows]
+    assert errors == [-30.0, -20.0, 0.0, 20.0, 30.0], done.stdout
+    predicted = predicted_reduction(errors, 'pei', 2)
+    for (error, _, raw, shaped, ratio_percent, _), expected in zip(rows, predicted):
+        # The raw moves do excite every mode; shaping leaves no more than the design says.
+        assert raw > 0.05, error
+        assert shaped < raw, error
+        assert ratio_percent / 100.0 <= FACTOR * expected + MARGIN, (error, expected)
+        assert ratio_percent / 100.0 == pytest.approx(shaped / raw, abs=1e-4, rel=1e-2)
+    # At the design frequency the mode is left still.
+    assert rows[2][4] / 100.0 < MARGIN
+    assert 'node output vs core shape_signal' in done.stdout
+    assert output.read_bytes().startswith(b'\x89PNG\r\n\x1a\n')
+    # The progress line went to stderr, the table to stdout.
+    assert '[peis_demo]' in done.stderr and '[peis_demo] t =' not in done.stdout
+
+
+@pytest.mark.parametrize('args, reason', [
+    (['--shaper', 'nope'], 'invalid choice'),
+    (['--humps', '3', '--vtol', '0.9'], 'vtol'),
+    (['--freq-errors', 'x'], 'frequency errors'),
+    (['--config', '/nonexistent.yaml'], 'cannot read'),
+    (['--duration', '-1'], 'duration'),
+])
+def test_bad_arguments_fail_before_starting_anything(capsys, args, reason):
+    """Argument, config and design errors: one line, status 2, no node started."""
+    assert demo.main(args) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert err.startswith('peis_demo: error:') and reason in err
+
+
+def test_schedule_moves_and_rests_in_time():
+    """The schedule makes its moves and ends still for longer than the shaper's span."""
+    schedule = demo.build_schedule(4.0, 100.0, 0.77, short=True)
+    raw = schedule['raw']
+    assert len(schedule['moves']) >= 2
+    assert raw[0] == 0.0 and raw[-1] == schedule['moves'][-1]['to']
+    last_change = max(i for i in range(1, raw.size) if raw[i] != raw[i - 1])
+    assert (raw.size - last_change) / 100.0 > 0.77 + 0.5
+    assert math.isclose(schedule['duration_s'], raw.size / 100.0)
