@@ -284,6 +284,28 @@ def test_rejection_reason_names_the_limit(node):
         node.restore()
 
 
+def test_atomic_change_is_checked_and_applied_as_a_whole(node):
+    client = node.graph.parameters()
+
+    def atomically(**values):
+        return node.graph.call(client.set_parameters_atomically(
+            [Parameter(n, value=v) for n, v in values.items()])).result
+
+    assert node.set_parameter('vtol', 0.4).successful
+    try:
+        # humps=3 alone is refused at vtol=0.4; with vtol=0.1 in the same call it is fine.
+        assert not node.set_parameter('humps', 3).successful
+        result = atomically(humps=3, vtol=0.1)
+        assert result.successful, result.reason
+        assert node.graph.get_parameters(['humps', 'vtol']) == {'humps': 3, 'vtol': 0.1}
+        # One bad value refuses the whole call.
+        result = atomically(humps=1, omega_n=400.0)
+        assert not result.successful and 'need >= ' in result.reason
+        assert node.graph.get_parameters(['humps', 'omega_n'])['humps'] == 3
+    finally:
+        node.restore()
+
+
 def test_integer_for_a_double_parameter_is_taken_as_double(node):
     # `ros2 param set /peis_shaper zeta 0` sends an INTEGER.
     result = node.set_parameter('zeta', 0, Parameter.Type.INTEGER)
