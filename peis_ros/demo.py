@@ -290,10 +290,10 @@ class _Progress:
         self.last_key = None
         self.width = 0
 
-    def update(self, text: str, key=None) -> None:
+    def update(self, text: str, key=None, force: bool = False) -> None:
         now = time.monotonic()
         if self.tty:
-            if now - self.last_print >= 0.1:
+            if force or now - self.last_print >= 0.1:
                 self.stream.write('\r' + text.ljust(self.width))
                 self.stream.flush()
                 self.width = len(text)
@@ -398,7 +398,8 @@ def _run_graph(config: DemoConfig, schedule: Dict, modes: Sequence[Mode], node_a
                 f'|deflection| raw {np.max(np.abs(raw_plant.deflection)):.3f}  shaped '
                 f'{np.max(np.abs(shaped_plant.deflection)):.3f}  (sample {k}/{n})',
                 key=phase)
-        progress.update(f'[{PROG}] done: {n} samples at {config.rate_hz:g} Hz', key='done')
+        progress.update(f'[{PROG}] done: {n} samples at {config.rate_hz:g} Hz',
+                        key='done', force=True)
     finally:
         progress.done()
         node_process.stop()
@@ -497,7 +498,8 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
     predicted = [float(residual_vibration(discrete, config.zeta, mode.omega_n))
                  for mode in modes]
 
-    print(f'[{PROG}] {label} ({len(discrete)} taps, {discrete.duration:.3f} s) for a '
+    taps = f'{len(discrete)} tap' + ('s' if len(discrete) != 1 else '')
+    print(f'[{PROG}] {label} ({taps}, {discrete.duration:.3f} s) for a '
           f'{config.omega_n / (2 * math.pi):.4g} Hz mode (zeta = {config.zeta:g}); plant modes '
           f'at {", ".join(f"{e:+g} %" for e in errors)}; {len(schedule["moves"])} moves over '
           f'{schedule["duration_s"]:.1f} s', file=sys.stderr)
