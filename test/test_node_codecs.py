@@ -152,6 +152,13 @@ def test_build_shaper_reports_the_core_reason():
         build_shaper(_config(shaper='pie'), 0.01)
 
 
+@pytest.mark.parametrize('shaper', ['pei', 'zv', 'zvd', 'zvdd', 'zvddd', 'ei', 'ei2', 'ei3'])
+def test_every_shaper_builds_at_the_default_parameters(shaper):
+    design = build_shaper(_config(shaper=shaper), 0.01)
+    assert len(design.active_discrete) >= len(design.train) > 1
+    assert math.isclose(sum(design.discrete.weights), 1.0, abs_tol=1e-12)
+
+
 def test_disabled_design_is_the_identity():
     design = build_shaper(_config(enabled=False), 0.01)
     assert len(design.active_train) == 1 and len(design.active_discrete) == 1
