@@ -10,9 +10,11 @@ design frequency and off it by the chosen frequency errors, exactly discretized
 publishes.
 
 The source is clocked by the node: it publishes the next raw sample as soon as a shaped sample
-arrives, so every tick of the node's timer sees exactly one new input, and the plant takes one
-sample period per shaped message whatever the wall-clock jitter. The demo checks this: the
-node's output must equal the core's ``shape_signal`` of the raw stream.
+arrives, so every tick of the node's timer normally sees exactly one new input, and both plants
+take one sample period per shaped message whatever the wall-clock jitter. A sample that arrives
+after the tick (under load) is recognized from the node's output (:class:`Lockstep`), so the
+raw plant is always driven by the setpoints the node's ticks really used. The demo checks the
+node against the core: its output must equal ``shape_signal`` of those setpoints.
 
 It prints a table of the residual vibration per mode (the oscillation amplitude about the final
 position once each command has come to rest, raw vs shaped) next to the design's prediction
@@ -45,7 +47,7 @@ from peis_ros.streaming import shape_signal
 # environment: DDS discovery stays on loopback.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
-__all__ = ['main', 'DemoError', 'build_schedule', 'load_config', 'residual_table']
+__all__ = ['main', 'DemoError', 'Lockstep', 'build_schedule', 'load_config', 'residual_table']
 
 PROG = 'peis_demo'
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -67,7 +69,7 @@ STALL_TIMEOUT_S = 3.0
 PRIME_PERIOD_S = 0.1
 # Two command samples closer than this (position units) are equal: the command is at rest.
 REST_TOLERANCE = 1e-9
-# Largest |node output - shape_signal(raw)| accepted as "in lockstep" (float rounding only).
+# Largest |node output - core prediction| taken as equal (float rounding only), position units.
 LOCKSTEP_TOLERANCE = 1e-9
 
 
@@ -172,7 +174,9 @@ def build_schedule(duration_s: float, rate_hz: float, span_s: float, short: bool
         else:
             fraction = (t >= begin).astype(float)
         active = t >= begin
-        raw[active] = start_position + (target - start_position) * fraction[active]
+        # Exactly the target at the end of a ramp (start + (target - start) * 1 may round off).
+        raw[active] = np.where(fraction[active] >= 1.0, target,
+                               start_position + (target - start_position) * fraction[active])
         listing.append({'start_s': begin, 'ramp_s': ramp, 'from': start_position,
                         'to': target})
         start_position = target
@@ -310,8 +314,78 @@ class _Progress:
             self.stream.flush()
 
 
-def _run_graph(config: DemoConfig, schedule: Dict, modes: Sequence[Mode], node_args: List[str],
-               env: Dict[str, str]) -> Dict:
+class Lockstep:
+    """
+    Which raw setpoint each tick of the node used, told from the node's output.
+
+    The source publishes the next raw sample (``pending``) as soon as a shaped sample arrives,
+    so the node's next tick normally uses it. Under load it can arrive after that tick, which
+    then holds the previous setpoint. The two cases give outputs that differ by the first
+    tap's weight times the change, so each output is matched against both: ``observe`` returns
+    the setpoint the tick really used, and the raw plant is driven by exactly the stream the
+    node shaped (the raw setpoints sampled at the node's ticks).
+
+    Parameters
+    ----------
+    raw : array_like
+        The raw setpoints, in order.
+    shaper : DiscreteShaper
+        The node's discrete shaper.
+    tolerance : float
+        Largest |output - prediction| (position units) that counts as a match.
+
+    """
+
+    def __init__(self, raw, shaper: DiscreteShaper, tolerance: float = LOCKSTEP_TOLERANCE):
+        self.raw = np.asarray(raw, dtype=float)
+        self.delays = np.asarray(shaper.delays)
+        self.weights = np.asarray(shaper.weights)
+        self.tolerance = tolerance
+        self.used: List[float] = []
+        self.next_index = 0
+        self.held_over = 0
+        self.unmatched = 0
+
+    @property
+    def pending(self) -> float:
+        """Return the raw setpoint the source has published for the next tick."""
+        return float(self.raw[min(self.next_index, self.raw.size - 1)])
+
+    @property
+    def done(self) -> bool:
+        """Return True once the node has used every raw setpoint."""
+        return self.next_index >= self.raw.size
+
+    def _predict(self, value: float) -> float:
+        """Output of the node's shaper at the next tick if that tick uses ``value``."""
+        k = len(self.used)
+        total = self.weights[0] * value
+        for delay, weight in zip(self.delays[1:], self.weights[1:]):
+            # Before the first tick the node rests at the first setpoint.
+            total += weight * (self.used[k - delay] if k - delay >= 0 else self.raw[0])
+        return float(total)
+
+    def observe(self, output: float):
+        """Return (setpoint the tick used, whether it was the pending one) for one output."""
+        held = self.used[-1] if self.used else float(self.raw[0])
+        pending = self.pending
+        if abs(output - self._predict(pending)) <= self.tolerance:
+            used, consumed = pending, True
+        elif abs(output - self._predict(held)) <= self.tolerance:
+            used, consumed = held, False
+            self.held_over += 1
+        else:
+            # Neither: not this shaper (reported); assume the tick used what was sent.
+            used, consumed = pending, True
+            self.unmatched += 1
+        self.used.append(used)
+        if consumed:
+            self.next_index += 1
+        return used, consumed
+
+
+def _run_graph(config: DemoConfig, schedule: Dict, modes: Sequence[Mode],
+               discrete: DiscreteShaper, node_args: List[str], env: Dict[str, str]) -> Dict:
     """Start the node, drive it in lockstep, simulate both plants; return the recordings."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -324,10 +398,10 @@ def _run_graph(config: DemoConfig, schedule: Dict, modes: Sequence[Mode], node_a
     period = 1.0 / config.rate_hz
     raw_plant = ModalPlant(modes, period, float(raw[0]))
     shaped_plant = ModalPlant(modes, period, float(raw[0]))
-    record = {name: np.zeros((n, len(modes))) for name in
-              ('raw_position', 'raw_velocity', 'shaped_position', 'shaped_velocity')}
-    shaped = np.zeros(n)
-    state = {'received': 0, 'last_arrival': None}
+    record = {name: [] for name in ('shaped', 'raw_position', 'raw_velocity',
+                                    'shaped_position', 'shaped_velocity')}
+    lockstep = Lockstep(raw, discrete)
+    state = {'last_arrival': None, 'waiting': 0}
     moves = schedule['moves']
     progress = _Progress()
 
@@ -341,72 +415,76 @@ def _run_graph(config: DemoConfig, schedule: Dict, modes: Sequence[Mode], node_a
                          reliability=ReliabilityPolicy.RELIABLE)
         publisher = node.create_publisher(Float64MultiArray, config.input_topic, qos)
 
-        def send(k):
-            publisher.publish(Float64MultiArray(data=[float(raw[k])]))
+        def send():
+            publisher.publish(Float64MultiArray(data=[lockstep.pending]))
 
         def on_shaped(msg):
-            k = state['received']
-            if k >= n or len(msg.data) != 1:
+            if lockstep.done or len(msg.data) != 1:
                 return
-            # Sample k: the raw plant holds raw[k] (the input of the node's tick), the shaped
-            # plant the node's output for it.
-            shaped[k] = msg.data[0]
-            raw_plant.step(raw[k])
-            shaped_plant.step(shaped[k])
-            record['raw_position'][k] = raw_plant.position
-            record['raw_velocity'][k] = raw_plant.velocity
-            record['shaped_position'][k] = shaped_plant.position
-            record['shaped_velocity'][k] = shaped_plant.velocity
-            state['received'] = k + 1
+            output = float(msg.data[0])
+            # One tick of the node = one sample period of both plants: the raw plant holds
+            # the setpoint the tick used, the shaped plant the node's output for it.
+            used, consumed = lockstep.observe(output)
+            raw_plant.step(used)
+            shaped_plant.step(output)
+            record['shaped'].append(output)
+            record['raw_position'].append(raw_plant.position)
+            record['raw_velocity'].append(raw_plant.velocity)
+            record['shaped_position'].append(shaped_plant.position)
+            record['shaped_velocity'].append(shaped_plant.velocity)
             state['last_arrival'] = time.monotonic()
-            if k + 1 < n:
-                send(k + 1)
+            state['waiting'] = 0 if consumed else state['waiting'] + 1
+            # The next setpoint once this one is used; re-sent if it seems held up.
+            if not lockstep.done and (consumed or state['waiting'] >= 5):
+                send()
 
         node.create_subscription(Float64MultiArray, config.output_topic, on_shaped, qos)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         started = time.monotonic()
         last_prime = 0.0
-        while state['received'] < n:
+        while not lockstep.done:
             executor.spin_once(timeout_sec=0.02)
             now = time.monotonic()
             if not node_process.running():
                 raise DemoError('the peis_shaper node exited (code '
                                 f'{node_process.process.returncode}):\n{node_process.tail()}',
                                 status=1)
-            if state['received'] == 0:
+            if not lockstep.used:
                 if now - started > STARTUP_TIMEOUT_S:
                     raise DemoError(f'no shaped setpoint on {config.output_topic} within '
                                     f'{STARTUP_TIMEOUT_S:g} s; node output:\n'
                                     f'{node_process.tail()}', status=1)
                 if now - last_prime >= PRIME_PERIOD_S:
-                    send(0)
+                    send()
                     last_prime = now
                 progress.update(f'[{PROG}] waiting for the peis_shaper node '
                                 f'({now - started:.1f} s)', key='start')
                 continue
             if now - state['last_arrival'] > STALL_TIMEOUT_S:
                 raise DemoError(f'the node stopped publishing on {config.output_topic} after '
-                                f'{state["received"]} samples', status=1)
-            k = state['received']
-            t = k * period
+                                f'{len(lockstep.used)} samples', status=1)
+            t = lockstep.next_index * period
             move = sum(1 for m in moves if m['start_s'] <= t)
-            m = max(move - 1, 0)
-            phase = (f"move {move}/{len(moves)} to {moves[m]['to']:+.2f}" if move else 'holding')
+            target = moves[max(move - 1, 0)]['to']
+            phase = f'move {move}/{len(moves)} to {target:+.2f}' if move else 'holding'
             progress.update(
                 f'[{PROG}] t = {t:5.2f} / {schedule["duration_s"]:.2f} s  {phase:<18} '
                 f'|deflection| raw {np.max(np.abs(raw_plant.deflection)):.3f}  shaped '
-                f'{np.max(np.abs(shaped_plant.deflection)):.3f}  (sample {k}/{n})',
-                key=phase)
-        progress.update(f'[{PROG}] done: {n} samples at {config.rate_hz:g} Hz',
+                f'{np.max(np.abs(shaped_plant.deflection)):.3f}  '
+                f'(sample {lockstep.next_index}/{n})', key=phase)
+        progress.update(f'[{PROG}] done: {len(lockstep.used)} samples at {config.rate_hz:g} Hz',
                         key='done', force=True)
     finally:
         progress.done()
         node_process.stop()
         with contextlib.suppress(Exception):
             rclpy.try_shutdown(context=context)
-    record['shaped'] = shaped
-    return record
+    out = {name: np.array(values) for name, values in record.items()}
+    out['raw'] = np.array(lockstep.used)
+    out['held_over'] = lockstep.held_over
+    out['unmatched'] = lockstep.unmatched
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -519,17 +597,20 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
         else:
             node_args += ['-p', 'shaper:=none']
         node_args += ['-p', 'publish_when_settled:=true']
-        record = _run_graph(config, schedule, modes, node_args, env)
+        record = _run_graph(config, schedule, modes, discrete, node_args, env)
 
-    raw, shaped = schedule['raw'], record['shaped']
+    # The raw setpoints as the node's ticks sampled them (see Lockstep) and its outputs.
+    raw, shaped = record['raw'], record['shaped']
     expected = shape_signal(discrete, raw, 1.0 / config.rate_hz, initial=raw[0])
     deviation = float(np.max(np.abs(np.asarray(expected).ravel() - shaped)))
     rows = residual_table(modes, raw, shaped, (record['raw_position'], record['raw_velocity']),
                           (record['shaped_position'], record['shaped_velocity']))
     print(_format_table(label, config, rows, errors, predicted, len(schedule['moves'])))
-    in_step = 'in lockstep' if deviation <= LOCKSTEP_TOLERANCE else 'OUT OF STEP'
-    print(f'node output vs core shape_signal of the raw stream: max |difference| = '
-          f'{deviation:.2e} ({in_step})')
+    verdict = 'equal' if deviation <= LOCKSTEP_TOLERANCE else 'NOT EQUAL'
+    print(f'node output vs core shape_signal of the raw setpoints its ticks used: max '
+          f'|difference| = {deviation:.2e} ({verdict}); {record["held_over"]} of {raw.size} '
+          f'ticks held the previous setpoint (it arrived after the tick), '
+          f'{record["unmatched"]} unmatched')
     if not args.no_plot:
         from peis_ros import plotting
         t = np.arange(raw.size) / config.rate_hz

@@ -12,10 +12,12 @@ import re
 import subprocess
 import sys
 
+import numpy as np
 from peis_ros import demo
 from peis_ros.discrete import discretize
 from peis_ros.sensitivity import residual_vibration
 from peis_ros.shapers import make_shaper
+from peis_ros.streaming import StreamingShaper
 import pytest
 import yaml
 
@@ -23,10 +25,12 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(REPO, 'config', 'peis_shaper.yaml')
 ROW = re.compile(r'^\s+([-+]?[\d.]+) %\s+([\d.]+)\s+([\d.]+)\s+([\d.]+)\s+([\d.]+) %\s+'
                  r'([\d.]+) %$')
-# Measured shaped/raw may exceed the prediction by this factor plus this absolute margin.
-# In lockstep the demo's plant is exact (ZOH discretization of a held command) and the ratio
-# equals V to rounding; the margin covers a tick that missed its input under heavy load, which
-# perturbs one sample of one move (a few % of the raw vibration, itself shaped by V).
+# Measured shaped/raw may exceed the prediction by this factor plus this absolute margin. The
+# demo's plant is exact (ZOH discretization of held setpoints), its raw plant is driven by the
+# setpoints the node's ticks used (late ones recognized) and each amplitude is taken from the
+# exact state when its command comes to rest, so the ratio equals V to rounding when all goes
+# well. The slack covers what the demo cannot see: an unmatched tick (reported) changes one
+# sample of the shaped command only, a few % of the raw vibration, itself shaped by about V.
 FACTOR, MARGIN = 1.5, 0.002
 
 
@@ -70,7 +74,7 @@ def test_short_demo_reduces_vibration_as_designed(ros_domain_id, tmp_path):
         assert ratio_percent / 100.0 == pytest.approx(shaped / raw, abs=1e-4, rel=1e-2)
     # At the design frequency the mode is left still.
     assert rows[2][4] / 100.0 < MARGIN
-    assert 'node output vs core shape_signal' in done.stdout
+    assert re.search(r'node output vs core shape_signal .* \(equal\)', done.stdout), done.stdout
     assert output.read_bytes().startswith(b'\x89PNG\r\n\x1a\n')
     # The progress line went to stderr, the table to stdout.
     assert '[peis_demo]' in done.stderr and '[peis_demo] t =' not in done.stdout
@@ -100,3 +104,33 @@ def test_schedule_moves_and_rests_in_time():
     last_change = max(i for i in range(1, raw.size) if raw[i] != raw[i - 1])
     assert (raw.size - last_change) / 100.0 > 0.77 + 0.5
     assert math.isclose(schedule['duration_s'], raw.size / 100.0)
+
+
+def test_lockstep_recognizes_ticks_that_held_the_previous_setpoint():
+    """A node whose ticks sometimes miss the new setpoint: the setpoints used are traced back."""
+    shaper = discretize(make_shaper('pei', zeta=0.05, omega_n=12.566, humps=2), 0.01)
+    raw = demo.build_schedule(4.0, 100.0, shaper.duration, short=True)['raw']
+    lockstep = demo.Lockstep(raw, shaper)
+    node = StreamingShaper(shaper, 0.01, initial=raw[0])
+    # Ticks at which the source's message arrives too late (it is there for the next tick):
+    # during the step at 0.3 s, the ramp from 1.3 s and while holding.
+    late = {30, 131, 132, 140, 200}
+    in_flight, latest, truth, held = lockstep.pending, None, [], 0
+    tick = 0
+    while not lockstep.done:
+        if in_flight is not None and tick not in late:
+            latest, in_flight = in_flight, None
+        elif in_flight is not None and abs(in_flight - latest) > 1e-12:
+            held += 1
+        truth.append(latest)
+        used, consumed = lockstep.observe(float(node.step(latest)))
+        if consumed and not lockstep.done:
+            # The source sends the next setpoint; a newer message supersedes an older one.
+            in_flight = lockstep.pending
+        tick += 1
+    np.testing.assert_array_equal(lockstep.used, truth)
+    assert lockstep.held_over == held and held >= 3
+    assert lockstep.unmatched == 0
+    # Every raw setpoint was used, in order, and nothing else.
+    changes = [v for i, v in enumerate(truth) if i == 0 or v != truth[i - 1]]
+    assert changes == [v for i, v in enumerate(raw) if i == 0 or v != raw[i - 1]]
