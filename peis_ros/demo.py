@@ -231,6 +231,8 @@ def _domain_id():
     """
     given = os.environ.get('ROS_DOMAIN_ID', '').strip()
     if given:
+        if not given.isdigit() or not 0 <= int(given) <= 232:
+            raise DemoError(f'ROS_DOMAIN_ID={given!r} is not a domain id (0..232)')
         yield int(given)
         return
     ids = list(range(1, 201))

@@ -146,7 +146,7 @@ def report(train: ImpulseTrain, *, shaper: str, zeta: float, omega_n: float, vto
     out = {
         'shaper': shaper, 'label': shaper_label(train), 'name': train.name,
         'zeta': zeta, 'omega_n': omega_n, 'frequency_hz': omega_n / (2.0 * math.pi),
-        'vtol': vtol, 'design': method,
+        'vtol': vtol, 'design': method, 'discretization': discretization,
         'humps': hump_count(shaper, humps),
         'eps': train.design.get('eps'), 'delta': train.design.get('delta'),
         'duration_s': train.duration, 'tau_d_s': tau_d,
@@ -284,11 +284,9 @@ def format_yaml(data: Dict) -> str:
         f"    vtol: {_yaml_float(data['vtol'])}",
         f"    design: {data['design']}",
     ]
+    lines.append(f"    discretization: {data['discretization']}")
     if discrete is not None:
-        lines += [f"    discretization: {discrete['discretization']}",
-                  f"    rate_hz: {_yaml_float(discrete['rate_hz'])}"]
-    else:
-        lines.append('    discretization: exact')
+        lines.append(f"    rate_hz: {_yaml_float(discrete['rate_hz'])}")
     return '\n'.join(lines) + '\n'
 
 
