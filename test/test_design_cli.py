@@ -15,7 +15,7 @@ import sys
 import numpy as np
 from peis_ros import design
 from peis_ros.discrete import discretize
-from peis_ros.params import NODE_PARAMETERS, ShaperConfig, SHAPER_PARAMETERS, build_shaper
+from peis_ros.params import build_shaper, NODE_PARAMETERS, SHAPER_PARAMETERS, ShaperConfig
 from peis_ros.sensitivity import insensitivity, residual_vibration
 from peis_ros.shapers import make_shaper, pei_parameters
 import pytest

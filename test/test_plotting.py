@@ -53,8 +53,8 @@ def test_step_figure_has_a_row_per_frequency_ratio(tmp_path):
                                   samples=200)
     assert len(figure.axes) == 6
     assert figure.axes[-2].get_xlabel().startswith('time (s)')
-    assert [line.get_label() for line in figure.axes[0].get_lines()][:2] == ['unshaped',
-                                                                            'PEI-IS2']
+    labels = [line.get_label() for line in figure.axes[0].get_lines()]
+    assert labels[:2] == ['unshaped', 'PEI-IS2']
     plotting.save(figure, str(tmp_path / 'steps.png'))
     assert (tmp_path / 'steps.png').stat().st_size > 10_000
 
