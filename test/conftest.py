@@ -1,4 +1,5 @@
-"""Test-wide environment: ROS discovery on loopback only, strict message fields, Agg plots.
+"""
+Test-wide environment: ROS discovery on loopback only, strict message fields, Agg plots.
 
 Set before anything imports rclpy: Fast DDS reads the discovery range when a context starts.
 """
@@ -20,7 +21,8 @@ _LOCK_DIR = '/tmp'
 
 @pytest.fixture
 def ros_domain_id(monkeypatch):
-    """Hold a ROS_DOMAIN_ID no other test (of this or a parallel run) uses, and export it.
+    """
+    Hold a ROS_DOMAIN_ID no other test (of this or a parallel run) uses, and export it.
 
     The id is reserved with an exclusive lock on a file in /tmp, held for the test's duration.
     """
