@@ -15,17 +15,19 @@ vibration is still cancelled by its own shaper.
 How it is computed
 ------------------
 The running sum is never formed. With the weights summing to 1, the increments of one shaper
-segment (the samples ``b + 1 .. e`` during which one shaper was active) still to be delivered
-at step ``k`` add up to ``sum_i c_i (u[e] - u[clip(k - n_i, b, e)])``, so::
+segment (inputs ``b + 1 .. e``, during which one shaper was active) still to be delivered at
+step ``k`` add up to ``sum_i c_i (u[e] - u[clip(k - n_i, b, e)])``, so::
 
     y[k] = u[k] - sum over segments of sum_i c_i (u[e] - u[clip(k - n_i, b, e)])
 
-with ``e = k`` for the active segment. The input history lives in a ring buffer of a power
-of two >= span + 1 rows (memory O(span x axes)); a step gathers one row per tap and segment
-(cost O(taps x axes), independent of the span). Once the input has been constant for one
-span every difference is exactly zero, so the output equals the input bit for bit: no
-round-off accumulates, however long the stream. A replaced shaper's segment stays active for
-one span of its own, then is dropped.
+with ``e = k`` for the active segment: ``sum_i c_i u[clip(k - n_i, b, k)]`` for it, plus
+``sum_i c_i u[clip(k - n_i, b, e)] - u[e]`` for every replaced one still pending. The inputs
+live in a ring buffer of ``span + 1`` rows stored twice over, so that the rows a step needs
+are one contiguous window (memory ``2 (span + 1) x axes`` floats); a step gathers one row per
+tap and segment, cost O(taps x axes) independent of the span. Once the last change of the
+input is one span old nothing is pending and the output is the input itself, bit for bit (no
+running sum, so no round-off to accumulate). A replaced shaper's segment stays active for one
+span of its own, then is dropped. While the input holds at rest a step is a byte comparison.
 """
 
 import math
@@ -63,7 +65,8 @@ def _check_method(method) -> str:
 def _as_discrete(shaper, sample_period: float, method: str) -> DiscreteShaper:
     """Discretize an ImpulseTrain, or check a DiscreteShaper's sample period."""
     if isinstance(shaper, DiscreteShaper):
-        if shaper.sample_period != sample_period:
+        # The same rate computed two ways (1 / 30 and 0.0333...) may differ in the last bit.
+        if not math.isclose(shaper.sample_period, sample_period, rel_tol=1e-9):
             raise ValueError(
                 f'the discrete shaper was made for sample_period={shaper.sample_period!r} s '
                 f'but this shaper runs at {sample_period!r} s; discretize it again')
@@ -71,11 +74,6 @@ def _as_discrete(shaper, sample_period: float, method: str) -> DiscreteShaper:
     if isinstance(shaper, ImpulseTrain):
         return discretize(shaper, sample_period, method)
     raise ValueError(f'shaper must be an ImpulseTrain or a DiscreteShaper, got {type(shaper)}')
-
-
-def _ring_rows(span: int) -> int:
-    """Smallest power of two >= span + 1: rows of the input ring buffer."""
-    return 1 << int(span).bit_length()
 
 
 class _Segment:
@@ -124,7 +122,9 @@ class StreamingShaper:
     -----
     ``step`` costs O(taps x axes) per active shaper, independent of the span; after
     ``set_shaper`` the old shaper stays active for one span of its own. Memory is
-    O(span x axes). Bad arguments raise ValueError and leave the state untouched.
+    ``2 (span + 1) x n_axes`` floats for the longest shaper set since the last rest (a
+    ``set_shaper`` or ``reset`` at rest resizes it). Bad arguments raise ValueError and leave
+    the state untouched.
 
     Examples
     --------
@@ -293,7 +293,7 @@ class StreamingShaper:
 
     def _rest(self, value: np.ndarray, keep_index: bool = False) -> None:
         """Rest at ``value``: every remembered input equals it, nothing pending."""
-        rows = _ring_rows(self._shaper.span)
+        rows = self._shaper.span + 1
         # The ring is stored twice over (rows j and j + rows hold the same input) so that the
         # inputs a step needs are one contiguous window: a gather with fixed indices.
         self._rows = rows
@@ -318,7 +318,7 @@ class StreamingShaper:
 
     def _grow(self, span: int) -> None:
         """Make the ring hold ``span + 1`` inputs, keeping the recent ones."""
-        rows = _ring_rows(span)
+        rows = span + 1
         old_rows = self._rows
         if rows <= old_rows:
             return
@@ -328,9 +328,9 @@ class StreamingShaper:
         # (inputs since the last change equal the last input).
         history[:] = self._last_input()
         index = np.arange(self._step_index - old_rows, self._step_index)
-        recent = self._history[index & (old_rows - 1)]
-        history[index & (rows - 1)] = recent
-        history[(index & (rows - 1)) + rows] = recent
+        recent = self._history[index % old_rows]
+        history[index % rows] = recent
+        history[index % rows + rows] = recent
         self._history = history
         self._rows = rows
 
@@ -361,11 +361,11 @@ class StreamingShaper:
             # At rest and the input holds: the output is the input. Keep writing it until
             # the whole ring holds it, so that the next move finds a clean history.
             if k - self._last_change < rows:
-                row = k & (rows - 1)
+                row = k % rows
                 history[row] = u
                 history[row + rows] = u
             return self._output
-        row = k & (rows - 1)
+        row = k % rows
         history[row] = u
         history[row + rows] = u
         if k >= due:
@@ -400,10 +400,11 @@ class StreamingShaper:
             if k >= segment.end + span:
                 continue
             keep.append(segment)
-            # Inputs begin + 1 .. end are this segment's: clip the taps' inputs to that range.
-            low = 0 if segment.begin is None else max(0, span - (k - segment.begin))
-            high = span - (k - segment.end)
-            index = np.clip(segment.view_index, low, high, out=segment.index)
+            # Inputs begin + 1 .. end are this segment's: clip the taps' inputs to that range
+            # (np.minimum and np.maximum: np.clip costs several times more on small arrays).
+            index = np.minimum(segment.view_index, span - (k - segment.end), out=segment.index)
+            if segment.begin is not None and k - segment.begin < span:
+                np.maximum(index, span - (k - segment.begin), out=index)
             gathered = history[base - span:base + 1].take(index, axis=0, out=segment.gathered,
                                                           mode='clip')
             # sum_i c_i (u[end] - u[...]) is still to come from it (weights sum to 1).
