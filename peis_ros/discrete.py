@@ -40,6 +40,9 @@ DISCRETIZATION_METHODS = ('exact', 'linear', 'round')
 # division (t / Ts) leaves ~1e-16 relative noise, which would otherwise create needless taps.
 # Kept small so that snapping moves a notch by far less than 1e-9 of residual vibration.
 _SNAP_SAMPLES = 1e-12
+# No shaper spans more samples than this (an hour at 1 MHz): beyond it, integer sample
+# indices would overflow and no ring buffer could hold it.
+_MAX_SAMPLES = 4e9
 # Tolerated deviation of sum(weights) from 1 for hand-built taps (as for ImpulseTrain).
 _SUM_TOL = 1e-9
 
@@ -262,6 +265,9 @@ class DiscreteShaper:
 def _samples(time: float, sample_period: float) -> Tuple[int, float]:
     """Split a time (s) into whole samples k and a fraction phi in [0, 1), snapped."""
     exact = time / sample_period
+    if not exact <= _MAX_SAMPLES:
+        raise ValueError(f'an impulse at {time:g} s is more than {_MAX_SAMPLES:g} samples of '
+                         f'{sample_period:g} s away: the rate or the mode frequency is absurd')
     nearest = round(exact)
     if abs(exact - nearest) <= _SNAP_SAMPLES * max(1.0, abs(exact)):
         return int(nearest), 0.0

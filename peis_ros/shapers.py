@@ -389,6 +389,9 @@ def ei(vtol: float = 0.05, *, zeta: float, omega_n: float) -> ImpulseTrain:
         a1 = _poly([a + b * vtol for a, b in _EI1_A1], zeta)
         a3 = _poly([a + b * vtol for a, b in _EI1_A3], zeta)
         t2 = _poly([c + v1 * vtol + v2 * vtol * vtol for c, v1, v2 in _EI1_T2], zeta)
+    if not 0.0 < t2 < 1.0:
+        raise ValueError(f'the EI fit breaks down at zeta={zeta:g}, vtol={vtol:g} (its middle '
+                         'impulse leaves the shaper); lower vtol or zeta')
     return ImpulseTrain([0.0, t2 * period, period], [a1, 1.0 - a1 - a3, a3], name='ei',
                         design={'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol})
 

@@ -36,23 +36,14 @@ from typing import List, Optional, Union
 
 import numpy as np
 
-from peis_ros.discrete import DiscreteShaper, DISCRETIZATION_METHODS, discretize
+from peis_ros.discrete import _check_sample_period, DiscreteShaper, DISCRETIZATION_METHODS, \
+    discretize
 from peis_ros.shapers import ImpulseTrain
 
 __all__ = ['StreamingShaper', 'shape_signal']
 
 # Rows of the offline path processed at once: keeps the per-tap temporaries in cache.
 _BLOCK_ROWS = 8192
-
-
-def _check_sample_period(sample_period) -> float:
-    if isinstance(sample_period, bool) or not isinstance(sample_period, numbers.Real):
-        raise ValueError(f'sample_period must be a real number of seconds, got '
-                         f'{sample_period!r}')
-    sample_period = float(sample_period)
-    if not (math.isfinite(sample_period) and sample_period > 0.0):
-        raise ValueError(f'sample_period={sample_period!r} s must be finite and > 0')
-    return sample_period
 
 
 def _check_method(method) -> str:
@@ -220,10 +211,17 @@ class StreamingShaper:
             if self._n_axes != 1:
                 raise ValueError(f'step takes an array of {self._n_axes} values, got a scalar')
             scalar = self._scalar
-            scalar[0] = u
+            try:
+                scalar[0] = u
+            except OverflowError:
+                raise ValueError('input must be finite, got an integer beyond the float '
+                                 'range') from None
             return float(self._advance(scalar)[0])
         try:
             array = np.asarray(u, dtype=np.float64)
+        except OverflowError:
+            raise ValueError('input must be finite, got an integer beyond the float '
+                             'range') from None
         except (TypeError, ValueError):
             raise ValueError(f'step takes an array of {self._n_axes} numbers, got {u!r}') \
                 from None
@@ -276,7 +274,7 @@ class StreamingShaper:
         """Check a rest value: a scalar for every axis or an array of n_axes."""
         try:
             array = np.array(value, dtype=np.float64)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ValueError(f'{name} must be a number or an array of {self._n_axes} numbers, '
                              f'got {value!r}') from None
         if array.ndim == 0:
@@ -338,6 +336,10 @@ class StreamingShaper:
         """Process input ``u`` (shape checked); return the internal output array."""
         u_bytes = u.tobytes()
         changed = u_bytes != self._input_bytes
+        if changed and self._started and np.array_equal(u, self._last_input()):
+            # Equal values, other bytes: -0.0 after 0.0 is no move.
+            changed = False
+            u_bytes = self._input_bytes
         if changed:
             # (math.isfinite over a list is the cheapest check for a few axes.)
             if not (all(map(math.isfinite, u.tolist())) if u.size <= 32

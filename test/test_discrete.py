@@ -334,3 +334,11 @@ def test_hand_made_taps_are_checked_and_normalized():
             DiscreteShaper(delays, weights, 0.01)
     with pytest.raises(ValueError, match='method'):
         DiscreteShaper([0], [1.0], 0.01, method='other')
+
+
+def test_absurd_rates_and_frequencies_raise_value_error():
+    train = zv(zeta=0.1, omega_n=1.0)
+    with pytest.raises(ValueError, match='samples'):
+        discretize(train, 1e-300)
+    with pytest.raises(ValueError, match='samples'):
+        discretize(zv(zeta=0.1, omega_n=1e-300), 1.0)

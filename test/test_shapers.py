@@ -422,3 +422,9 @@ def test_hump_peaks_agrees_with_dense_grid():
         np.testing.assert_allclose(shapers.hump_peaks(humps, zeta, params),
                                    hump_peaks(train, zeta, humps, params), rtol=1e-9)
     assert shapers.hump_peaks(1, 0.0, PEIParameters(0.2))[0] > 0.05
+
+
+def test_ei_fit_breakdown_is_reported():
+    # At the corner of its domain the EI fit's middle impulse leaves the shaper: say so.
+    with pytest.raises(ValueError, match='EI fit breaks down'):
+        shapers.ei(0.2, zeta=0.4, omega_n=WN)

@@ -260,9 +260,9 @@ def test_random_switch_sequences_match_the_increment_model(seed, n_axes, switche
 # Exact settling on long streams.
 
 def test_bit_exact_settling_after_a_million_random_steps():
-    # 250 000 samples on 4 axes: 10^6 random steps, the ring wrapped ~4000 times.
+    # 10^6 samples (calls of step) on 2 axes, the ring wrapped ~16000 times.
     shaper = pei3()
-    n_samples, n_axes = 250_000, 4
+    n_samples, n_axes = 1_000_000, 2
     rng = np.random.default_rng(5)
     signal = random_steps(rng, n_samples, n_axes, probability=0.2)
     signal *= rng.uniform(1.0, 1e4, n_axes)  # unequal magnitudes, no pretty numbers
@@ -458,3 +458,18 @@ def test_many_retunings_between_short_and_long_shapers():
     assert s.step(signal[-1]).tobytes() == signal[-1].tobytes()
     assert np.abs(s.step([1.0, 1.0]) - (signal[-1] + short.weights[0] * (1.0 - signal[-1]))
                   ).max() < 1e-15
+
+
+def test_signed_zero_and_huge_integers():
+    s = StreamingShaper(pei3(), 0.01, 1)
+    s.step(0.0)
+    for _ in range(s.shaper.span + 1):
+        s.step(0.0)
+    assert s.settled
+    # -0.0 equals 0.0: no move, still settled.
+    assert s.step(-0.0) == 0.0 and s.settled
+    with pytest.raises(ValueError, match='finite'):
+        s.step(10 ** 400)
+    with pytest.raises(ValueError, match='finite'):
+        StreamingShaper(pei3(), 0.01, 2).step([1.0, 10 ** 400])
+    assert s.settled and s.step(0.0) == 0.0
