@@ -626,7 +626,7 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
             t, raw, shaped, cases, marks=rest,
             title=f'peis_shaper demo: {label} at {config.rate_hz:g} Hz, design mode '
                   f'{config.omega_n / (2 * math.pi):.3g} Hz, ζ = {config.zeta:g}')
-        print(f'wrote {plotting.save(figure, args.output)}')
+        print(f'wrote {plotting.save(figure, args.output, make_dirs=True)}')
     return 0
 
 

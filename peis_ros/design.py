@@ -412,7 +412,7 @@ def make_figures(outdir: str, quick: bool = False) -> List[str]:
     zeta, omega_n = FIGURE_ZETA, FIGURE_OMEGA_N
 
     def save(figure, name):
-        paths.append(plotting.save(figure, os.path.join(outdir, name), dpi=dpi))
+        paths.append(plotting.save(figure, os.path.join(outdir, name), dpi=dpi, make_dirs=True))
 
     ranges = {1: (0.5, 1.6), 2: (0.4, 1.9), 3: (0.3, 3.0)}
     for humps in (1, 2, 3):

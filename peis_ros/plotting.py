@@ -34,10 +34,15 @@ def new_figure(width: float = 8.0, height: float = 4.8) -> Figure:
     return figure
 
 
-def save(figure: Figure, path: str, dpi: float = DPI) -> str:
-    """Write ``figure`` to ``path`` (PNG at ``dpi``), creating the directory; return the path."""
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
+def save(figure: Figure, path: str, dpi: float = DPI, make_dirs: bool = False) -> str:
+    """
+    Write ``figure`` to ``path`` (PNG at ``dpi``) and return the path.
+
+    The directory must exist unless ``make_dirs`` (for output folders a tool owns, such as
+    ``figures OUTDIR`` or the demo's ``out/``).
+    """
+    if make_dirs:
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     figure.savefig(path, dpi=dpi, format='png')
     return path
 

@@ -168,6 +168,10 @@ def test_plots_are_written(capsys, tmp_path):
     sensitivity = tmp_path / 'plots' / 'sensitivity.png'
     log = tmp_path / 'log.png'
     steps = tmp_path / 'steps.png'
+    # A missing directory is an error, not created behind the user's back.
+    status, _, err = run_cli(capsys, *BASE, '--plot', str(sensitivity))
+    assert status == 2 and 'No such file or directory' in err
+    sensitivity.parent.mkdir()
     status, _, first = run_cli(capsys, *BASE, '--rate-hz', '200', '--plot', str(sensitivity),
                                '--step-plot', str(steps))
     assert status == 0, first

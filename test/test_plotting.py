@@ -9,6 +9,7 @@ from peis_ros import plotting
 from peis_ros.discrete import discretize
 from peis_ros.sensitivity import sensitivity_curve
 from peis_ros.shapers import make_shaper
+import pytest
 
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 ZETA, OMEGA_N = 0.05, 2.0 * math.pi
@@ -34,7 +35,9 @@ def test_sensitivity_figure_draws_every_curve_the_vtol_line_and_the_band(tmp_pat
                                sensitivity_curve(shapers()[0][1], ZETA, OMEGA_N, ratios))
     assert any('insensitivity' in text.get_text() for text in axis.get_legend().get_texts())
     assert 'rad/s' in axis.get_xlabel()
-    path = plotting.save(figure, str(tmp_path / 'a' / 'sensitivity.png'))
+    with pytest.raises(FileNotFoundError):
+        plotting.save(figure, str(tmp_path / 'a' / 'sensitivity.png'))
+    path = plotting.save(figure, str(tmp_path / 'a' / 'sensitivity.png'), make_dirs=True)
     assert open(path, 'rb').read(8) == PNG_SIGNATURE
 
 
