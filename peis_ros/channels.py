@@ -9,15 +9,18 @@ of stamped outputs is passed in.
 """
 
 import array
+import math
 from typing import Dict, Optional, Sequence, Tuple
 
+from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import Twist, TwistStamped
 import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 __all__ = [
-    'DROP_REASONS', 'InputRejected', 'Codec', 'Float64Codec', 'Float64MultiArrayCodec',
+    'DROP_REASONS', 'MAX_NAME_CHARS', 'MAX_LAYOUT_DIMS', 'STAMP_RESYNC_AFTER', 'StampOrder',
+    'InputRejected', 'Codec', 'Float64Codec', 'Float64MultiArrayCodec',
     'JointStateCodec', 'TwistCodec', 'TwistStampedCodec', 'make_codec',
 ]
 
@@ -30,7 +33,18 @@ DROP_REASONS = (
     'unknown_joint',    # joint_state: a name the channel does not shape
     'missing_joint',    # joint_state: a joint of the channel not in the message
     'duplicate_joint',  # joint_state: a name given twice
+    'out_of_order',     # stamped types: a header stamp older than the newest accepted one
 )
+
+# Longest frame_id or joint name (characters) a message may carry: they are copied to every
+# output, so a hostile string must not be multiplied.
+MAX_NAME_CHARS = 1024
+# Float64MultiArray: most layout dimensions an input may carry (copied to every output too).
+MAX_LAYOUT_DIMS = 16
+# Stamped types: after this many out-of-order messages in a row the source's clock is taken to
+# have been reset (a restarted simulation, a bogus future stamp): the next message is accepted
+# and its stamp is the new reference.
+STAMP_RESYNC_AFTER = 10
 
 
 class InputRejected(ValueError):
@@ -54,8 +68,56 @@ def _vector(values) -> np.ndarray:
     return np.array(values, dtype=np.float64).reshape(-1)
 
 
+def _check_name(name: str, what: str) -> str:
+    if len(name) > MAX_NAME_CHARS:
+        raise InputRejected('too_large', f'{what} has {len(name)} characters, more than '
+                                         f'{MAX_NAME_CHARS}')
+    return name
+
+
+class StampOrder:
+    """
+    The newest header stamp a channel accepted: older ones are out of order.
+
+    Zero (unset) and negative stamps are never judged. :meth:`check` raises for an older
+    stamp, unless STAMP_RESYNC_AFTER older ones came in a row (then the source's clock was
+    reset: the stamp is taken, and becomes the reference once :meth:`accept` is called).
+    """
+
+    def __init__(self):
+        self.newest_ns: Optional[int] = None
+        self.stale_run = 0
+        self.resyncs = 0
+
+    def check(self, stamp) -> int:
+        """Return ``stamp`` in ns if it may be accepted, else raise InputRejected."""
+        ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        if ns > 0 and self.newest_ns is not None and ns < self.newest_ns and \
+                self.stale_run < STAMP_RESYNC_AFTER:
+            self.stale_run += 1
+            raise InputRejected('out_of_order', f'stamp {ns * 1e-9:.9f} s is older than the '
+                                                f'newest accepted, {self.newest_ns * 1e-9:.9f} s')
+        return ns
+
+    def accept(self, ns: int) -> None:
+        """Record the stamp (from :meth:`check`) of an accepted message."""
+        if ns <= 0:
+            return
+        if self.newest_ns is not None and ns < self.newest_ns:
+            self.resyncs += 1  # STAMP_RESYNC_AFTER stale ones in a row: a new timeline
+        self.newest_ns = ns
+        self.stale_run = 0
+
+    def forget(self) -> None:
+        """Judge the next stamp afresh (a new publisher, a jump of the node's clock)."""
+        self.newest_ns = None
+        self.stale_run = 0
+
+
 def _check_finite(values: np.ndarray, what: str) -> np.ndarray:
-    if not np.all(np.isfinite(values)):
+    # math.isfinite over a list is the cheapest check for a few values.
+    if not (all(map(math.isfinite, values.tolist())) if values.size <= 32
+            else np.isfinite(values).all()):
         bad = int(np.flatnonzero(~np.isfinite(values))[0])
         raise InputRejected('non_finite', f'{what}[{bad}] is {values[bad]!r}')
     return values
@@ -76,10 +138,19 @@ class Codec:
 
     type_name = ''
     message_type = None
+    # Whether outputs carry a stamp (encode's ``stamp``).
+    stamped = False
 
     def __init__(self, axes: int = 0, max_axes: int = 256):
         self.max_axes = int(max_axes)
         self.axes = int(axes) or None
+        # Stamped types: the order of the accepted stamps; None for types without a header.
+        self.stamps: Optional[StampOrder] = None
+
+    def forget_stamps(self) -> None:
+        """Judge the next input's stamp afresh (its publisher or the clock changed)."""
+        if self.stamps is not None:
+            self.stamps.forget()
 
     @property
     def size(self) -> Optional[int]:
@@ -105,7 +176,12 @@ class Codec:
         raise NotImplementedError
 
     def encode(self, values: np.ndarray, stamp=None):
-        """Return a message of the channel's type carrying ``values`` (stamped at ``stamp``)."""
+        """
+        Return a message of the channel's type carrying ``values`` (stamped at ``stamp``).
+
+        The codec refills one message object on every call (building a message costs more
+        than shaping): publish it, or copy it, before the next call.
+        """
         raise NotImplementedError
 
 
@@ -117,6 +193,7 @@ class Float64Codec(Codec):
 
     def __init__(self, axes: int = 0, max_axes: int = 256):
         super().__init__(1, max_axes)
+        self._out = Float64()
 
     def decode(self, msg: Float64) -> np.ndarray:
         """Return ``[msg.data]``."""
@@ -124,7 +201,8 @@ class Float64Codec(Codec):
 
     def encode(self, values: np.ndarray, stamp=None) -> Float64:
         """Return a Float64 with ``values[0]``."""
-        return Float64(data=float(values[0]))
+        self._out.data = float(values[0])
+        return self._out
 
 
 class Float64MultiArrayCodec(Codec):
@@ -141,10 +219,18 @@ class Float64MultiArrayCodec(Codec):
     def __init__(self, axes: int = 0, max_axes: int = 256):
         super().__init__(axes, max_axes)
         self._layout = None
+        self._out = Float64MultiArray()
 
     def decode(self, msg: Float64MultiArray) -> np.ndarray:
         """Return the data array."""
         self._check_length(len(msg.data), 'data')
+        dims = msg.layout.dim
+        if dims:
+            if len(dims) > MAX_LAYOUT_DIMS:
+                raise InputRejected('too_large', f'layout has {len(dims)} dimensions, more '
+                                                 f'than {MAX_LAYOUT_DIMS}')
+            for dim in dims:
+                _check_name(dim.label, 'a layout label')
         values = _check_finite(_vector(msg.data), 'data')
         self.axes = values.size
         self._layout = msg.layout
@@ -152,7 +238,8 @@ class Float64MultiArrayCodec(Codec):
 
     def encode(self, values: np.ndarray, stamp=None) -> Float64MultiArray:
         """Return a Float64MultiArray with ``values`` and the latest input's layout."""
-        msg = Float64MultiArray(data=_float_array(values))
+        msg = self._out
+        msg.data = _float_array(values)
         if self._layout is not None:
             msg.layout = self._layout
         return msg
@@ -181,6 +268,7 @@ class TwistCodec(Codec):
 
     def __init__(self, axes: int = 0, max_axes: int = 256):
         super().__init__(6, max_axes)
+        self._out = Twist()
 
     def decode(self, msg: Twist) -> np.ndarray:
         """Return the six velocity components."""
@@ -188,9 +276,8 @@ class TwistCodec(Codec):
 
     def encode(self, values: np.ndarray, stamp=None) -> Twist:
         """Return a Twist with ``values``."""
-        msg = Twist()
-        _TwistValues.write(values, msg)
-        return msg
+        _TwistValues.write(values, self._out)
+        return self._out
 
 
 class TwistStampedCodec(Codec):
@@ -198,22 +285,26 @@ class TwistStampedCodec(Codec):
 
     type_name = 'twist_stamped'
     message_type = TwistStamped
+    stamped = True
 
     def __init__(self, axes: int = 0, max_axes: int = 256):
         super().__init__(6, max_axes)
         self._frame_id = ''
+        self.stamps = StampOrder()
+        self._out = TwistStamped()
 
     def decode(self, msg: TwistStamped) -> np.ndarray:
         """Return the six velocity components."""
+        frame_id = _check_name(msg.header.frame_id, 'frame_id')
         values = _TwistValues.read(msg.twist)
-        self._frame_id = msg.header.frame_id
+        self.stamps.accept(self.stamps.check(msg.header.stamp))
+        self._frame_id = frame_id
         return values
 
     def encode(self, values: np.ndarray, stamp=None) -> TwistStamped:
         """Return a TwistStamped with ``values``, stamped ``stamp``, the latest frame_id."""
-        msg = TwistStamped()
-        if stamp is not None:
-            msg.header.stamp = stamp
+        msg = self._out
+        msg.header.stamp = stamp if stamp is not None else TimeMsg()
         msg.header.frame_id = self._frame_id
         _TwistValues.write(values, msg.twist)
         return msg
@@ -242,6 +333,7 @@ class JointStateCodec(Codec):
 
     type_name = 'joint_state'
     message_type = JointState
+    stamped = True
 
     def __init__(self, axes: int = 0, max_axes: int = 256, joints: Sequence[str] = ()):
         super().__init__(axes, max_axes)
@@ -265,6 +357,8 @@ class JointStateCodec(Codec):
         self.joints: Optional[Tuple[str, ...]] = joints or None
         self._fields: Optional[Tuple[str, ...]] = None
         self._frame_id = ''
+        self.stamps = StampOrder()
+        self._out = JointState()
 
     @property
     def size(self) -> Optional[int]:
@@ -292,6 +386,8 @@ class JointStateCodec(Codec):
             raise InputRejected('duplicate_joint', f'joint {duplicate!r} is named twice')
         if self._index is None:
             self._check_length(len(names), 'name')
+            for name in names:
+                _check_name(name, 'a joint name')
             return np.arange(len(names))
         unknown = [n for n in names if n not in self._index]
         if unknown:
@@ -304,6 +400,7 @@ class JointStateCodec(Codec):
 
     def decode(self, msg: JointState) -> np.ndarray:
         """Return positions then velocities in channel joint order."""
+        frame_id = _check_name(msg.header.frame_id, 'frame_id')
         names = list(msg.name)
         arrays = {'position': msg.position, 'velocity': msg.velocity}
         lengths = {field: len(values) for field, values in arrays.items()}
@@ -338,6 +435,7 @@ class JointStateCodec(Codec):
                 values[row] = data
             else:
                 values[row, order] = data
+        self.stamps.accept(self.stamps.check(msg.header.stamp))
         if self._fields is None:
             # The first accepted message fixes the layout.
             self._fields = fields
@@ -346,16 +444,15 @@ class JointStateCodec(Codec):
             if names and self._index is None:
                 self.joints = tuple(names)
                 self._index = {name: i for i, name in enumerate(self.joints)}
-        self._frame_id = msg.header.frame_id
+        self._frame_id = frame_id
         return values.reshape(-1)
 
     def encode(self, values: np.ndarray, stamp=None) -> JointState:
         """Return a JointState with the channel's names, shaped arrays, stamped ``stamp``."""
-        msg = JointState()
-        if stamp is not None:
-            msg.header.stamp = stamp
+        msg = self._out
+        msg.header.stamp = stamp if stamp is not None else TimeMsg()
         msg.header.frame_id = self._frame_id
-        if self.joints is not None:
+        if self.joints is not None and not msg.name:
             msg.name = list(self.joints)
         rows = np.asarray(values, dtype=np.float64).reshape(len(self._fields), -1)
         for field, row in zip(self._fields, rows):

@@ -16,12 +16,13 @@ from rcl_interfaces.msg import ParameterType
 
 __all__ = [
     'ConfigError', 'ParameterSpec', 'NODE_PARAMETERS', 'SHAPER_PARAMETERS', 'CHANNEL_TYPES',
-    'MODES', 'RELIABILITIES', 'channel_parameters', 'check_value', 'check_channel_name',
-    'ShaperConfig', 'ShaperDesign', 'build_shaper',
+    'MODES', 'EXECUTORS', 'RELIABILITIES', 'channel_parameters', 'check_value',
+    'check_channel_name', 'ShaperConfig', 'ShaperDesign', 'build_shaper',
 ]
 
 CHANNEL_TYPES = ('float64', 'float64_multi_array', 'joint_state', 'twist', 'twist_stamped')
 MODES = ('timer', 'message')
+EXECUTORS = ('single_threaded', 'multi_threaded', 'events')
 RELIABILITIES = ('reliable', 'best_effort')
 DESIGN_METHODS = ('exact', 'fit')
 DISCRETIZATIONS = ('exact', 'linear', 'round')
@@ -173,6 +174,13 @@ STARTUP_PARAMETERS = (
         'max_axes', 256,
         'Largest number of values per message; larger messages are dropped (too_large).',
         read_only=True, minimum=1, maximum=65536),
+    ParameterSpec(
+        'executor', 'single_threaded',
+        'rclpy executor: single_threaded (default: one thread runs everything, a shaper '
+        'design stalls the samples while it runs), multi_threaded (samples and parameter '
+        'services in separate threads, so a design does not stall the loop) or events '
+        '(rclpy.experimental.EventsExecutor).',
+        read_only=True, choices=EXECUTORS),
 )
 
 NODE_PARAMETERS = SHAPER_PARAMETERS + OUTPUT_PARAMETERS + STARTUP_PARAMETERS

@@ -10,23 +10,32 @@ Run it with ``ros2 run peis_ros peis_shaper --ros-args --params-file config/peis
 or ``python -m peis_ros.shaper_node --ros-args ...``; see docs/node.md for the parameters.
 """
 
-from collections import Counter, deque
+from collections import Counter, deque, OrderedDict
 import math
 import sys
-from typing import Dict, List, Optional
+import threading
+import time
+from typing import Dict, List, Optional, Union
 
+from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from peis_ros.channels import Codec, DROP_REASONS, InputRejected, make_codec
 from peis_ros.discrete import min_sample_rate
 from peis_ros.params import build_shaper, channel_parameters, check_channel_name, check_value
-from peis_ros.params import ConfigError, NODE_PARAMETERS, OUTPUT_PARAMETERS, ParameterSpec
+from peis_ros.params import ConfigError, EXECUTORS, NODE_PARAMETERS, OUTPUT_PARAMETERS
+from peis_ros.params import ParameterSpec
 from peis_ros.params import SHAPER_PARAMETERS, ShaperConfig, ShaperDesign
 from peis_ros.streaming import StreamingShaper
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
+from rclpy.duration import Duration
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -39,6 +48,8 @@ RATE_TOLERANCE = 0.2
 # Message mode: arrivals the rate is measured over (and the fewest before judging it).
 RATE_WINDOW = 50
 RATE_MIN_SAMPLES = 10
+# Message mode: the arrival rate is computed every this many messages.
+RATE_CHECK_EVERY = 10
 # Message mode: a gap longer than this many periods while the output is settled is a pause
 # between moves, not a rate error (nothing was pending): the rate is measured afresh after it.
 PAUSE_PERIODS = 10
@@ -47,6 +58,15 @@ OVERRUN_FRACTION = 0.5
 # Seconds between repeats of the same warning.
 WARN_THROTTLE_S = 5.0
 DIAGNOSTICS_PERIOD_S = 1.0
+# Shaper designs (and refusals) kept for retunes back to earlier values.
+DESIGN_CACHE_SIZE = 32
+# executor multi_threaded: how long (s) a thread may hold the GIL while another waits for it
+# (CPython's default is 5 ms, five ticks at 1 kHz: a design would still stall the loop).
+SWITCH_INTERVAL_S = 2e-4
+# executor events: spin_once timeout (s); rclpy's EventsExecutor only runs callbacks this way.
+EVENTS_SPIN_TIMEOUT_S = 0.1
+# use_sim_time: a forward jump of the node clock by more than this (s) is counted as a jump.
+CLOCK_JUMP_FORWARD_S = 1.0
 
 _SHAPER_NAMES = frozenset(spec.name for spec in SHAPER_PARAMETERS)
 _WRITABLE = {spec.name: spec for spec in SHAPER_PARAMETERS + OUTPUT_PARAMETERS}
@@ -112,6 +132,9 @@ class _Channel:
         # Message mode: receive times (ns, node clock) of the latest messages.
         self.arrivals: deque = deque(maxlen=RATE_WINDOW)
         self.arrival_rate_hz = math.nan
+        # Publishers matched on the input topic: now, and ever (restarts count again).
+        self.publishers = 0
+        self.publishers_seen = 0
 
     @property
     def dropped_total(self) -> int:
@@ -150,10 +173,26 @@ class ShaperNode(Node):
         values = {spec.name: self._declare(spec) for spec in NODE_PARAMETERS}
         self._rate_hz = float(values['rate_hz'])
         self._sample_period = 1.0 / self._rate_hz
+        self._period_ns = round(1e9 * self._sample_period)
         self._mode = values['mode']
+        self.executor_name = values['executor']
         self._publish_when_settled = bool(values['publish_when_settled'])
+        # Held while the streams are stepped or their shaper swapped: with the multi_threaded
+        # executor the parameter services run in another thread than the samples.
+        self._lock = threading.Lock()
+        # The samples (inputs, ticks, diagnostics) run in one group; the parameter services
+        # stay in the node's default group, so a multi-threaded executor runs a design beside
+        # the loop instead of in it.
+        self._loop_group = MutuallyExclusiveCallbackGroup()
+        self._designs: 'OrderedDict[ShaperConfig, Union[ShaperDesign, str]]' = OrderedDict()
+        self._retune_started = None
+        self._longest_retune_s = 0.0
+        self._longest_sample_s = 0.0
+        self._clock_jumps = 0
+        self._warned: Dict[tuple, float] = {}
+        self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
         try:
-            self._design = build_shaper(ShaperConfig.from_mapping(values), self._sample_period)
+            self._design = self._design_for(ShaperConfig.from_mapping(values))
         except ConfigError as error:
             summary = ShaperConfig.from_mapping(values).summary()
             raise ConfigError(f'cannot build the configured shaper ({summary}, rate_hz='
@@ -172,22 +211,42 @@ class ShaperNode(Node):
         self._channels: List[_Channel] = []
         for name in channel_names:
             self._channels.append(self._make_channel(name, int(values['max_axes']), qos))
+        self._stamped = any(channel.codec.stamped for channel in self._channels)
 
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
+        # Without rclpy's default QoS-event handlers (they only log incompatible QoS): the
+        # single-threaded executor walks every handler on every wake-up, so each costs the
+        # loop a few microseconds per sample. The channels keep theirs.
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
         self._train_publisher = self.create_publisher(
-            Float64MultiArray, '~/impulse_train', latched)
+            Float64MultiArray, '~/impulse_train', latched, event_callbacks=quiet)
         self._taps_publisher = self.create_publisher(
-            Float64MultiArray, '~/discrete_taps', latched)
-        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+            Float64MultiArray, '~/discrete_taps', latched, event_callbacks=quiet)
+        self._diagnostics_publisher = self.create_publisher(
+            DiagnosticArray, '/diagnostics', 10, event_callbacks=quiet)
 
         self._timer_overruns = 0
-        self._last_tick = None
+        self._ticks = 0
+        self._missed_ticks = 0
+        self._last_tick_ns = None
         self._tick_timer = None
+        # On simulated time the ticks follow /clock. Otherwise they run on the steady clock,
+        # so a step of the system clock (NTP, a manual date) neither stalls nor bursts them;
+        # stamps are the node clock's time either way.
+        self._tick_clock = self.get_clock() if self._use_sim_time else \
+            Clock(clock_type=ClockType.STEADY_TIME)
         if self._mode == 'timer':
-            self._tick_timer = self.create_timer(self._sample_period, self._on_tick)
-        self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD_S,
-                                                    self._publish_diagnostics)
+            self._tick_timer = self.create_timer(self._sample_period, self._on_tick,
+                                                 callback_group=self._loop_group,
+                                                 clock=self._tick_clock)
+        self._diagnostics_timer = self.create_timer(
+            DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, callback_group=self._loop_group,
+            clock=self._tick_clock)
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=Duration(seconds=CLOCK_JUMP_FORWARD_S),
+                          min_backward=Duration(nanoseconds=-1), on_clock_change=True),
+            post_callback=self._on_clock_jump)
 
         # Registered last: the declarations above are checked by _setup itself.
         self.add_pre_set_parameters_callback(self._convert_parameters)
@@ -258,12 +317,15 @@ class ShaperNode(Node):
         except ValueError as error:
             raise ConfigError(f'channel {name!r}: {error}') from None
         channel = _Channel(name, codec)
+        events = SubscriptionEventCallbacks(
+            matched=lambda info, channel=channel: self._on_matched(channel, info))
         try:
             channel.publisher = self.create_publisher(
                 codec.message_type, values['output_topic'], qos)
             channel.subscription = self.create_subscription(
                 codec.message_type, values['input_topic'],
-                lambda msg, channel=channel: self._on_input(channel, msg), qos)
+                lambda msg, channel=channel: self._on_input(channel, msg), qos,
+                callback_group=self._loop_group, event_callbacks=events)
         except Exception as error:  # rclpy raises several types for invalid topic names.
             raise ConfigError(
                 f'channel {name!r}: input_topic={values["input_topic"]!r} or output_topic='
@@ -290,6 +352,7 @@ class ShaperNode(Node):
 
     def _convert_parameters(self, parameters: List[Parameter]) -> List[Parameter]:
         """Take an integer sent to a double parameter (``ros2 param set ... zeta 0``) as double."""
+        self._retune_started = time.perf_counter()
         converted = []
         for parameter in parameters:
             if parameter.type_ == Parameter.Type.INTEGER and self.has_parameter(parameter.name) \
@@ -303,6 +366,19 @@ class ShaperNode(Node):
     def _check_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
         """Check a change by building the shaper it gives; keep it for _apply_parameters."""
         self._pending_design = None
+        try:
+            return self._check_changes(parameters)
+        finally:
+            self._note_retune_time()
+
+    def _check_changes(self, parameters: List[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name == 'use_sim_time' and \
+                    bool(parameter.value) != self._use_sim_time:
+                return SetParametersResult(
+                    successful=False,
+                    reason='use_sim_time is read at start-up (it picks the clock the ticks run '
+                           'on); restart the node with -p use_sim_time:=true to change it')
         changes = {p.name: p.value for p in parameters if p.name in _WRITABLE}
         if not changes:
             return SetParametersResult(successful=True)
@@ -316,7 +392,7 @@ class ShaperNode(Node):
             current = self._design.config
             config = current._replace(**shaper_changes)
             try:
-                design = build_shaper(config, self._sample_period)
+                design = self._design_for(config)
             except ConfigError as error:
                 asked = ', '.join(f'{n}={_format(v)}' for n, v in shaper_changes.items())
                 reason = str(error)
@@ -337,26 +413,64 @@ class ShaperNode(Node):
         design, self._pending_design = self._pending_design, None
         if design is None:
             return
-        self._design = design
         active = design.active_discrete
-        for channel in self._channels:
-            if channel.stream is not None:
-                channel.stream.set_shaper(active)
+        with self._lock:
+            self._design = design
+            for channel in self._channels:
+                if channel.stream is not None:
+                    channel.stream.set_shaper(active)
         self._publish_shaper()
         self.get_logger().info(f'now shaping with {self._describe_design(design)}')
+        self._note_retune_time()
+
+    def _design_for(self, config: ShaperConfig) -> ShaperDesign:
+        """
+        Return the design of ``config``, from the cache when it was designed before.
+
+        Refusals are cached too (a design that fails takes the longest). ``enabled`` does not
+        change the design, so switching the bypass never designs anything.
+        """
+        key = config._replace(enabled=True)
+        cached = self._designs.get(key)
+        if cached is None:
+            try:
+                cached = build_shaper(key, self._sample_period)
+            except ConfigError as error:
+                cached = str(error)
+            self._designs[key] = cached
+            while len(self._designs) > DESIGN_CACHE_SIZE:
+                self._designs.popitem(last=False)
+        else:
+            self._designs.move_to_end(key)
+        if isinstance(cached, str):
+            raise ConfigError(cached)
+        return cached._replace(config=config)
+
+    def _note_retune_time(self) -> None:
+        if self._retune_started is not None:
+            self._longest_retune_s = max(self._longest_retune_s,
+                                         time.perf_counter() - self._retune_started)
 
     # ----------------------------------------------------------------------------------------
     # Samples.
 
     def _on_input(self, channel: _Channel, msg) -> None:
+        started = time.perf_counter()
+        with self._lock:
+            self._take_input(channel, msg)
+        if self._mode == 'message':
+            self._longest_sample_s = max(self._longest_sample_s, time.perf_counter() - started)
+
+    def _take_input(self, channel: _Channel, msg) -> None:
         try:
             values = channel.codec.decode(msg)
         except InputRejected as rejected:
             channel.dropped[rejected.reason] += 1
-            self.get_logger().warn(
-                f'channel {channel.name}: dropped a message on {channel.subscription.topic_name}'
-                f' ({rejected.reason}: {rejected.detail}); {channel.dropped_total} dropped so '
-                'far', throttle_duration_sec=WARN_THROTTLE_S)
+            self._warn(
+                ('dropped', channel.name),
+                lambda: f'channel {channel.name}: dropped a message on '
+                        f'{channel.subscription.topic_name} ({rejected.reason}: '
+                        f'{rejected.detail}); {channel.dropped_total} dropped so far')
             return
         channel.received += 1
         channel.latest = values
@@ -366,49 +480,114 @@ class ShaperNode(Node):
                 self._design.active_discrete, self._sample_period, n_axes=values.size,
                 initial=values)
         if self._mode == 'message':
-            now = self.get_clock().now()
-            self._measure_arrival(channel, now.nanoseconds)
-            self._step(channel, now.to_msg(), publish_always=True)
+            self._measure_arrival(channel, self._now_ns())
+            self._step(channel, self._stamp() if channel.codec.stamped else None,
+                       publish_always=True)
+
+    def _now_ns(self) -> int:
+        """Return the time (ns) intervals are measured in: node clock on sim time, else steady."""
+        if self._use_sim_time:
+            return self.get_clock().now().nanoseconds
+        return time.monotonic_ns()
+
+    def _stamp(self) -> TimeMsg:
+        """Return the node clock's time as a stamp (its ROS time is the system time)."""
+        if self._use_sim_time:
+            return self.get_clock().now().to_msg()
+        now = time.time_ns()  # what rcl's ROS time reads without a time override
+        return TimeMsg(sec=now // 1_000_000_000, nanosec=now % 1_000_000_000)
 
     def _measure_arrival(self, channel: _Channel, now_ns: int) -> None:
         if channel.arrivals and channel.stream.settled and \
                 (now_ns - channel.arrivals[-1]) * 1e-9 > PAUSE_PERIODS * self._sample_period:
             channel.arrivals.clear()
         channel.arrivals.append(now_ns)
-        if len(channel.arrivals) < RATE_MIN_SAMPLES:
+        if len(channel.arrivals) < RATE_MIN_SAMPLES or channel.received % RATE_CHECK_EVERY:
             return
         span_s = (channel.arrivals[-1] - channel.arrivals[0]) * 1e-9
         if span_s <= 0.0:
             return
         channel.arrival_rate_hz = (len(channel.arrivals) - 1) / span_s
         if abs(channel.arrival_rate_hz / self._rate_hz - 1.0) > RATE_TOLERANCE:
-            self.get_logger().warn(
-                f'channel {channel.name}: messages arrive at {channel.arrival_rate_hz:.4g} Hz, '
-                f'more than {RATE_TOLERANCE:.0%} off rate_hz={self._rate_hz:g}; mode message '
-                "takes every message as one sample at 1/rate_hz, so the shaper's delays are "
-                "scaled by the mismatch: set rate_hz to the publisher's rate or use mode timer",
-                throttle_duration_sec=WARN_THROTTLE_S)
+            self._warn(
+                ('rate', channel.name),
+                lambda: f'channel {channel.name}: messages arrive at '
+                        f'{channel.arrival_rate_hz:.4g} Hz, more than {RATE_TOLERANCE:.0%} off '
+                        f'rate_hz={self._rate_hz:g}; mode message takes every message as one '
+                        "sample at 1/rate_hz, so the shaper's delays are scaled by the "
+                        "mismatch: set rate_hz to the publisher's rate or use mode timer")
 
     def _on_tick(self) -> None:
-        now = self.get_clock().now()
-        if self._last_tick is not None:
-            elapsed_s = (now - self._last_tick).nanoseconds * 1e-9
-            if elapsed_s > (1.0 + OVERRUN_FRACTION) * self._sample_period:
-                self._timer_overruns += 1
-        self._last_tick = now
-        stamp = now.to_msg()
-        for channel in self._channels:
-            if channel.stream is not None:
-                self._step(channel, stamp, publish_always=self._publish_when_settled)
+        started = time.perf_counter()
+        with self._lock:
+            tick_ns = self._now_ns()
+            self._ticks += 1
+            if self._last_tick_ns is not None:
+                elapsed_ns = tick_ns - self._last_tick_ns
+                if elapsed_ns > (1.0 + OVERRUN_FRACTION) * self._period_ns:
+                    self._timer_overruns += 1
+                    # The timer skips the periods it missed: count them.
+                    self._missed_ticks += max(round(elapsed_ns / self._period_ns) - 1, 1)
+            self._last_tick_ns = tick_ns
+            stamp = self._stamp() if self._stamped else None
+            for channel in self._channels:
+                if channel.stream is not None:
+                    self._step(channel, stamp, publish_always=self._publish_when_settled)
+        self._longest_sample_s = max(self._longest_sample_s, time.perf_counter() - started)
+
+    def _on_clock_jump(self, jump: TimeJump) -> None:
+        """
+        Forget what depended on the node clock's continuity when it jumps (simulated time).
+
+        The streams keep their state (a sample is a sample, whatever its time): the output
+        goes on from where it was, one shaper step per tick. Tick intervals are measured
+        afresh (a jump is not a missed tick), message-mode arrival rates too, and the next
+        stamp of each stamped input is judged afresh.
+        """
+        with self._lock:
+            self._clock_jumps += 1
+            self._last_tick_ns = None
+            for channel in self._channels:
+                channel.arrivals.clear()
+                channel.codec.forget_stamps()
+        self._warn(('clock',), lambda: f'the node clock jumped by '
+                                       f'{jump.delta.nanoseconds * 1e-9:+.9g} s; shaping goes '
+                                       'on from the current output')
+
+    def _warn(self, key, message) -> None:
+        """
+        Log ``message()`` as a warning unless the same ``key`` was logged in WARN_THROTTLE_S.
+
+        Throttled here, not by rclpy: rclpy's logger inspects the caller's frame and source
+        file on every call, throttled or not (about 0.5 ms), which a stream of bad messages
+        would pay per message.
+        """
+        now = time.monotonic()
+        last = self._warned.get(key)
+        if last is not None and now - last < WARN_THROTTLE_S:
+            return
+        self._warned[key] = now
+        self.get_logger().warn(message())
+
+    def _on_matched(self, channel: _Channel, info) -> None:
+        """Count publishers on a channel's input; a new one's stamps are judged afresh."""
+        with self._lock:
+            channel.publishers = info.current_count
+            channel.publishers_seen = info.total_count
+            if info.current_count_change > 0:
+                channel.codec.forget_stamps()
 
     def _step(self, channel: _Channel, stamp, publish_always: bool) -> None:
         output = channel.stream.step(channel.latest)
-        moving = (channel.last_output is None or not channel.stream.settled
-                  or not np.array_equal(output, channel.last_output))
+        if not publish_always:
+            moving = (channel.last_output is None or not channel.stream.settled
+                      or not np.array_equal(output, channel.last_output))
+            if not moving:
+                channel.last_output = output
+                return
         channel.last_output = output
-        if moving or publish_always:
-            channel.publisher.publish(channel.codec.encode(output, stamp))
-            channel.published += 1
+        channel.publisher.publish(channel.codec.encode(output, stamp))
+        channel.published += 1
 
     # ----------------------------------------------------------------------------------------
     # Reporting.
@@ -451,7 +630,14 @@ class ShaperNode(Node):
             'min_rate_hz': repr(float(min_sample_rate(train))) if config.shaper != 'none'
             else '0.0',
             'mode': self._mode,
+            'executor': self.executor_name,
             'timer_overruns': str(self._timer_overruns),
+            'ticks': str(self._ticks),
+            'missed_ticks': str(self._missed_ticks),
+            'longest_sample_s': repr(self._longest_sample_s),
+            'longest_retune_s': repr(self._longest_retune_s),
+            'designs_cached': str(len(self._designs)),
+            'clock_jumps': str(self._clock_jumps),
         }
         return DiagnosticStatus(
             level=DiagnosticStatus.OK, name=f'{self.get_name()}: shaper',
@@ -485,7 +671,11 @@ class ShaperNode(Node):
             'received': str(channel.received),
             'published': str(channel.published),
             'dropped': str(total),
+            'publishers': str(channel.publishers),
+            'publishers_seen': str(channel.publishers_seen),
         }
+        if channel.codec.stamps is not None:
+            values['stamp_resyncs'] = str(channel.codec.stamps.resyncs)
         values.update({f'dropped_{r}': str(channel.dropped[r]) for r in DROP_REASONS})
         if self._mode == 'message':
             values['arrival_rate_hz'] = repr(channel.arrival_rate_hz)
@@ -493,6 +683,43 @@ class ShaperNode(Node):
             level=level, name=f'{self.get_name()}: channel {channel.name}', message=message,
             hardware_id=self.get_fully_qualified_name(),
             values=[KeyValue(key=k, value=v) for k, v in values.items()])
+
+
+def spin(node: Node, executor_name: str = 'single_threaded') -> None:
+    """
+    Spin ``node`` with the executor ``executor_name`` (one of EXECUTORS) until shutdown.
+
+    multi_threaded runs the loop's callback group and the parameter services in two threads
+    and shortens the GIL switch interval (SWITCH_INTERVAL_S) so the loop gets the GIL back
+    within that time while a design runs. events spins rclpy.experimental.EventsExecutor
+    through spin_once loops (its spin() runs no callbacks in this rclpy).
+    """
+    if executor_name not in EXECUTORS:
+        raise ValueError(f'executor {executor_name!r} is not one of {", ".join(EXECUTORS)}')
+    context = node.context
+    if executor_name == 'events':
+        from rclpy.experimental import EventsExecutor
+        executor = EventsExecutor(context=context)
+    elif executor_name == 'multi_threaded':
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        executor = MultiThreadedExecutor(num_threads=2, context=context)
+    else:
+        executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        if executor_name == 'events':
+            while context.ok():
+                executor.spin_once(timeout_sec=EVENTS_SPIN_TIMEOUT_S)
+        else:
+            executor.spin()
+    except Exception:
+        # rclpy's signal handler shuts the context down from its own thread, wherever the
+        # executor is (in its wait, in a callback's publish): the error that follows is the
+        # end asked for, not a failure.
+        if context.ok():
+            raise
+    finally:
+        executor.shutdown()
 
 
 def main(args=None) -> int:
@@ -505,7 +732,7 @@ def main(args=None) -> int:
     node = None
     try:
         node = ShaperNode()
-        rclpy.spin(node)
+        spin(node, node.executor_name)
     except ConfigError as error:
         rclpy.logging.get_logger('peis_shaper').fatal(f'refusing to start: {error}')
         return 1

@@ -1,0 +1,991 @@
+#!/usr/bin/env python3
+"""
+Benchmark of the peis_shaper node against a passthrough rclpy node, in one run.
+
+The baseline (bench/passthrough_node.py) subscribes and republishes, nothing else: the cost
+every user has without the shaper. Both run as their own processes, driven from this one (a
+test node in its own rclpy context); trials of the two alternate, so slow drifts of a shared
+machine hit them alike. Sections (``--only`` picks some):
+
+- latency: message mode, 6 axes, inputs at 100 Hz, 1 kHz and 2 kHz; input-to-output latency
+  p50/p99/max per message (the k-th output answers the k-th input; reliable, no loss).
+  Target: added p50 <= 50 us, added p99 <= 200 us over the passthrough.
+- cpu: timer mode at 1 kHz, 6 and 100 axes, inputs at 100 Hz (a random walk: the shaper is
+  always moving); process CPU (utime + stime of every thread). Target: <= 1.25 x passthrough.
+- capacity: message mode, rising input rates: the highest with zero loss (node-side counts on
+  /diagnostics: every message sent received and republished). Target: >= 80 % of the
+  passthrough's. Then the axes per message at 1 kHz (timer mode) before ticks are missed.
+- timer: timer mode at 1 kHz, TwistStamped (the output stamps are the tick times): tick
+  interval p50/p99/max and missed ticks over 60 s without and with a parameter change every
+  100 ms (fresh designs, none from the node's cache: a two-hump design, a three-hump one, a
+  refused three-hump one and back), for the default executor; shorter runs for the
+  multi_threaded and events executors and the passthrough. Target: no missed tick caused by
+  retuning; the node's longest retune (design) time is reported.
+- shutdown: SIGINT and SIGTERM under 1 kHz traffic, per executor: time to exit, exit code,
+  traceback or not.
+
+Every ROS process keeps discovery on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on a
+ROS_DOMAIN_ID reserved with the lock files of test/conftest.py, runs in its own process group
+and is ended by PID (SIGINT, SIGKILL if it hangs). The node processes run without
+ROS_PYTHON_CHECK_FIELDS (rosidl's default: no per-field checks), as in production.
+
+Usage: python bench/bench_node.py [--only SECTION ...] [--quick] [--json FILE]
+"""
+
+import argparse
+import array
+import contextlib
+import fcntl
+from importlib import metadata
+import json
+import math
+import os
+import platform
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+import numpy as np
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Float64MultiArray
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PASSTHROUGH = os.path.join(REPO, 'bench', 'passthrough_node.py')
+SECTIONS = ('latency', 'cpu', 'capacity', 'axes', 'timer', 'shutdown')
+EXECUTOR_OPTIONS = ('multi_threaded', 'events')
+TARGETS = {'passthrough': 'passthrough', 'shaper': 'peis_shaper'}
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+
+# ----------------------------------------------------------------------------------------------
+# Processes.
+
+@contextlib.contextmanager
+def reserved_domain_id():
+    """Hold a ROS_DOMAIN_ID (1..200) no test or benchmark uses (test/conftest.py's locks)."""
+    ids = list(range(1, 201))
+    random.shuffle(ids)
+    for domain_id in ids:
+        lock = open(os.path.join('/tmp', f'peis_ros_domain_{domain_id}.lock'), 'w')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        try:
+            yield domain_id
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+            lock.close()
+        return
+    raise RuntimeError('no free ROS_DOMAIN_ID in 1..200')
+
+
+def node_env(domain_id):
+    """Return the environment of a node process: loopback discovery, ``domain_id``."""
+    env = dict(os.environ)
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain_id),
+               PYTHONUNBUFFERED='1')
+    env.pop('ROS_PYTHON_CHECK_FIELDS', None)
+    return env
+
+
+class Target:
+    """
+    A node process under test, in its own process group, its output in a temporary file.
+
+    ``kind`` is 'shaper' (``python -m peis_ros.shaper_node``) or 'passthrough'; ``options``
+    are the passthrough's own flags, ``ros_args`` follow ``--ros-args``.
+    """
+
+    def __init__(self, kind, domain_id, ros_args=(), options=()):
+        self.kind = kind
+        if kind == 'shaper':
+            command = [sys.executable, '-m', 'peis_ros.shaper_node']
+        else:
+            command = [sys.executable, PASSTHROUGH] + list(options)
+        self.args = command + ['--ros-args'] + list(ros_args)
+        self.env = node_env(domain_id)
+        self.log = tempfile.NamedTemporaryFile(prefix=f'bench_{kind}_', suffix='.log')
+        self.process = None
+
+    @property
+    def status_name(self):
+        """Return the name of the /diagnostics status holding the node's counters."""
+        return 'peis_shaper: channel setpoint' if self.kind == 'shaper' else \
+            'passthrough: passthrough'
+
+    @property
+    def tick_status_name(self):
+        """Return the name of the /diagnostics status holding ticks and missed ticks."""
+        return 'peis_shaper: shaper' if self.kind == 'shaper' else 'passthrough: passthrough'
+
+    def start(self):
+        """Start the process."""
+        self.process = subprocess.Popen(
+            self.args, stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT,
+            env=self.env, cwd=REPO, start_new_session=True)
+        return self
+
+    def running(self):
+        """Return True while the process runs."""
+        return self.process is not None and self.process.poll() is None
+
+    def signal(self, signal_number):
+        """Send ``signal_number`` to the process (by PID)."""
+        if self.running():
+            os.kill(self.process.pid, signal_number)
+
+    def stop(self, timeout=10.0):
+        """End the process with SIGINT, SIGKILL if it does not exit; return its exit code."""
+        if self.process is None:
+            return None
+        if self.process.poll() is None:
+            self.signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.kill(self.process.pid, signal.SIGKILL)
+                self.process.wait(timeout)
+        return self.process.returncode
+
+    def close(self):
+        """Stop the process and delete its log."""
+        try:
+            self.stop()
+        finally:
+            self.log.close()
+
+    def output(self):
+        """Return everything the process wrote so far."""
+        with open(self.log.name, errors='replace') as log:
+            return log.read()
+
+    def cpu_seconds(self):
+        """Return the CPU time (user + system, all threads) the process used so far."""
+        with open(f'/proc/{self.process.pid}/stat') as stat:
+            fields = stat.read().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+    def rss_kb(self):
+        """Return the resident set size of the process, kB."""
+        with open(f'/proc/{self.process.pid}/status') as status:
+            for line in status:
+                if line.startswith('VmRSS:'):
+                    return int(line.split()[1])
+        return 0
+
+    def __enter__(self):
+        """Start the process."""
+        return self.start()
+
+    def __exit__(self, *exc):
+        """Stop the process."""
+        self.close()
+
+
+def shaper_args(mode, rate_hz, *, type_name='float64_multi_array', qos_depth=10,
+                executor='single_threaded', prefix='', extra=()):
+    """Return the ros args of a peis_shaper on the default shaper (PEI-IS2, 2 Hz mode)."""
+    args = ['-p', f'mode:={mode}', '-p', f'rate_hz:={float(rate_hz)}', '-p',
+            f'qos_depth:={qos_depth}', '-p', f'setpoint.type:={type_name}',
+            '-p', f'executor:={executor}', '-p', 'max_axes:=65536']
+    if prefix:
+        args += ['-r', f'setpoint:={prefix}/setpoint',
+                 '-r', f'setpoint_shaped:={prefix}/setpoint_shaped']
+    return args + list(extra)
+
+
+def passthrough_options(mode, rate_hz, *, type_name='float64_multi_array', qos_depth=10):
+    """Return the passthrough's flags."""
+    return ['--mode', mode, '--rate-hz', str(float(rate_hz)), '--type', type_name,
+            '--qos-depth', str(qos_depth)]
+
+
+def passthrough_args(prefix=''):
+    """Return the passthrough's ros args (remapped under ``prefix``)."""
+    if not prefix:
+        return []
+    return ['-r', f'setpoint:={prefix}/setpoint', '-r',
+            f'setpoint_shaped:={prefix}/setpoint_shaped']
+
+
+# ----------------------------------------------------------------------------------------------
+# The driver.
+
+class Stream:
+    """A publisher on a target's input and a subscription on its output."""
+
+    def __init__(self, node, msg_type, prefix, depth, keep=False):
+        qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        self.times = []
+        self.messages = []
+        self.keep = keep
+        self.publisher = node.create_publisher(msg_type, f'{prefix}/setpoint', qos)
+        self.subscription = node.create_subscription(
+            msg_type, f'{prefix}/setpoint_shaped', self._on_output, qos)
+
+    def _on_output(self, msg):
+        self.times.append(time.perf_counter_ns())
+        if self.keep:
+            self.messages.append(msg)
+
+    def matched(self):
+        """Return True when a target subscribes to the input and publishes the output."""
+        return self.publisher.get_subscription_count() >= 1 and \
+            self.subscription.get_publisher_count() >= 1
+
+    def unmatched(self):
+        """Return True when no target is connected any more."""
+        return self.publisher.get_subscription_count() == 0 and \
+            self.subscription.get_publisher_count() == 0
+
+    def clear(self):
+        """Forget the outputs received so far."""
+        self.times = []
+        self.messages = []
+
+
+class Driver:
+    """The benchmark's ROS node, in its own context, spun from the calling thread."""
+
+    def __init__(self, domain_id):
+        self.domain_id = domain_id
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('bench_driver', context=self.context)
+        # The events executor costs a tenth of the single-threaded one per callback: less
+        # driver overhead and jitter in every figure (it runs callbacks only from spin_once).
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        # status name -> (perf_counter at arrival, {key: value})
+        self.status = {}
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                      100)
+        self._streams = {}
+
+    def close(self):
+        """Destroy the node and shut the context down."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+    def _on_diagnostics(self, msg):
+        now = time.perf_counter()
+        for status in msg.status:
+            self.status[status.name] = (now, {kv.key: kv.value for kv in status.values})
+
+    def stream(self, msg_type, prefix='', depth=10, keep=False):
+        """Return the (cached) Stream to the target under ``prefix``."""
+        key = (msg_type, prefix, depth)
+        if key not in self._streams:
+            self._streams[key] = Stream(self.node, msg_type, prefix, depth, keep)
+        stream = self._streams[key]
+        stream.keep = keep
+        stream.clear()
+        return stream
+
+    def spin(self, seconds):
+        """Process callbacks for ``seconds``."""
+        end = time.perf_counter() + seconds
+        while time.perf_counter() < end:
+            self.executor.spin_once(timeout_sec=max(min(0.01, end - time.perf_counter()), 0))
+
+    def spin_until(self, predicate, timeout, what, target=None):
+        """Process callbacks until ``predicate()``; raise after ``timeout`` seconds."""
+        end = time.perf_counter() + timeout
+        while not predicate():
+            if time.perf_counter() > end:
+                detail = f'\n{target.output()[-3000:]}' if target is not None else ''
+                raise RuntimeError(f'timed out after {timeout} s waiting for {what}{detail}')
+            if target is not None and not target.running():
+                raise RuntimeError(f'the {target.kind} node died:\n{target.output()[-3000:]}')
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def fresh_status(self, name, after=None, timeout=5.0, target=None):
+        """Return the values of status ``name`` published after ``after`` (perf_counter)."""
+        after = time.perf_counter() if after is None else after
+        self.spin_until(lambda: name in self.status and self.status[name][0] > after,
+                        timeout, f'/diagnostics {name!r}', target)
+        return self.status[name][1]
+
+    def connect(self, stream, target, timeout=30.0):
+        """Wait until ``target`` is connected to ``stream`` and publishes diagnostics."""
+        self.spin_until(stream.matched, timeout, f'the {target.kind} node', target)
+        self.fresh_status(target.status_name, timeout=timeout, target=target)
+
+    def disconnect(self, stream, timeout=10.0):
+        """Wait until no target is connected to ``stream``."""
+        self.spin_until(stream.unmatched, timeout, 'the node to leave')
+
+    def drive(self, stream, rate_hz, count, make_message, every=None):
+        """
+        Publish ``count`` messages at ``rate_hz``, receiving meanwhile; return the send times.
+
+        ``make_message(k)`` builds message k; ``every`` (optional) is called between
+        publishes with the perf_counter time, e.g. to send parameter changes.
+        """
+        send = np.zeros(count, dtype=np.int64)
+        period_ns = 1e9 / rate_hz
+        start = time.perf_counter_ns() + 1_000_000
+        k = 0
+        spin_once = self.executor.spin_once
+        publish = stream.publisher.publish
+        while k < count:
+            now = time.perf_counter_ns()
+            due = start + k * period_ns
+            if now >= due:
+                msg = make_message(k)
+                send[k] = time.perf_counter_ns()
+                publish(msg)
+                k += 1
+                continue
+            if every is not None:
+                every(now * 1e-9)
+            spin_once(timeout_sec=(due - now) * 1e-9)
+        return send
+
+
+def random_walk(count, n_axes, seed=0, step=0.01):
+    """Return a (count, n_axes) random walk: every sample moves every axis."""
+    rng = np.random.default_rng(seed)
+    return np.cumsum(rng.normal(0.0, step, (count, n_axes)), axis=0)
+
+
+def array_messages(values):
+    """Return make_message(k) for Float64MultiArray rows of ``values``."""
+    rows = [array.array('d', row.tobytes()) for row in np.ascontiguousarray(values)]
+
+    def make(k):
+        msg = Float64MultiArray()
+        msg.data = rows[k % len(rows)]
+        return msg
+    return make
+
+
+def twist_messages(values):
+    """Return make_message(k) for TwistStamped rows (6 axes) of ``values``."""
+    def make(k):
+        row = values[k % len(values)]
+        msg = TwistStamped()
+        (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
+         msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z) = (float(v) for v in row)
+        return msg
+    return make
+
+
+def percentiles(values, scale=1.0):
+    """Return (p50, p99, max) of ``values`` times ``scale``."""
+    values = np.asarray(values, dtype=np.float64) * scale
+    if values.size == 0:
+        return (math.nan, math.nan, math.nan)
+    return (float(np.percentile(values, 50)), float(np.percentile(values, 99)),
+            float(values.max()))
+
+
+def load():
+    """Return the 1-minute load average."""
+    return os.getloadavg()[0]
+
+
+def machine():
+    """Return the machine facts: nproc, CPU model, versions, RMW."""
+    model = 'unknown'
+    with contextlib.suppress(OSError):
+        with open('/proc/cpuinfo') as cpuinfo:
+            for line in cpuinfo:
+                if line.startswith('model name'):
+                    model = line.split(':', 1)[1].strip()
+                    break
+    versions = {}
+    for package in ('rclpy', 'numpy', 'scipy'):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            versions[package] = 'unknown'
+    rmw = os.environ.get('RMW_IMPLEMENTATION') or 'rmw_fastrtps_cpp (default)'
+    return {'nproc': os.cpu_count(), 'cpu': model, 'python': platform.python_version(),
+            'numpy': versions['numpy'], 'scipy': versions['scipy'],
+            'rclpy': versions['rclpy'], 'rmw': rmw, 'kernel': platform.release()}
+
+
+def verdict(ok):
+    """Return 'met' or 'NOT met'."""
+    return 'met' if ok else 'NOT met'
+
+
+def _wait_exit_free(driver, stream):
+    with contextlib.suppress(RuntimeError):
+        driver.disconnect(stream)
+
+
+# ----------------------------------------------------------------------------------------------
+# Latency.
+
+def latency_trial(driver, stream, rate_hz, seconds, n_axes=6):
+    """Drive ``stream`` at ``rate_hz``: return (latencies in us, messages lost)."""
+    warm = max(int(0.5 * rate_hz), 20)
+    count = warm + int(seconds * rate_hz)
+    make = array_messages(random_walk(count, n_axes, seed=int(rate_hz)))
+    stream.clear()
+    send = driver.drive(stream, rate_hz, count, make)
+    with contextlib.suppress(RuntimeError):
+        driver.spin_until(lambda: len(stream.times) >= count, 2.0, 'outputs')
+    driver.spin(0.05)
+    received = np.array(stream.times, dtype=np.int64)
+    lost = count - len(received)
+    if lost:
+        return np.array([]), lost
+    return (received[warm:] - send[warm:]) * 1e-3, 0
+
+
+def bench_latency(driver, domain_id, args):
+    """Latency in message mode, shaper and passthrough alternating; return result rows."""
+    rates = (100.0, 1000.0, 2000.0)
+    rows = []
+    passthrough = Target('passthrough', domain_id, passthrough_args('/pt'),
+                         passthrough_options('message', 1000.0, qos_depth=100))
+    with passthrough:
+        pt_stream = driver.stream(Float64MultiArray, '/pt', depth=100)
+        driver.connect(pt_stream, passthrough)
+        for rate in rates:
+            executors = ('single_threaded',) + (EXECUTOR_OPTIONS if rate == 1000.0 else ())
+            for executor in executors:
+                prefix = f'/sh_{executor}'
+                shaper = Target('shaper', domain_id, shaper_args(
+                    'message', rate, qos_depth=100, executor=executor, prefix=prefix))
+                with shaper:
+                    sh_stream = driver.stream(Float64MultiArray, prefix, depth=100)
+                    driver.connect(sh_stream, shaper)
+                    samples = {'passthrough': [], 'shaper': []}
+                    lost = {'passthrough': 0, 'shaper': 0}
+                    pairs = [('passthrough', pt_stream), ('shaper', sh_stream)]
+                    for round_ in range(args.rounds):
+                        for name, stream in (pairs if round_ % 2 == 0 else pairs[::-1]):
+                            latencies, missing = latency_trial(driver, stream, rate,
+                                                               args.latency_seconds)
+                            samples[name].append(latencies)
+                            lost[name] += missing
+                    if not shaper.running():
+                        raise RuntimeError(f'the shaper died:\n{shaper.output()[-3000:]}')
+                pt = percentiles(np.concatenate(samples['passthrough']))
+                sh = percentiles(np.concatenate(samples['shaper']))
+                rows.append({'rate_hz': rate, 'executor': executor, 'passthrough': pt,
+                             'shaper': sh, 'lost': lost,
+                             'n': sum(len(s) for s in samples['shaper']), 'load': load()})
+                _wait_exit_free(driver, sh_stream)
+                print(f'  latency {rate:g} Hz {executor}: passthrough p50/p99/max '
+                      f'{pt[0]:.0f}/{pt[1]:.0f}/{pt[2]:.0f} us, shaper '
+                      f'{sh[0]:.0f}/{sh[1]:.0f}/{sh[2]:.0f} us, lost {lost}', flush=True)
+    return rows
+
+
+def latency_table(rows):
+    """Return the Markdown lines of the latency results."""
+    lines = ['| input rate | executor | passthrough p50 / p99 / max (us) | shaper p50 / p99 / '
+             'max (us) | added p50 (us) | added p99 (us) | lost (pt, shaper) | target |',
+             '|---:|---|---:|---:|---:|---:|---|---|']
+    for row in rows:
+        pt, sh = row['passthrough'], row['shaper']
+        added50, added99 = sh[0] - pt[0], sh[1] - pt[1]
+        ok = added50 <= 50.0 and added99 <= 200.0 and not any(row['lost'].values())
+        lines.append(
+            f'| {row["rate_hz"]:g} Hz | {row["executor"]} | {pt[0]:.0f} / {pt[1]:.0f} / '
+            f'{pt[2]:.0f} | {sh[0]:.0f} / {sh[1]:.0f} / {sh[2]:.0f} | {added50:+.0f} | '
+            f'{added99:+.0f} | {row["lost"]["passthrough"]}, {row["lost"]["shaper"]} | '
+            f'{verdict(ok)} |')
+    return lines
+
+
+# ----------------------------------------------------------------------------------------------
+# CPU.
+
+def timer_target(kind, domain_id, n_axes_type='float64_multi_array', rate_hz=1000.0,
+                 executor='single_threaded', qos_depth=10):
+    """Return a timer-mode target at ``rate_hz``."""
+    if kind == 'shaper':
+        return Target('shaper', domain_id, shaper_args(
+            'timer', rate_hz, type_name=n_axes_type, qos_depth=qos_depth, executor=executor))
+    return Target('passthrough', domain_id, [], passthrough_options(
+        'timer', rate_hz, type_name=n_axes_type, qos_depth=qos_depth))
+
+
+def cpu_trial(driver, domain_id, kind, n_axes, seconds, input_hz):
+    """Return (CPU fraction of one core, output rate Hz, missed ticks) of one timer run."""
+    with timer_target(kind, domain_id) as target:
+        stream = driver.stream(Float64MultiArray, '', depth=10)
+        driver.connect(stream, target)
+        warm = int(2.0 * input_hz)
+        count = warm + int(seconds * input_hz)
+        make = array_messages(random_walk(count, n_axes, seed=n_axes))
+        marks = {}
+
+        def mark(now):
+            if 'start' not in marks and now >= marks['t_warm']:
+                marks['start'] = (now, target.cpu_seconds(), len(stream.times))
+
+        marks['t_warm'] = time.perf_counter() + 2.0
+        driver.drive(stream, input_hz, count, make, every=mark)
+        end = (time.perf_counter(), target.cpu_seconds(), len(stream.times))
+        start = marks.get('start', end)
+        status = driver.fresh_status(target.tick_status_name, target=target)
+        wall = end[0] - start[0]
+        cpu = (end[1] - start[1]) / wall if wall > 0 else math.nan
+        rate = (end[2] - start[2]) / wall if wall > 0 else math.nan
+        missed = int(status.get('missed_ticks', 0))
+    _wait_exit_free(driver, stream)
+    return cpu, rate, missed
+
+
+def bench_cpu(driver, domain_id, args):
+    """CPU in timer mode at 1 kHz, shaper and passthrough alternating; return rows."""
+    rows = []
+    for n_axes in (6, 100):
+        cpu = {'passthrough': [], 'shaper': []}
+        rates = {'passthrough': [], 'shaper': []}
+        missed = {'passthrough': 0, 'shaper': 0}
+        order = ['passthrough', 'shaper']
+        for round_ in range(args.rounds):
+            for kind in (order if round_ % 2 == 0 else order[::-1]):
+                c, r, m = cpu_trial(driver, domain_id, kind, n_axes, args.cpu_seconds,
+                                    args.input_hz)
+                cpu[kind].append(c)
+                rates[kind].append(r)
+                missed[kind] += m
+        row = {'axes': n_axes, 'cpu': {k: float(np.median(v)) for k, v in cpu.items()},
+               'cpu_runs': cpu, 'rate': {k: float(np.median(v)) for k, v in rates.items()},
+               'missed': missed, 'load': load()}
+        rows.append(row)
+        print(f'  cpu {n_axes} axes: {row["cpu"]} rate {row["rate"]} missed {missed}',
+              flush=True)
+    return rows
+
+
+def cpu_table(rows, input_hz):
+    """Return the Markdown lines of the CPU results."""
+    lines = [f'| axes | passthrough CPU (% of a core) | shaper CPU | shaper / passthrough | '
+             f'output rate (pt, shaper, Hz) | runs (pt; shaper) | target <= 1.25 |',
+             '|---:|---:|---:|---:|---|---|---|']
+    for row in rows:
+        pt, sh = row['cpu']['passthrough'], row['cpu']['shaper']
+        runs = '; '.join(', '.join(f'{100 * c:.1f}' for c in row['cpu_runs'][k])
+                         for k in ('passthrough', 'shaper'))
+        lines.append(
+            f'| {row["axes"]} | {100 * pt:.1f} | {100 * sh:.1f} | {sh / pt:.2f} | '
+            f'{row["rate"]["passthrough"]:.0f}, {row["rate"]["shaper"]:.0f} | {runs} | '
+            f'{verdict(sh / pt <= 1.25)} |')
+    lines.append('')
+    lines.append(f'Inputs at {input_hz:g} Hz (a random walk on every axis), outputs at 1 kHz '
+                 'to a subscriber; CPU is the median of the runs.')
+    return lines
+
+
+# ----------------------------------------------------------------------------------------------
+# Capacity.
+
+def capacity_trial(driver, stream, target, rate_hz, seconds):
+    """Return (lost, achieved input rate) of ``seconds`` at ``rate_hz`` (node-side counts)."""
+    before = driver.fresh_status(target.status_name, target=target)
+    count = int(rate_hz * seconds)
+    make = array_messages(random_walk(min(count, 5000), 6, seed=1))
+    send = driver.drive(stream, rate_hz, count, make)
+    achieved = (count - 1) / ((send[-1] - send[0]) * 1e-9)
+    driver.spin(0.3)
+    after = driver.fresh_status(target.status_name, target=target)
+    received = int(after['received']) - int(before['received'])
+    published = int(after['published']) - int(before['published'])
+    return count - min(received, published), achieved
+
+
+def bench_capacity(driver, domain_id, args):
+    """Highest zero-loss input rate, message mode, both alternating; return the results."""
+    ladder = [1000.0, 2000.0, 3000.0, 4000.0, 5000.0, 6000.0, 8000.0, 10000.0, 12000.0,
+              15000.0, 20000.0]
+    targets = {
+        'passthrough': Target('passthrough', domain_id, passthrough_args('/pt'),
+                              passthrough_options('message', 1000.0)),
+        'shaper': Target('shaper', domain_id, shaper_args('message', 1000.0, prefix='/sh')),
+    }
+    streams = {}
+    trials = {name: [] for name in targets}
+    best = {name: 0.0 for name in targets}
+    first_loss = {name: None for name in targets}
+    with contextlib.ExitStack() as stack:
+        for name, target in targets.items():
+            stack.enter_context(target)
+        for name, target in targets.items():
+            prefix = '/pt' if name == 'passthrough' else '/sh'
+            streams[name] = driver.stream(Float64MultiArray, prefix, depth=10)
+            driver.connect(streams[name], target)
+
+        def run(name, rate):
+            lost, achieved = capacity_trial(driver, streams[name], targets[name], rate,
+                                            args.capacity_seconds)
+            trials[name].append((rate, achieved, lost))
+            print(f'  capacity {name} {rate:g} Hz (achieved {achieved:.0f}): lost {lost}',
+                  flush=True)
+            if lost == 0:
+                best[name] = max(best[name], achieved)
+            elif first_loss[name] is None or rate < first_loss[name]:
+                first_loss[name] = rate
+            return lost == 0
+
+        for rate in ladder:
+            active = [n for n in targets if first_loss[n] is None]
+            if not active:
+                break
+            for name in (active if len(trials[active[0]]) % 2 == 0 else active[::-1]):
+                run(name, rate)
+        # Refine between the last rate without loss and the first with loss.
+        for _ in range(args.capacity_refine):
+            for name in targets:
+                if first_loss[name] is None:
+                    continue
+                low = max([r for r, _, lost in trials[name] if lost == 0], default=0.0)
+                if first_loss[name] - low <= 250.0:
+                    continue
+                run(name, (low + first_loss[name]) / 2.0)
+    return {'trials': trials, 'best': best, 'first_loss': first_loss, 'load': load()}
+
+
+def capacity_table(result, seconds):
+    """Return the Markdown lines of the capacity results."""
+    lines = ['| node | highest rate with zero loss (Hz) | lowest rate with loss (Hz) | '
+             'trials (rate sent: messages lost) |', '|---|---:|---:|---|']
+    for name in ('passthrough', 'shaper'):
+        trials = ', '.join(f'{achieved:.0f}: {lost}'
+                           for _, achieved, lost in sorted(result['trials'][name]))
+        loss = result['first_loss'][name]
+        lines.append(f'| {name} | {result["best"][name]:.0f} | '
+                     f'{"none up to the ladder top" if loss is None else f"{loss:.0f}"} | '
+                     f'{trials} |')
+    pt, sh = result['best']['passthrough'], result['best']['shaper']
+    ratio = sh / pt if pt else math.nan
+    lines.append('')
+    lines.append(f'Shaper / passthrough: {ratio:.2f} (target >= 0.80: {verdict(ratio >= 0.8)}).'
+                 f' Message mode, 6 axes, QoS reliable depth 10 (the defaults), {seconds:g} s '
+                 'per trial; a trial is lossless when the node received and republished every '
+                 'message sent (its own counters on /diagnostics).')
+    return lines
+
+
+# ----------------------------------------------------------------------------------------------
+# Axes at 1 kHz.
+
+def axes_trial(driver, domain_id, kind, n_axes, seconds, input_hz):
+    """Return (missed ticks, ticks) of a timer run at 1 kHz with ``n_axes`` values."""
+    with timer_target(kind, domain_id) as target:
+        stream = driver.stream(Float64MultiArray, '', depth=10)
+        driver.connect(stream, target)
+        make = array_messages(random_walk(64, n_axes, seed=n_axes))
+        driver.drive(stream, input_hz, int(1.0 * input_hz), make)
+        before = driver.fresh_status(target.tick_status_name, target=target)
+        driver.drive(stream, input_hz, int(seconds * input_hz), make)
+        after = driver.fresh_status(target.tick_status_name, target=target)
+        missed = int(after['missed_ticks']) - int(before['missed_ticks'])
+        ticks = int(after['ticks']) - int(before['ticks'])
+    _wait_exit_free(driver, stream)
+    return missed, ticks
+
+
+def bench_axes(driver, domain_id, args):
+    """Axes per message at 1 kHz before ticks are missed; return {kind: [(axes, missed, ticks)]}."""
+    ladder = (6, 100, 300, 1000, 3000, 10000, 30000, 65536)
+    results = {'passthrough': [], 'shaper': []}
+    failing = set()
+    for n_axes in ladder:
+        for kind in ('passthrough', 'shaper'):
+            if kind in failing:
+                continue
+            missed, ticks = axes_trial(driver, domain_id, kind, n_axes, args.axes_seconds,
+                                       args.input_hz)
+            results[kind].append((n_axes, missed, ticks))
+            print(f'  axes {kind} {n_axes}: missed {missed} of {ticks + missed}', flush=True)
+            if missed > 0.001 * (ticks + missed):
+                failing.add(kind)
+        if len(failing) == 2:
+            break
+    return {'trials': results, 'load': load()}
+
+
+def axes_table(result, seconds, input_hz):
+    """Return the Markdown lines of the axes results."""
+    lines = ['| node | most axes with <= 0.1 % ticks missed | trials (axes: missed of '
+             'expected ticks) |', '|---|---:|---|']
+    best = {}
+    for kind in ('passthrough', 'shaper'):
+        trials = result['trials'][kind]
+        good = [n for n, missed, ticks in trials if missed <= 0.001 * (ticks + missed)]
+        best[kind] = max(good, default=0)
+        text = ', '.join(f'{n}: {missed} of {ticks + missed}' for n, missed, ticks in trials)
+        lines.append(f'| {kind} | {best[kind]} | {text} |')
+    lines.append('')
+    lines.append(f'Timer mode at 1 kHz, Float64MultiArray, inputs at {input_hz:g} Hz, '
+                 f'{seconds:g} s per trial; missed ticks are the nodes\' own counts (a tick '
+                 'more than 1.5 periods after the previous one, the periods skipped). The '
+                 'ladder stops for a node at its first trial over 0.1 %.')
+    return lines, best
+
+
+# ----------------------------------------------------------------------------------------------
+# Timer quality.
+
+def retune_cycle(rng):
+    """Return the parameter changes of the retune cycle, fresh values every call."""
+    step = [0]
+
+    def next_change():
+        phase = step[0] % 4
+        step[0] += 1
+        if phase == 0:   # a fresh two-hump design
+            return [Parameter('humps', value=2), Parameter('vtol', value=0.05),
+                    Parameter('omega_n', value=float(rng.uniform(9.0, 16.0)))]
+        if phase == 1:   # a fresh three-hump design
+            return [Parameter('humps', value=3)]
+        if phase == 2:   # refused: three humps cannot reach vtol=0.45 at zeta=0.05
+            return [Parameter('vtol', value=0.45 + float(rng.uniform(0.0, 0.04)))]
+        return [Parameter('humps', value=1), Parameter('omega_n',
+                                                       value=float(rng.uniform(9.0, 16.0)))]
+    return next_change
+
+
+def timer_trial(driver, domain_id, kind, executor, seconds, retune):
+    """Return the tick statistics of a 1 kHz timer run of ``seconds``."""
+    rate_hz = 1000.0
+    period_ns = 1e9 / rate_hz
+    with timer_target(kind, domain_id, 'twist_stamped', rate_hz, executor,
+                      qos_depth=100) as target:
+        stream = driver.stream(TwistStamped, '', depth=1000, keep=True)
+        driver.connect(stream, target)
+        make = twist_messages(random_walk(1000, 6, seed=5, step=0.05))
+        input_hz = 100.0
+        driver.drive(stream, input_hz, int(1.0 * input_hz), make)
+        before = driver.fresh_status(target.tick_status_name, target=target)
+        stream.clear()
+        retunes = {'sent': 0, 'accepted': 0, 'refused': 0, 'round_trip_s': []}
+        every = None
+        if retune:
+            client = AsyncParameterClient(driver.node, 'peis_shaper')
+            driver.spin_until(client.services_are_ready, 15.0, 'parameter services', target)
+            changes = retune_cycle(np.random.default_rng(11))
+            next_time = [time.perf_counter() + 0.1]
+
+            def done(future, sent):
+                retunes['round_trip_s'].append(time.perf_counter() - sent)
+                result = future.result()
+                if result is None:
+                    return
+                if all(r.successful for r in result.results):
+                    retunes['accepted'] += 1
+                else:
+                    retunes['refused'] += 1
+
+            def every(now):
+                if now >= next_time[0]:
+                    next_time[0] += 0.1
+                    sent = time.perf_counter()
+                    future = client.set_parameters(changes())
+                    future.add_done_callback(lambda f, sent=sent: done(f, sent))
+                    retunes['sent'] += 1
+
+        driver.drive(stream, input_hz, int(seconds * input_hz), make, every=every)
+        driver.spin(0.3)
+        after = driver.fresh_status(target.tick_status_name, target=target)
+        stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                           for m in stream.messages], dtype=np.int64)
+        stream.clear()
+        alive = target.running()
+    _wait_exit_free(driver, stream)
+    intervals = np.diff(stamps)
+    late = intervals[intervals > 1.5 * period_ns]
+    missed_stamps = int(np.sum(np.maximum(np.round(late / period_ns) - 1, 1)))
+    result = {
+        'kind': kind, 'executor': executor, 'retune': retune, 'seconds': seconds,
+        'outputs': int(len(stamps)), 'interval_us': percentiles(intervals, 1e-3),
+        'missed_stamps': missed_stamps,
+        'missed_node': int(after['missed_ticks']) - int(before['missed_ticks']),
+        'longest_retune_s': float(after.get('longest_retune_s', 'nan')),
+        'longest_sample_s': float(after.get('longest_sample_s', 'nan')),
+        'retunes': {k: v for k, v in retunes.items() if k != 'round_trip_s'},
+        'retune_round_trip_ms': percentiles(retunes['round_trip_s'], 1e3),
+        'alive': alive, 'load': load(),
+    }
+    print(f'  timer {kind} {executor} retune={retune}: {result}', flush=True)
+    return result
+
+
+def bench_timer(driver, domain_id, args):
+    """Timer quality at 1 kHz; return the result rows."""
+    runs = [('shaper', 'single_threaded', False, args.timer_seconds),
+            ('shaper', 'single_threaded', True, args.timer_seconds)]
+    for executor in EXECUTOR_OPTIONS:
+        runs += [('shaper', executor, False, args.option_seconds),
+                 ('shaper', executor, True, args.option_seconds)]
+    runs.append(('passthrough', '-', False, args.option_seconds))
+    return [timer_trial(driver, domain_id, kind, executor if kind == 'shaper' else
+                        'single_threaded', seconds, retune)
+            for kind, executor, retune, seconds in runs]
+
+
+def timer_table(rows):
+    """Return the Markdown lines of the timer results."""
+    lines = ['| node | executor | retune every 100 ms | run (s) | tick interval p50 / p99 / '
+             'max (us) | missed ticks (stamps; node) | longest retune (ms) | longest tick '
+             '(ms) | retunes sent / accepted / refused | retune round trip p50 / max (ms) |',
+             '|---|---|---|---:|---:|---|---:|---:|---|---|']
+    for row in rows:
+        iv = row['interval_us']
+        rt = row['retune_round_trip_ms']
+        retunes = row['retunes']
+        shaper = row['kind'] == 'shaper'
+        lines.append(
+            f'| {row["kind"]} | {row["executor"] if shaper else "single"} | '
+            f'{"yes" if row["retune"] else "no"} | {row["seconds"]:g} | {iv[0]:.0f} / '
+            f'{iv[1]:.0f} / {iv[2]:.0f} | {row["missed_stamps"]}; {row["missed_node"]} | '
+            f'{1e3 * row["longest_retune_s"]:.1f} | {1e3 * row["longest_sample_s"]:.2f} | '
+            + (f'{retunes["sent"]} / {retunes["accepted"]} / {retunes["refused"]} | '
+               f'{rt[0]:.1f} / {rt[2]:.1f} |' if row['retune'] else '- | - |'))
+    return lines
+
+
+# ----------------------------------------------------------------------------------------------
+# Shutdown.
+
+def shutdown_trial(driver, domain_id, executor, signal_number):
+    """Return (exit code, seconds to exit, traceback printed) of a signal under traffic."""
+    target = timer_target('shaper', domain_id, executor=executor)
+    with target:
+        stream = driver.stream(Float64MultiArray, '', depth=10)
+        driver.connect(stream, target)
+        make = array_messages(random_walk(100, 6, seed=3))
+        driver.drive(stream, 1000.0, 500, make)
+        sent = time.perf_counter()
+        target.signal(signal_number)
+        k = 0
+        while target.running() and time.perf_counter() - sent < 10.0:
+            stream.publisher.publish(make(k))
+            k += 1
+            driver.executor.spin_once(timeout_sec=0.001)
+        exited = time.perf_counter() - sent
+        code = target.stop()
+        traceback = 'Traceback' in target.output()
+    _wait_exit_free(driver, stream)
+    return code, exited, traceback
+
+
+def bench_shutdown(driver, domain_id, args):
+    """SIGINT and SIGTERM under traffic, per executor; return the rows."""
+    rows = []
+    for executor in ('single_threaded',) + EXECUTOR_OPTIONS:
+        for signal_number in (signal.SIGINT, signal.SIGTERM):
+            trials = [shutdown_trial(driver, domain_id, executor, signal_number)
+                      for _ in range(args.shutdown_repeat)]
+            rows.append({'executor': executor, 'signal': signal_number.name,
+                         'codes': [t[0] for t in trials], 'seconds': [t[1] for t in trials],
+                         'traceback': any(t[2] for t in trials)})
+            print(f'  shutdown {rows[-1]}', flush=True)
+    return rows
+
+
+def shutdown_table(rows):
+    """Return the Markdown lines of the shutdown results."""
+    lines = ['| executor | signal | exit codes | seconds to exit (max) | traceback | '
+             'target <= 1 s, clean |', '|---|---|---|---:|---|---|']
+    for row in rows:
+        ok = max(row['seconds']) <= 1.0 and not row['traceback'] and \
+            all(c == 0 for c in row['codes'])
+        lines.append(f'| {row["executor"]} | {row["signal"]} | '
+                     f'{", ".join(str(c) for c in row["codes"])} | {max(row["seconds"]):.3f} | '
+                     f'{"yes" if row["traceback"] else "no"} | {verdict(ok)} |')
+    return lines
+
+
+# ----------------------------------------------------------------------------------------------
+
+def main():
+    """Run the chosen sections and print their tables."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--only', nargs='+', choices=SECTIONS, default=list(SECTIONS))
+    parser.add_argument('--rounds', type=int, default=2, help='alternating rounds per trial')
+    parser.add_argument('--latency-seconds', type=float, default=4.0)
+    parser.add_argument('--cpu-seconds', type=float, default=8.0)
+    parser.add_argument('--capacity-seconds', type=float, default=2.0)
+    parser.add_argument('--capacity-refine', type=int, default=2)
+    parser.add_argument('--axes-seconds', type=float, default=3.0)
+    parser.add_argument('--timer-seconds', type=float, default=60.0)
+    parser.add_argument('--option-seconds', type=float, default=20.0,
+                        help='timer runs of the executor options and the passthrough')
+    parser.add_argument('--shutdown-repeat', type=int, default=2)
+    parser.add_argument('--input-hz', type=float, default=100.0,
+                        help='input rate of the timer-mode sections')
+    parser.add_argument('--quick', action='store_true',
+                        help='short runs everywhere (a smoke test, not for the docs)')
+    parser.add_argument('--json', help='also write the raw results to this file')
+    args = parser.parse_args()
+    if args.quick:
+        args.rounds, args.latency_seconds, args.cpu_seconds = 1, 1.0, 2.0
+        args.capacity_seconds, args.capacity_refine, args.axes_seconds = 1.0, 0, 1.0
+        args.timer_seconds = args.option_seconds = 3.0
+        args.shutdown_repeat = 1
+    facts = machine()
+    started = time.perf_counter()
+    results = {'machine': facts, 'args': vars(args), 'load_start': os.getloadavg()}
+    print('# peis_shaper node benchmark\n')
+    print(', '.join(f'{k} {v}' for k, v in facts.items()))
+    print(f'load average at start: {", ".join(f"{x:.2f}" for x in os.getloadavg())}\n',
+          flush=True)
+    tables = []
+    with reserved_domain_id() as domain_id:
+        driver = Driver(domain_id)
+        try:
+            if 'latency' in args.only:
+                rows = results['latency'] = bench_latency(driver, domain_id, args)
+                tables.append(('Latency, message mode, 6 axes', latency_table(rows)))
+            if 'cpu' in args.only:
+                rows = results['cpu'] = bench_cpu(driver, domain_id, args)
+                tables.append(('CPU, timer mode at 1 kHz', cpu_table(rows, args.input_hz)))
+            if 'capacity' in args.only:
+                result = results['capacity'] = bench_capacity(driver, domain_id, args)
+                tables.append(('Capacity: highest input rate with zero loss',
+                               capacity_table(result, args.capacity_seconds)))
+            if 'axes' in args.only:
+                result = results['axes'] = bench_axes(driver, domain_id, args)
+                lines, _ = axes_table(result, args.axes_seconds, args.input_hz)
+                tables.append(('Capacity: axes at 1 kHz before ticks are missed', lines))
+            if 'timer' in args.only:
+                rows = results['timer'] = bench_timer(driver, domain_id, args)
+                tables.append(('Timer quality at 1 kHz', timer_table(rows)))
+            if 'shutdown' in args.only:
+                rows = results['shutdown'] = bench_shutdown(driver, domain_id, args)
+                tables.append(('Shutdown under 1 kHz traffic', shutdown_table(rows)))
+        finally:
+            driver.close()
+    results['load_end'] = os.getloadavg()
+    results['seconds'] = time.perf_counter() - started
+    print()
+    for title, lines in tables:
+        print(f'## {title}\n')
+        print('\n'.join(lines))
+        print()
+    print(f'load average at end: {", ".join(f"{x:.2f}" for x in os.getloadavg())}; '
+          f'run took {results["seconds"]:.0f} s')
+    if args.json:
+        with open(args.json, 'w') as out:
+            json.dump(results, out, indent=1, default=str)
+
+
+if __name__ == '__main__':
+    main()
