@@ -62,7 +62,7 @@ from std_msgs.msg import Float64MultiArray
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PASSTHROUGH = os.path.join(REPO, 'bench', 'passthrough_node.py')
 SECTIONS = ('latency', 'cpu', 'capacity', 'axes', 'timer', 'shutdown')
-EXECUTOR_OPTIONS = ('multi_threaded', 'events')
+EXECUTOR_OPTIONS = ('events',)
 TARGETS = {'passthrough': 'passthrough', 'shaper': 'peis_shaper'}
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -576,8 +576,8 @@ def bench_cpu(driver, domain_id, args):
 
 def cpu_table(rows, input_hz):
     """Return the Markdown lines of the CPU results."""
-    lines = [f'| axes | passthrough CPU (% of a core) | shaper CPU | shaper / passthrough | '
-             f'output rate (pt, shaper, Hz) | runs (pt; shaper) | target <= 1.25 |',
+    lines = ['| axes | passthrough CPU (% of a core) | shaper CPU | shaper / passthrough | '
+             'output rate (pt, shaper, Hz) | runs (pt; shaper) | target <= 1.25 |',
              '|---:|---:|---:|---:|---|---|---|']
     for row in rows:
         pt, sh = row['cpu']['passthrough'], row['cpu']['shaper']
@@ -621,8 +621,8 @@ def bench_capacity(driver, domain_id, args):
     }
     streams = {}
     trials = {name: [] for name in targets}
-    best = {name: 0.0 for name in targets}
-    first_loss = {name: None for name in targets}
+    best = dict.fromkeys(targets, 0.0)
+    first_loss = dict.fromkeys(targets)
     with contextlib.ExitStack() as stack:
         for name, target in targets.items():
             stack.enter_context(target)
@@ -702,7 +702,7 @@ def axes_trial(driver, domain_id, kind, n_axes, seconds, input_hz):
 
 
 def bench_axes(driver, domain_id, args):
-    """Axes per message at 1 kHz before ticks are missed; return {kind: [(axes, missed, ticks)]}."""
+    """Axes per message at 1 kHz before ticks are missed; return the trials per node."""
     ladder = (6, 100, 300, 1000, 3000, 10000, 30000, 65536)
     results = {'passthrough': [], 'shaper': []}
     failing = set()
@@ -746,6 +746,17 @@ def axes_table(result, seconds, input_hz):
 def retune_cycle(rng):
     """Return the parameter changes of the retune cycle, fresh values every call."""
     step = [0]
+    kind = os.environ.get('BENCH_RETUNE', 'fresh')
+    if kind == 'cached':
+        def cached_change():
+            step[0] += 1
+            return [Parameter('omega_n', value=10.0 + step[0] % 4)]
+        return cached_change
+    if kind == 'none':
+        def no_design():
+            step[0] += 1
+            return [Parameter('publish_when_settled', value=True)]
+        return no_design
 
     def next_change():
         phase = step[0] % 4
@@ -810,12 +821,14 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune):
         alive = target.running()
     _wait_exit_free(driver, stream)
     intervals = np.diff(stamps)
-    late = intervals[intervals > 1.5 * period_ns]
-    missed_stamps = int(np.sum(np.maximum(np.round(late / period_ns) - 1, 1)))
+    late = int(np.sum(intervals > 1.5 * period_ns))
+    # Periods of the grid without an output (the timer skipped them).
+    missed_stamps = int(round((stamps[-1] - stamps[0]) / period_ns)) + 1 - len(stamps) \
+        if len(stamps) > 1 else 0
     result = {
         'kind': kind, 'executor': executor, 'retune': retune, 'seconds': seconds,
         'outputs': int(len(stamps)), 'interval_us': percentiles(intervals, 1e-3),
-        'missed_stamps': missed_stamps,
+        'missed_stamps': missed_stamps, 'late_ticks': late,
         'missed_node': int(after['missed_ticks']) - int(before['missed_ticks']),
         'longest_retune_s': float(after.get('longest_retune_s', 'nan')),
         'longest_sample_s': float(after.get('longest_sample_s', 'nan')),
@@ -843,9 +856,10 @@ def bench_timer(driver, domain_id, args):
 def timer_table(rows):
     """Return the Markdown lines of the timer results."""
     lines = ['| node | executor | retune every 100 ms | run (s) | tick interval p50 / p99 / '
-             'max (us) | missed ticks (stamps; node) | longest retune (ms) | longest tick '
-             '(ms) | retunes sent / accepted / refused | retune round trip p50 / max (ms) |',
-             '|---|---|---|---:|---:|---|---:|---:|---|---|']
+             'max (us) | ticks > 1.5 periods apart | missed ticks (stamps; node) | longest '
+             'retune (ms) | longest tick (ms) | retunes sent / accepted / refused | retune '
+             'round trip p50 / max (ms) |',
+             '|---|---|---|---:|---:|---:|---|---:|---:|---|---|']
     for row in rows:
         iv = row['interval_us']
         rt = row['retune_round_trip_ms']
@@ -854,7 +868,8 @@ def timer_table(rows):
         lines.append(
             f'| {row["kind"]} | {row["executor"] if shaper else "single"} | '
             f'{"yes" if row["retune"] else "no"} | {row["seconds"]:g} | {iv[0]:.0f} / '
-            f'{iv[1]:.0f} / {iv[2]:.0f} | {row["missed_stamps"]}; {row["missed_node"]} | '
+            f'{iv[1]:.0f} / {iv[2]:.0f} | {row["late_ticks"]} | {row["missed_stamps"]}; '
+            f'{row["missed_node"]} | '
             f'{1e3 * row["longest_retune_s"]:.1f} | {1e3 * row["longest_sample_s"]:.2f} | '
             + (f'{retunes["sent"]} / {retunes["accepted"]} / {retunes["refused"]} | '
                f'{rt[0]:.1f} / {rt[2]:.1f} |' if row['retune'] else '- | - |'))

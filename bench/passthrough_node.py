@@ -7,7 +7,8 @@ it arrives; ``--mode timer`` republishes the latest input every ``1 / --rate-hz`
 TwistStamped is stamped with the tick's time first, so tick intervals can be read from the
 output). Nothing else runs on the data path. Like peis_shaper it publishes /diagnostics at
 1 Hz (one status, keys ``received``, ``published``, ``ticks``, ``missed_ticks``) so that the
-benchmark reads both nodes the same way; a tick counts as missed as in peis_shaper.
+benchmark reads both nodes the same way; missed ticks are counted as in peis_shaper (periods
+of the timer's grid without a tick, on the steady clock).
 
 Usage: python bench/passthrough_node.py [--mode timer|message] [--rate-hz HZ]
        [--type float64_multi_array|twist_stamped] [--qos-depth N] [--ros-args ...]
@@ -15,6 +16,7 @@ Usage: python bench/passthrough_node.py [--mode timer|message] [--rate-hz HZ]
 
 import argparse
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
@@ -46,7 +48,7 @@ class PassthroughNode(Node):
         self.ticks = 0
         self.missed_ticks = 0
         self._period_ns = round(1e9 / rate_hz)
-        self._last_tick_ns = None
+        self._first_tick_ns = None
         if mode == 'timer':
             self.create_timer(1.0 / rate_hz, self._on_tick)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -62,13 +64,12 @@ class PassthroughNode(Node):
 
     def _on_tick(self) -> None:
         now = self.get_clock().now()
-        now_ns = now.nanoseconds
+        now_ns = time.monotonic_ns()
+        if self._first_tick_ns is None:
+            self._first_tick_ns = now_ns
+        self.missed_ticks = max(
+            round((now_ns - self._first_tick_ns) / self._period_ns) - self.ticks, 0)
         self.ticks += 1
-        if self._last_tick_ns is not None:
-            periods = round((now_ns - self._last_tick_ns) / self._period_ns)
-            if now_ns - self._last_tick_ns > 1.5 * self._period_ns:
-                self.missed_ticks += periods - 1
-        self._last_tick_ns = now_ns
         if self._latest is not None:
             if self._stamped:
                 self._latest.header.stamp = now.to_msg()

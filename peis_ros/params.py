@@ -17,12 +17,13 @@ from rcl_interfaces.msg import ParameterType
 __all__ = [
     'ConfigError', 'ParameterSpec', 'NODE_PARAMETERS', 'SHAPER_PARAMETERS', 'CHANNEL_TYPES',
     'MODES', 'EXECUTORS', 'RELIABILITIES', 'channel_parameters', 'check_value',
-    'check_channel_name', 'ShaperConfig', 'ShaperDesign', 'build_shaper',
+    'check_channel_name', 'ShaperConfig', 'ShaperDesign', 'build_shaper', 'design_train',
+    'realize',
 ]
 
 CHANNEL_TYPES = ('float64', 'float64_multi_array', 'joint_state', 'twist', 'twist_stamped')
 MODES = ('timer', 'message')
-EXECUTORS = ('single_threaded', 'multi_threaded', 'events')
+EXECUTORS = ('single_threaded', 'events')
 RELIABILITIES = ('reliable', 'best_effort')
 DESIGN_METHODS = ('exact', 'fit')
 DISCRETIZATIONS = ('exact', 'linear', 'round')
@@ -176,10 +177,9 @@ STARTUP_PARAMETERS = (
         read_only=True, minimum=1, maximum=65536),
     ParameterSpec(
         'executor', 'single_threaded',
-        'rclpy executor: single_threaded (default: one thread runs everything, a shaper '
-        'design stalls the samples while it runs), multi_threaded (samples and parameter '
-        'services in separate threads, so a design does not stall the loop) or events '
-        '(rclpy.experimental.EventsExecutor).',
+        'rclpy executor of the samples (the parameter services have a thread of their own): '
+        'single_threaded (rclpy.executors.SingleThreadedExecutor) or events '
+        '(rclpy.experimental.EventsExecutor: a fraction of the CPU per callback).',
         read_only=True, choices=EXECUTORS),
 )
 
@@ -280,6 +280,46 @@ class ShaperDesign(NamedTuple):
         return DiscreteShaper.identity(self.discrete.sample_period)
 
 
+def design_train(config: ShaperConfig) -> ImpulseTrain:
+    """
+    Design the continuous shaper ``config`` describes (the costly part of build_shaper).
+
+    Raises
+    ------
+    ConfigError
+        With the core's reason when the design is impossible.
+
+    """
+    for spec in SHAPER_PARAMETERS:
+        if spec.choices:
+            check_value(spec, getattr(config, spec.name))
+    try:
+        return make_shaper(config.shaper, zeta=config.zeta, omega_n=config.omega_n,
+                           vtol=config.vtol, humps=config.humps, method=config.design)
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
+
+
+def realize(config: ShaperConfig, train: ImpulseTrain, sample_period: float) -> ShaperDesign:
+    """
+    Discretize ``train`` (designed from ``config``) at ``sample_period`` (s).
+
+    Raises
+    ------
+    ConfigError
+        With the core's reason when the discretization is impossible (rate too low).
+
+    """
+    try:
+        if config.shaper == 'none':
+            discrete = DiscreteShaper.identity(sample_period)
+        else:
+            discrete = discretize(train, sample_period, method=config.discretization)
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
+    return ShaperDesign(config, train, discrete)
+
+
 def build_shaper(config: ShaperConfig, sample_period: float) -> ShaperDesign:
     """
     Design and discretize the shaper ``config`` describes at ``sample_period`` (s).
@@ -290,16 +330,4 @@ def build_shaper(config: ShaperConfig, sample_period: float) -> ShaperDesign:
         With the core's reason when the design or its discretization is impossible.
 
     """
-    for spec in SHAPER_PARAMETERS:
-        if spec.choices:
-            check_value(spec, getattr(config, spec.name))
-    try:
-        train = make_shaper(config.shaper, zeta=config.zeta, omega_n=config.omega_n,
-                            vtol=config.vtol, humps=config.humps, method=config.design)
-        if config.shaper == 'none':
-            discrete = DiscreteShaper.identity(sample_period)
-        else:
-            discrete = discretize(train, sample_period, method=config.discretization)
-    except ValueError as error:
-        raise ConfigError(str(error)) from None
-    return ShaperDesign(config, train, discrete)
+    return realize(config, design_train(config), sample_period)

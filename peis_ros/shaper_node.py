@@ -11,6 +11,7 @@ or ``python -m peis_ros.shaper_node --ros-args ...``; see docs/node.md for the p
 """
 
 from collections import Counter, deque, OrderedDict
+import gc
 import math
 import sys
 import threading
@@ -21,23 +22,23 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from peis_ros.channels import Codec, DROP_REASONS, InputRejected, make_codec
+from peis_ros.design_worker import DesignWorker
 from peis_ros.discrete import min_sample_rate
 from peis_ros.params import build_shaper, channel_parameters, check_channel_name, check_value
 from peis_ros.params import ConfigError, EXECUTORS, NODE_PARAMETERS, OUTPUT_PARAMETERS
 from peis_ros.params import ParameterSpec
-from peis_ros.params import SHAPER_PARAMETERS, ShaperConfig, ShaperDesign
+from peis_ros.params import realize, SHAPER_PARAMETERS, ShaperConfig, ShaperDesign
 from peis_ros.streaming import StreamingShaper
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
 from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.parameter_service import ParameterService
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -58,11 +59,16 @@ OVERRUN_FRACTION = 0.5
 # Seconds between repeats of the same warning.
 WARN_THROTTLE_S = 5.0
 DIAGNOSTICS_PERIOD_S = 1.0
+# Seconds between two 'now shaping with' lines (the active shaper is always on /diagnostics
+# and ~/impulse_train).
+RETUNE_LOG_PERIOD_S = 1.0
 # Shaper designs (and refusals) kept for retunes back to earlier values.
 DESIGN_CACHE_SIZE = 32
-# executor multi_threaded: how long (s) a thread may hold the GIL while another waits for it
-# (CPython's default is 5 ms, five ticks at 1 kHz: a design would still stall the loop).
+# The parameter services run in their own thread: how long (s) it may hold the GIL while the
+# samples wait for it (CPython's default, 5 ms, is five ticks at 1 kHz).
 SWITCH_INTERVAL_S = 2e-4
+# Seconds destroy_node waits for the parameter thread to end.
+PARAMETER_THREAD_JOIN_S = 2.0
 # executor events: spin_once timeout (s); rclpy's EventsExecutor only runs callbacks this way.
 EVENTS_SPIN_TIMEOUT_S = 0.1
 # use_sim_time: a forward jump of the node clock by more than this (s) is counted as a jump.
@@ -159,12 +165,30 @@ class ShaperNode(Node):
     """
 
     def __init__(self, node_name: str = 'peis_shaper', **kwargs):
+        # The parameter services are served from the node's own thread (see _ParameterHost).
+        kwargs['start_parameter_services'] = False
         super().__init__(node_name, **kwargs)
+        self._parameter_host = None
+        # Designs after start-up run in a worker process (the start-up one runs here: there
+        # is no loop to stall yet).
+        self._worker: Optional[DesignWorker] = None
         try:
             self._setup()
         except ConfigError:
             self.destroy_node()
             raise
+        self._worker = DesignWorker()
+        self._worker.start()
+        self._parameter_host = _ParameterHost(self)
+
+    def destroy_node(self) -> None:
+        """Stop the parameter thread and the design worker, then destroy the node."""
+        if self._parameter_host is not None:
+            self._parameter_host.close()
+            self._parameter_host = None
+        if self._worker is not None:
+            self._worker.close()
+        super().destroy_node()
 
     # ----------------------------------------------------------------------------------------
     # Start-up.
@@ -177,13 +201,9 @@ class ShaperNode(Node):
         self._mode = values['mode']
         self.executor_name = values['executor']
         self._publish_when_settled = bool(values['publish_when_settled'])
-        # Held while the streams are stepped or their shaper swapped: with the multi_threaded
-        # executor the parameter services run in another thread than the samples.
+        # Held while the streams are stepped or their shaper swapped: the parameter services
+        # (and the designs they start) run in their own thread.
         self._lock = threading.Lock()
-        # The samples (inputs, ticks, diagnostics) run in one group; the parameter services
-        # stay in the node's default group, so a multi-threaded executor runs a design beside
-        # the loop instead of in it.
-        self._loop_group = MutuallyExclusiveCallbackGroup()
         self._designs: 'OrderedDict[ShaperConfig, Union[ShaperDesign, str]]' = OrderedDict()
         self._retune_started = None
         self._longest_retune_s = 0.0
@@ -230,6 +250,11 @@ class ShaperNode(Node):
         self._ticks = 0
         self._missed_ticks = 0
         self._last_tick_ns = None
+        # Missed ticks are periods of the timer's grid without a tick (rcl skips the periods
+        # a late timer missed): the slots since the grid's first tick minus the ticks since.
+        self._grid_origin_ns = None
+        self._grid_ticks = 0
+        self._missed_before_grid = 0
         self._tick_timer = None
         # On simulated time the ticks follow /clock. Otherwise they run on the steady clock,
         # so a step of the system clock (NTP, a manual date) neither stalls nor bursts them;
@@ -238,11 +263,9 @@ class ShaperNode(Node):
             Clock(clock_type=ClockType.STEADY_TIME)
         if self._mode == 'timer':
             self._tick_timer = self.create_timer(self._sample_period, self._on_tick,
-                                                 callback_group=self._loop_group,
                                                  clock=self._tick_clock)
         self._diagnostics_timer = self.create_timer(
-            DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, callback_group=self._loop_group,
-            clock=self._tick_clock)
+            DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._tick_clock)
         self._jump_handle = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=Duration(seconds=CLOCK_JUMP_FORWARD_S),
                           min_backward=Duration(nanoseconds=-1), on_clock_change=True),
@@ -325,7 +348,7 @@ class ShaperNode(Node):
             channel.subscription = self.create_subscription(
                 codec.message_type, values['input_topic'],
                 lambda msg, channel=channel: self._on_input(channel, msg), qos,
-                callback_group=self._loop_group, event_callbacks=events)
+                event_callbacks=events)
         except Exception as error:  # rclpy raises several types for invalid topic names.
             raise ConfigError(
                 f'channel {name!r}: input_topic={values["input_topic"]!r} or output_topic='
@@ -368,6 +391,11 @@ class ShaperNode(Node):
         self._pending_design = None
         try:
             return self._check_changes(parameters)
+        except Exception as error:  # a bug: refuse with it rather than end the service
+            self._pending_design = None
+            return SetParametersResult(
+                successful=False, reason=f'internal error while checking the change: {error!r}'
+                                         '; nothing changed')
         finally:
             self._note_retune_time()
 
@@ -420,7 +448,9 @@ class ShaperNode(Node):
                 if channel.stream is not None:
                     channel.stream.set_shaper(active)
         self._publish_shaper()
-        self.get_logger().info(f'now shaping with {self._describe_design(design)}')
+        self._log('info', ('retune',), lambda: f'now shaping with '
+                                               f'{self._describe_design(design)}',
+                  RETUNE_LOG_PERIOD_S)
         self._note_retune_time()
 
     def _design_for(self, config: ShaperConfig) -> ShaperDesign:
@@ -434,7 +464,7 @@ class ShaperNode(Node):
         cached = self._designs.get(key)
         if cached is None:
             try:
-                cached = build_shaper(key, self._sample_period)
+                cached = self._build(key)
             except ConfigError as error:
                 cached = str(error)
             self._designs[key] = cached
@@ -445,6 +475,14 @@ class ShaperNode(Node):
         if isinstance(cached, str):
             raise ConfigError(cached)
         return cached._replace(config=config)
+
+    def _build(self, config: ShaperConfig) -> ShaperDesign:
+        """Design ``config`` in the worker process if there is one, else here."""
+        if self._worker is not None and config.shaper != 'none':
+            train = self._worker.design(config)
+            if train is not None:
+                return realize(config, train, self._sample_period)
+        return build_shaper(config, self._sample_period)
 
     def _note_retune_time(self) -> None:
         if self._retune_started is not None:
@@ -465,12 +503,13 @@ class ShaperNode(Node):
         try:
             values = channel.codec.decode(msg)
         except InputRejected as rejected:
-            channel.dropped[rejected.reason] += 1
+            reason, detail = rejected.reason, rejected.detail
+            channel.dropped[reason] += 1
             self._warn(
                 ('dropped', channel.name),
                 lambda: f'channel {channel.name}: dropped a message on '
-                        f'{channel.subscription.topic_name} ({rejected.reason}: '
-                        f'{rejected.detail}); {channel.dropped_total} dropped so far')
+                        f'{channel.subscription.topic_name} ({reason}: {detail}); '
+                        f'{channel.dropped_total} dropped so far')
             return
         channel.received += 1
         channel.latest = values
@@ -526,9 +565,13 @@ class ShaperNode(Node):
                 elapsed_ns = tick_ns - self._last_tick_ns
                 if elapsed_ns > (1.0 + OVERRUN_FRACTION) * self._period_ns:
                     self._timer_overruns += 1
-                    # The timer skips the periods it missed: count them.
-                    self._missed_ticks += max(round(elapsed_ns / self._period_ns) - 1, 1)
             self._last_tick_ns = tick_ns
+            if self._grid_origin_ns is None:
+                self._grid_origin_ns, self._grid_ticks = tick_ns, 0
+            else:
+                self._grid_ticks += 1
+                slots = round((tick_ns - self._grid_origin_ns) / self._period_ns)
+                self._missed_ticks = self._missed_before_grid + max(slots - self._grid_ticks, 0)
             stamp = self._stamp() if self._stamped else None
             for channel in self._channels:
                 if channel.stream is not None:
@@ -547,6 +590,8 @@ class ShaperNode(Node):
         with self._lock:
             self._clock_jumps += 1
             self._last_tick_ns = None
+            self._grid_origin_ns = None
+            self._missed_before_grid = self._missed_ticks
             for channel in self._channels:
                 channel.arrivals.clear()
                 channel.codec.forget_stamps()
@@ -555,19 +600,28 @@ class ShaperNode(Node):
                                        'on from the current output')
 
     def _warn(self, key, message) -> None:
+        """Log ``message()`` as a warning unless ``key`` was logged in WARN_THROTTLE_S."""
+        self._log('warn', key, message, WARN_THROTTLE_S)
+
+    def _log(self, level: str, key, message, period_s: float) -> None:
         """
-        Log ``message()`` as a warning unless the same ``key`` was logged in WARN_THROTTLE_S.
+        Log ``message()`` at ``level`` unless the same ``key`` was logged in ``period_s``.
 
         Throttled here, not by rclpy: rclpy's logger inspects the caller's frame and source
-        file on every call, throttled or not (about 0.5 ms), which a stream of bad messages
-        would pay per message.
+        file on every call, throttled or not (0.5 to 3 ms), which a stream of bad messages
+        would pay per message, and retunes in the parameter thread while the samples wait for
+        the GIL.
         """
         now = time.monotonic()
         last = self._warned.get(key)
-        if last is not None and now - last < WARN_THROTTLE_S:
+        if last is not None and now - last < period_s:
             return
         self._warned[key] = now
-        self.get_logger().warn(message())
+        # One call site per severity: rclpy refuses a call site whose severity changes.
+        if level == 'info':
+            self.get_logger().info(message())
+        else:
+            self.get_logger().warn(message())
 
     def _on_matched(self, channel: _Channel, info) -> None:
         """Count publishers on a channel's input; a new one's stamps are judged afresh."""
@@ -637,6 +691,7 @@ class ShaperNode(Node):
             'longest_sample_s': repr(self._longest_sample_s),
             'longest_retune_s': repr(self._longest_retune_s),
             'designs_cached': str(len(self._designs)),
+            'designs_in_worker': str(self._worker.designs if self._worker else 0),
             'clock_jumps': str(self._clock_jumps),
         }
         return DiagnosticStatus(
@@ -685,14 +740,85 @@ class ShaperNode(Node):
             values=[KeyValue(key=k, value=v) for k, v in values.items()])
 
 
+class _ParameterHost:
+    """
+    The node's parameter services, served from a thread of their own.
+
+    A change of a shaper parameter is checked by designing the new shaper, which takes
+    milliseconds (tens for a refused three-hump design); in the executor that runs the
+    samples, every tick due meanwhile would be late or missed. So the node is created without
+    parameter services, and rclpy's ParameterService is set up for it on a hidden helper node
+    (``_<node>_parameters``, same namespace, same service names ``<node>/set_parameters``
+    etc.) spun by a SingleThreadedExecutor in a daemon thread. The services call the node's
+    own parameter methods, so every callback and check is the node's; the swap of the shaper
+    into the streams is guarded by the node's lock. The switch interval of the interpreter is
+    lowered to SWITCH_INTERVAL_S so that the samples get the GIL back within that time while
+    a design runs. The node keeps working however it is spun (its own ``main`` or a user's
+    executor).
+    """
+
+    def __init__(self, node: 'ShaperNode'):
+        self.node = node
+        self.helper = Node(f'_{node.get_name()}_parameters', namespace=node.get_namespace(),
+                           context=node.context, use_global_arguments=False,
+                           enable_rosout=False, start_parameter_services=False)
+        # rclpy's ParameterService, its services on the helper, its calls to the node (it
+        # holds a weak reference to the proxy: keep the proxy).
+        self.proxy = _ServiceNode(node, self.helper)
+        self.service = ParameterService(self.proxy)
+        if sys.getswitchinterval() > SWITCH_INTERVAL_S:
+            sys.setswitchinterval(SWITCH_INTERVAL_S)
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(self.helper)
+        self.thread = threading.Thread(target=self._serve, name='peis_shaper parameters',
+                                       daemon=True)
+        self.thread.start()
+
+    def _serve(self) -> None:
+        while True:
+            try:
+                self.executor.spin()
+                return
+            except Exception as error:
+                # See spin(): after shutdown the context goes away under the executor. Before
+                # it, an error out of a callback must not end the parameter services.
+                if not self.node.context.ok():
+                    return
+                self.node.get_logger().error(f'parameter service callback failed: {error!r}')
+
+    def close(self) -> None:
+        """Stop the thread and destroy the helper node."""
+        self.executor.shutdown(timeout_sec=PARAMETER_THREAD_JOIN_S)
+        self.thread.join(PARAMETER_THREAD_JOIN_S)
+        self.helper.destroy_node()
+
+
+class _ServiceNode:
+    """The node as rclpy's ParameterService sees it, creating its services on ``helper``."""
+
+    def __init__(self, node: Node, helper: Node):
+        self._node = node
+        self._helper = helper
+
+    def get_name(self) -> str:
+        """Return the node's name (the services are ``<name>/set_parameters`` etc.)."""
+        return self._node.get_name()
+
+    def create_service(self, *args, **kwargs):
+        """Create a service on the helper node."""
+        return self._helper.create_service(*args, **kwargs)
+
+    def __getattr__(self, name):
+        """Forward everything else (the parameter methods) to the node."""
+        return getattr(self._node, name)
+
+
 def spin(node: Node, executor_name: str = 'single_threaded') -> None:
     """
     Spin ``node`` with the executor ``executor_name`` (one of EXECUTORS) until shutdown.
 
-    multi_threaded runs the loop's callback group and the parameter services in two threads
-    and shortens the GIL switch interval (SWITCH_INTERVAL_S) so the loop gets the GIL back
-    within that time while a design runs. events spins rclpy.experimental.EventsExecutor
-    through spin_once loops (its spin() runs no callbacks in this rclpy).
+    events spins rclpy.experimental.EventsExecutor through spin_once loops (its spin() runs
+    no callbacks in this rclpy).
     """
     if executor_name not in EXECUTORS:
         raise ValueError(f'executor {executor_name!r} is not one of {", ".join(EXECUTORS)}')
@@ -700,9 +826,6 @@ def spin(node: Node, executor_name: str = 'single_threaded') -> None:
     if executor_name == 'events':
         from rclpy.experimental import EventsExecutor
         executor = EventsExecutor(context=context)
-    elif executor_name == 'multi_threaded':
-        sys.setswitchinterval(SWITCH_INTERVAL_S)
-        executor = MultiThreadedExecutor(num_threads=2, context=context)
     else:
         executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -732,6 +855,11 @@ def main(args=None) -> int:
     node = None
     try:
         node = ShaperNode()
+        # Everything built so far lives as long as the process (modules, the node, its
+        # design): exempt it from the collector, whose full pass over it takes 10-20 ms, a
+        # stall of as many ticks at 1 kHz. Later full passes scan only newer objects.
+        gc.collect()
+        gc.freeze()
         spin(node, node.executor_name)
     except ConfigError as error:
         rclpy.logging.get_logger('peis_shaper').fatal(f'refusing to start: {error}')

@@ -1,0 +1,167 @@
+"""
+Shaper designs in a separate process, so that the node's samples never wait for one.
+
+A live retune is checked by designing the new shaper: milliseconds of Python and numpy (tens
+for a refused three-hump PEI). In a thread of the node's process that work would still hold
+the GIL the samples need (measured in docs/benchmarks.md: hundreds of missed ticks at 1 kHz);
+in a process of its own it holds nothing of theirs. :class:`DesignWorker` keeps one worker
+process, started with the node in the background by multiprocessing's ``spawn`` (the node's
+process has DDS threads, which ``fork`` would not carry over). It is sent a ShaperConfig and
+sends back the designed ImpulseTrain, or the ConfigError saying why there is none.
+Discretizing is cheap (well under a millisecond) and stays with the caller.
+
+The worker runs at the lowest CPU priority (SCHED_IDLE, else nice 19) with one BLAS thread,
+ignores SIGINT and SIGTERM (a signal to the node's process group is the node's to handle; the
+node ends the worker when it ends) and is killed by the kernel if the node dies. If the
+worker cannot be used (it died, it cannot start), :meth:`DesignWorker.design` returns None
+and the caller designs in its own process.
+"""
+
+import concurrent.futures
+import contextlib
+import ctypes
+import multiprocessing
+import os
+import signal
+import threading
+from typing import Optional
+
+from peis_ros.params import ConfigError, design_train, ShaperConfig
+from peis_ros.shapers import ImpulseTrain
+
+__all__ = ['DesignWorker', 'DESIGN_TIMEOUT_S']
+
+# Longest a design may take in the worker before the change is refused.
+DESIGN_TIMEOUT_S = 30.0
+# Niceness of the worker process (19 is the lowest priority).
+WORKER_NICE = 19
+_SINGLE_THREADED = {name: '1' for name in (
+    'OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')}
+_PR_SET_PDEATHSIG = 1
+
+
+def _start_worker() -> None:
+    """Initialize the worker process: leave signals to the node, die with it, yield the CPU."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    # Background work: on a busy machine the node's samples (and whatever else runs) go first;
+    # the caller of the retune waits a little longer instead. SCHED_IDLE, not just nice 19:
+    # the kernel preempts an idle-policy task as soon as any other wakes up, while a nice 19
+    # one may finish its time slice (milliseconds) first.
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        with contextlib.suppress(OSError):
+            os.nice(WORKER_NICE)
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):  # not Linux: the pool's pipes end the worker instead
+        pass
+
+
+def _ready() -> bool:
+    return True
+
+
+def _design(config: ShaperConfig):
+    """Design ``config`` in the worker; return the train as plain data (or raise ConfigError)."""
+    train = design_train(config)
+    return (train.times.copy(), train.amplitudes.copy(), train.factors, train.name,
+            dict(train.design))
+
+
+class DesignWorker:
+    """One worker process designing shapers on request, started at the first request."""
+
+    def __init__(self, timeout_s: float = DESIGN_TIMEOUT_S):
+        self._timeout_s = timeout_s
+        self._pool: Optional[concurrent.futures.ProcessPoolExecutor] = None
+        self._lock = threading.Lock()
+        self._closed = False
+        self.designs = 0
+        self.failures = 0
+
+    def start(self) -> None:
+        """Start the worker process now, in the background, instead of at the first design."""
+        with self._lock:
+            if self._closed or self._pool is not None:
+                return
+            try:
+                self._pool = self._new_pool()
+                with self._worker_environment():
+                    self._pool.submit(_ready)
+            except (OSError, RuntimeError, concurrent.futures.BrokenExecutor):
+                self._discard()
+
+    @staticmethod
+    def _new_pool() -> concurrent.futures.ProcessPoolExecutor:
+        return concurrent.futures.ProcessPoolExecutor(
+            max_workers=1, mp_context=multiprocessing.get_context('spawn'),
+            initializer=_start_worker)
+
+    @staticmethod
+    @contextlib.contextmanager
+    def _worker_environment():
+        """Start workers with one BLAS thread (idle BLAS threads spin, at normal priority)."""
+        saved = {name: os.environ.get(name) for name in _SINGLE_THREADED}
+        os.environ.update(_SINGLE_THREADED)
+        try:
+            yield
+        finally:
+            for name, value in saved.items():
+                if value is None:
+                    os.environ.pop(name, None)
+                else:
+                    os.environ[name] = value
+
+    def design(self, config: ShaperConfig) -> Optional[ImpulseTrain]:
+        """
+        Return the train ``config`` describes, designed in the worker; None if it cannot be.
+
+        Raises
+        ------
+        ConfigError
+            When the design is impossible (the core's reason), or took longer than the
+            timeout.
+
+        """
+        with self._lock:
+            if self._closed:
+                return None
+            try:
+                if self._pool is None:
+                    self._pool = self._new_pool()
+                with self._worker_environment():
+                    future = self._pool.submit(_design, config)
+            except (OSError, RuntimeError, concurrent.futures.BrokenExecutor):
+                self._discard()
+                return None
+        try:
+            times, amplitudes, factors, name, design = future.result(self._timeout_s)
+        except ConfigError:
+            raise
+        except concurrent.futures.TimeoutError:
+            with self._lock:
+                self._discard()
+            raise ConfigError(f'the design took longer than {self._timeout_s:g} s') from None
+        except Exception:  # a dead worker (BrokenProcessPool), an unpicklable answer...
+            with self._lock:
+                self._discard()
+            return None
+        self.designs += 1
+        return ImpulseTrain(times, amplitudes, factors=factors, name=name, design=design)
+
+    def _discard(self) -> None:
+        """Drop the pool (the next request starts a new worker)."""
+        self.failures += 1
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+    def close(self) -> None:
+        """End the worker; later requests return None."""
+        with self._lock:
+            self._closed = True
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
