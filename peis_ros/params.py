@@ -38,6 +38,11 @@ _TYPE_WORDS = {
 }
 
 
+# Longest shaper (samples) the node accepts: 200 s at 1 kHz, a PEI-IS3 of a 0.01 Hz mode. The
+# streaming buffer is 2 (span + 1) x axes floats, 3.2 MB per axis at this bound.
+MAX_SPAN_SAMPLES = 200_000
+
+
 class ConfigError(ValueError):
     """A parameter value the node cannot run with; the message says which and why."""
 
@@ -317,6 +322,14 @@ def realize(config: ShaperConfig, train: ImpulseTrain, sample_period: float) -> 
             discrete = discretize(train, sample_period, method=config.discretization)
     except ValueError as error:
         raise ConfigError(str(error)) from None
+    if discrete.span > MAX_SPAN_SAMPLES:
+        # The streaming buffer holds 2 (span + 1) samples per axis: refuse before allocating.
+        lowest = config.omega_n * discrete.span / MAX_SPAN_SAMPLES
+        raise ConfigError(
+            f'omega_n={config.omega_n:g} rad/s at {1.0 / sample_period:g} Hz: the shaper spans '
+            f'{discrete.span} samples ({discrete.duration:g} s), more than the '
+            f'{MAX_SPAN_SAMPLES} the node buffers; use omega_n >= {lowest:.4g} rad/s or a '
+            'lower rate_hz')
     return ShaperDesign(config, train, discrete)
 
 
