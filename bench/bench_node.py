@@ -734,7 +734,7 @@ def axes_table(result, seconds, input_hz):
         lines.append(f'| {kind} | {best[kind]} | {text} |')
     lines.append('')
     lines.append(f'Timer mode at 1 kHz, Float64MultiArray, inputs at {input_hz:g} Hz, '
-                 f'{seconds:g} s per trial; missed ticks are the nodes\' own counts (a tick '
+                 f"{seconds:g} s per trial; missed ticks are the nodes' own counts (a tick "
                  'more than 1.5 periods after the previous one, the periods skipped). The '
                  'ladder stops for a node at its first trial over 0.1 %.')
     return lines, best
@@ -804,7 +804,7 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune):
                 else:
                     retunes['refused'] += 1
 
-            def every(now):
+            def every(now):  # noqa: F811 (the retune hook that replaces None)
                 if now >= next_time[0]:
                     next_time[0] += 0.1
                     sent = time.perf_counter()
