@@ -35,8 +35,8 @@ __all__ = ['DesignWorker', 'DESIGN_TIMEOUT_S']
 DESIGN_TIMEOUT_S = 30.0
 # Niceness of the worker process (19 is the lowest priority).
 WORKER_NICE = 19
-_SINGLE_THREADED = {name: '1' for name in (
-    'OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')}
+_SINGLE_THREADED = dict.fromkeys(('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'),
+                                 '1')
 _PR_SET_PDEATHSIG = 1
 
 
@@ -78,6 +78,7 @@ class DesignWorker:
         self._pool: Optional[concurrent.futures.ProcessPoolExecutor] = None
         self._lock = threading.Lock()
         self._closed = False
+        # Designs sent to the worker (possible or not), and times the worker was lost.
         self.designs = 0
         self.failures = 0
 
@@ -121,13 +122,13 @@ class DesignWorker:
         Raises
         ------
         ConfigError
-            When the design is impossible (the core's reason), or took longer than the
-            timeout.
+            When the design is impossible (the core's reason), took longer than the timeout,
+            or the worker was closed (the node is shutting down).
 
         """
         with self._lock:
             if self._closed:
-                return None
+                raise ConfigError('the node is shutting down')
             try:
                 if self._pool is None:
                     self._pool = self._new_pool()
@@ -136,6 +137,7 @@ class DesignWorker:
             except (OSError, RuntimeError, concurrent.futures.BrokenExecutor):
                 self._discard()
                 return None
+        self.designs += 1
         try:
             times, amplitudes, factors, name, design = future.result(self._timeout_s)
         except ConfigError:
@@ -146,9 +148,10 @@ class DesignWorker:
             raise ConfigError(f'the design took longer than {self._timeout_s:g} s') from None
         except Exception:  # a dead worker (BrokenProcessPool), an unpicklable answer...
             with self._lock:
+                if self._closed:
+                    raise ConfigError('the node is shutting down') from None
                 self._discard()
             return None
-        self.designs += 1
         return ImpulseTrain(times, amplitudes, factors=factors, name=name, design=design)
 
     def _discard(self) -> None:
@@ -159,9 +162,22 @@ class DesignWorker:
             pool.shutdown(wait=False, cancel_futures=True)
 
     def close(self) -> None:
-        """End the worker; later requests return None."""
+        """
+        End the worker at once, a design in progress with it; later requests return None.
+
+        The worker is killed (it ignores SIGINT and SIGTERM): waiting for a design to finish
+        could hold the node's shutdown for seconds.
+        """
         with self._lock:
             self._closed = True
             pool, self._pool = self._pool, None
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+        if pool is None:
+            return
+        processes = list((getattr(pool, '_processes', None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                process.kill()
+        for process in processes:
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                process.join(1.0)

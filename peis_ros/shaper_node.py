@@ -64,6 +64,10 @@ DIAGNOSTICS_PERIOD_S = 1.0
 RETUNE_LOG_PERIOD_S = 1.0
 # Shaper designs (and refusals) kept for retunes back to earlier values.
 DESIGN_CACHE_SIZE = 32
+# Most memory the streams' input histories may take (a StreamingShaper keeps 2 (span + 1)
+# float64 rows per shaped value): a slow mode at a high rate (omega_n=1e-3 rad/s is a
+# 6283 s period) would otherwise make the node allocate gigabytes.
+MAX_HISTORY_BYTES = 256 * 2 ** 20
 # The parameter services run in their own thread: how long (s) it may hold the GIL while the
 # samples wait for it (CPython's default, 5 ms, is five ticks at 1 kHz).
 SWITCH_INTERVAL_S = 2e-4
@@ -98,6 +102,11 @@ def _format(value) -> str:
     if isinstance(value, (list, tuple)):
         return '[' + ', '.join(_format(v) for v in value) + ']'
     return str(value)
+
+
+def _history_bytes(span: int, values: int) -> int:
+    """Return the bytes of StreamingShaper histories of ``span`` for ``values`` values."""
+    return 16 * (span + 1) * values
 
 
 def table_message(rows: Dict[str, np.ndarray], column_label: str) -> Float64MultiArray:
@@ -177,17 +186,24 @@ class ShaperNode(Node):
         except ConfigError:
             self.destroy_node()
             raise
-        self._worker = DesignWorker()
-        self._worker.start()
-        self._parameter_host = _ParameterHost(self)
+        try:
+            self._worker = DesignWorker()
+            self._worker.start()
+            self._parameter_host = _ParameterHost(self)
+        except BaseException:  # e.g. a signal shut the context down meanwhile
+            self.destroy_node()
+            raise
+        self.get_logger().info(
+            f'shaping {", ".join(self._describe_channel(c) for c in self._channels)} with '
+            f'{self._describe_design(self._design)} at {self._rate_hz:g} Hz, mode {self._mode}')
 
     def destroy_node(self) -> None:
-        """Stop the parameter thread and the design worker, then destroy the node."""
+        """Stop the design worker and the parameter thread, then destroy the node."""
+        if self._worker is not None:
+            self._worker.close()  # first: a design in progress ends with it
         if self._parameter_host is not None:
             self._parameter_host.close()
             self._parameter_host = None
-        if self._worker is not None:
-            self._worker.close()
         super().destroy_node()
 
     # ----------------------------------------------------------------------------------------
@@ -232,6 +248,11 @@ class ShaperNode(Node):
         for name in channel_names:
             self._channels.append(self._make_channel(name, int(values['max_axes']), qos))
         self._stamped = any(channel.codec.stamped for channel in self._channels)
+        try:
+            self._check_history(self._design)
+        except ConfigError as error:
+            raise ConfigError(f'cannot run the configured shaper ({self._design.config.summary()}'
+                              f'): {error}') from None
 
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
@@ -264,8 +285,12 @@ class ShaperNode(Node):
         if self._mode == 'timer':
             self._tick_timer = self.create_timer(self._sample_period, self._on_tick,
                                                  clock=self._tick_clock)
+        # Diagnostics at 1 Hz of wall time, also while a simulation is paused.
         self._diagnostics_timer = self.create_timer(
-            DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._tick_clock)
+            DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._clock_rejected = 0
+        self._guard_clock_topic()
         self._jump_handle = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=Duration(seconds=CLOCK_JUMP_FORWARD_S),
                           min_backward=Duration(nanoseconds=-1), on_clock_change=True),
@@ -277,9 +302,6 @@ class ShaperNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
 
         self._publish_shaper()
-        self.get_logger().info(
-            f'shaping {", ".join(self._describe_channel(c) for c in self._channels)} with '
-            f'{self._describe_design(self._design)} at {self._rate_hz:g} Hz, mode {self._mode}')
 
     def _declare(self, spec: ParameterSpec):
         """Declare ``spec``; return its value, or raise ConfigError naming the bad value."""
@@ -421,6 +443,7 @@ class ShaperNode(Node):
             config = current._replace(**shaper_changes)
             try:
                 design = self._design_for(config)
+                self._check_history(design)
             except ConfigError as error:
                 asked = ', '.join(f'{n}={_format(v)}' for n, v in shaper_changes.items())
                 reason = str(error)
@@ -484,6 +507,25 @@ class ShaperNode(Node):
                 return realize(config, train, self._sample_period)
         return build_shaper(config, self._sample_period)
 
+    @staticmethod
+    def _channel_values(channel: _Channel) -> int:
+        """Return how many values the channel shapes (1 while nothing fixed it yet)."""
+        if channel.stream is not None:
+            return channel.stream.n_axes
+        return channel.codec.size or 1
+
+    def _check_history(self, design: ShaperDesign) -> None:
+        """Raise ConfigError if the streams' histories at ``design``'s span are too large."""
+        span = design.active_discrete.span
+        values = sum(self._channel_values(c) for c in self._channels)
+        need = _history_bytes(span, values)
+        if need > MAX_HISTORY_BYTES:
+            raise ConfigError(
+                f'the shaper spans {span} samples ({span * self._sample_period:.6g} s at '
+                f'rate_hz={self._rate_hz:g}): the history of the {values} values shaped would '
+                f'take {need / 2 ** 20:.0f} MiB, more than {MAX_HISTORY_BYTES / 2 ** 20:.0f} '
+                'MiB (a mode this slow needs a lower rate_hz)')
+
     def _note_retune_time(self) -> None:
         if self._retune_started is not None:
             self._longest_retune_s = max(self._longest_retune_s,
@@ -511,6 +553,17 @@ class ShaperNode(Node):
                         f'{channel.subscription.topic_name} ({reason}: {detail}); '
                         f'{channel.dropped_total} dropped so far')
             return
+        if channel.stream is None:
+            others = sum(self._channel_values(c) for c in self._channels if c is not channel)
+            span = self._design.active_discrete.span
+            need = _history_bytes(span, values.size + others)
+            if need > MAX_HISTORY_BYTES:
+                channel.dropped['too_large'] += 1
+                self._warn(('history', channel.name), lambda: (
+                    f'channel {channel.name}: dropped a message of {values.size} values: the '
+                    f"history at the shaper's span of {span} samples would take "
+                    f'{need / 2 ** 20:.0f} MiB, more than {MAX_HISTORY_BYTES / 2 ** 20:.0f} MiB'))
+                return
         channel.received += 1
         channel.latest = values
         if channel.stream is None:
@@ -578,6 +631,29 @@ class ShaperNode(Node):
                     self._step(channel, stamp, publish_always=self._publish_when_settled)
         self._longest_sample_s = max(self._longest_sample_s, time.perf_counter() - started)
 
+    def _guard_clock_topic(self) -> None:
+        """
+        Drop /clock messages rclpy cannot take (a negative time) instead of dying of them.
+
+        rclpy's TimeSource turns every /clock message into a Time, which raises for a
+        negative one, out of the executor, ending the node; the subscription's callback is
+        wrapped so such a message is counted (``clock_rejected``) and ignored.
+        """
+        subscription = getattr(getattr(self, '_time_source', None), '_clock_sub', None)
+        if subscription is None or not callable(getattr(subscription, 'callback', None)):
+            return
+        take = subscription.callback
+
+        def guarded(msg) -> None:
+            if msg.clock.sec < 0:
+                self._clock_rejected += 1
+                self._warn(('clock_rejected',), lambda: (
+                    f'ignored /clock at {msg.clock.sec} s {msg.clock.nanosec} ns: a negative '
+                    f'time ({self._clock_rejected} so far)'))
+                return
+            take(msg)
+        subscription.callback = guarded
+
     def _on_clock_jump(self, jump: TimeJump) -> None:
         """
         Forget what depended on the node clock's continuity when it jumps (simulated time).
@@ -587,6 +663,8 @@ class ShaperNode(Node):
         afresh (a jump is not a missed tick), message-mode arrival rates too, and the next
         stamp of each stamped input is judged afresh.
         """
+        if self.get_clock().now().nanoseconds == jump.delta.nanoseconds:
+            return  # the first /clock message: time starts, it does not jump
         with self._lock:
             self._clock_jumps += 1
             self._last_tick_ns = None
@@ -693,6 +771,7 @@ class ShaperNode(Node):
             'designs_cached': str(len(self._designs)),
             'designs_in_worker': str(self._worker.designs if self._worker else 0),
             'clock_jumps': str(self._clock_jumps),
+            'clock_rejected': str(self._clock_rejected),
         }
         return DiagnosticStatus(
             level=DiagnosticStatus.OK, name=f'{self.get_name()}: shaper',
@@ -768,8 +847,13 @@ class _ParameterHost:
         self.service = ParameterService(self.proxy)
         if sys.getswitchinterval() > SWITCH_INTERVAL_S:
             sys.setswitchinterval(SWITCH_INTERVAL_S)
-        self.executor = SingleThreadedExecutor(context=node.context)
+        # The events executor: rclpy's single-threaded one, waiting in a second thread when
+        # the signal handler shuts the context down, crashed the process (SIGSEGV in rcl_wait)
+        # in 7 of 65 shutdowns under load; this one in none of 80.
+        from rclpy.experimental import EventsExecutor
+        self.executor = EventsExecutor(context=node.context)
         self.executor.add_node(self.helper)
+        self._closing = False
         self.thread = threading.Thread(target=self._serve, name='peis_shaper parameters',
                                        daemon=True)
         self.thread.start()
@@ -777,7 +861,8 @@ class _ParameterHost:
     def _serve(self) -> None:
         while True:
             try:
-                self.executor.spin()
+                while self.node.context.ok() and not self._closing:
+                    self.executor.spin_once(timeout_sec=EVENTS_SPIN_TIMEOUT_S)
                 return
             except Exception as error:
                 # See spin(): after shutdown the context goes away under the executor. Before
@@ -788,8 +873,10 @@ class _ParameterHost:
 
     def close(self) -> None:
         """Stop the thread and destroy the helper node."""
-        self.executor.shutdown(timeout_sec=PARAMETER_THREAD_JOIN_S)
+        self._closing = True
+        self.executor.wake()
         self.thread.join(PARAMETER_THREAD_JOIN_S)
+        self.executor.shutdown()
         self.helper.destroy_node()
 
 
@@ -866,6 +953,10 @@ def main(args=None) -> int:
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # A signal shut the context down while the node was being built: the end asked for.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
