@@ -14,7 +14,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_PYTHON_CHECK_FIELDS := 1
 export MPLBACKEND := Agg
 
-.PHONY: test demo bench figures venv clean
+.PHONY: test demo bench bench-node figures venv clean
 
 venv: $(STAMP)
 
@@ -33,6 +33,10 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/bench_design.py
 	$(PY) bench/bench_streaming.py
+
+# The node under load against a passthrough node (about 15 minutes).
+bench-node: $(STAMP)
+	$(PY) bench/bench_node.py
 
 figures: $(STAMP)
 	$(PY) -m peis_ros.design figures docs/figures
