@@ -4,32 +4,40 @@ Benchmark of the peis_shaper node against a passthrough rclpy node, in one run.
 
 The baseline (bench/passthrough_node.py) subscribes and republishes, nothing else: the cost
 every user has without the shaper. Both run as their own processes, driven from this one (a
-test node in its own rclpy context); trials of the two alternate, so slow drifts of a shared
-machine hit them alike. Sections (``--only`` picks some):
+node in its own rclpy context, spun by the events executor: the least driver overhead and
+jitter); trials of the two alternate, so slow drifts of a shared machine hit them alike.
+Sections (``--only`` picks some):
 
 - latency: message mode, 6 axes, inputs at 100 Hz, 1 kHz and 2 kHz; input-to-output latency
-  p50/p99/max per message (the k-th output answers the k-th input; reliable, no loss).
+  p50/p99/max per message (the k-th output answers the k-th input; reliable, depth 100, no
+  loss), the shaper with the default executor, and with the events one at >= 1 kHz.
   Target: added p50 <= 50 us, added p99 <= 200 us over the passthrough.
 - cpu: timer mode at 1 kHz, 6 and 100 axes, inputs at 100 Hz (a random walk: the shaper is
   always moving); process CPU (utime + stime of every thread). Target: <= 1.25 x passthrough.
-- capacity: message mode, rising input rates: the highest with zero loss (node-side counts on
-  /diagnostics: every message sent received and republished). Target: >= 80 % of the
-  passthrough's. Then the axes per message at 1 kHz (timer mode) before ticks are missed.
+- capacity: message mode, rising input rates then bisection: the highest with zero loss
+  (node-side counts on /diagnostics: every message sent received and republished; QoS depth
+  10, the default). Target: >= 80 % of the passthrough's.
+- axes: timer mode at 1 kHz, rising numbers of values per message, until ticks are missed.
 - timer: timer mode at 1 kHz, TwistStamped (the output stamps are the tick times): tick
   interval p50/p99/max and missed ticks over 60 s without and with a parameter change every
-  100 ms (fresh designs, none from the node's cache: a two-hump design, a three-hump one, a
-  refused three-hump one and back), for the default executor; shorter runs for the
-  multi_threaded and events executors and the passthrough. Target: no missed tick caused by
-  retuning; the node's longest retune (design) time is reported.
+  100 ms, for the default executor; 20 s runs for the events executor, the passthrough and
+  (``--baseline``) the node of another commit. The retune cycle, fresh values every time so
+  that the node's design cache never answers: humps=2, vtol=0.05 and a new omega_n (three
+  two-hump designs), humps=3 (a three-hump design), vtol=0.45..0.49 (refused: three humps
+  cannot reach it), humps=1 and a new omega_n. Target: no missed tick caused by retuning.
+  (BENCH_RETUNE=cached or none swaps the cycle for cached values or no design at all: the
+  diagnosis in docs/benchmarks.md.)
 - shutdown: SIGINT and SIGTERM under 1 kHz traffic, per executor: time to exit, exit code,
   traceback or not.
 
 Every ROS process keeps discovery on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on a
 ROS_DOMAIN_ID reserved with the lock files of test/conftest.py, runs in its own process group
 and is ended by PID (SIGINT, SIGKILL if it hangs). The node processes run without
-ROS_PYTHON_CHECK_FIELDS (rosidl's default: no per-field checks), as in production.
+ROS_PYTHON_CHECK_FIELDS (rosidl's default: no per-field checks), as in production. The whole
+run takes about 12 minutes on 2 cores; the load average is printed at its start and end.
 
-Usage: python bench/bench_node.py [--only SECTION ...] [--quick] [--json FILE]
+Usage: python bench/bench_node.py [--only SECTION ...] [--baseline GIT_REF] [--quick]
+       [--json FILE]
 """
 
 import argparse
@@ -109,7 +117,7 @@ class Target:
     are the passthrough's own flags, ``ros_args`` follow ``--ros-args``.
     """
 
-    def __init__(self, kind, domain_id, ros_args=(), options=()):
+    def __init__(self, kind, domain_id, ros_args=(), options=(), root=None):
         self.kind = kind
         if kind == 'shaper':
             command = [sys.executable, '-m', 'peis_ros.shaper_node']
@@ -117,6 +125,10 @@ class Target:
             command = [sys.executable, PASSTHROUGH] + list(options)
         self.args = command + ['--ros-args'] + list(ros_args)
         self.env = node_env(domain_id)
+        # ``root``: run the peis_ros of another tree (an exported commit) instead of this one.
+        self.root = root or REPO
+        if root:
+            self.env['PYTHONPATH'] = root
         self.log = tempfile.NamedTemporaryFile(prefix=f'bench_{kind}_', suffix='.log')
         self.process = None
 
@@ -135,7 +147,7 @@ class Target:
         """Start the process."""
         self.process = subprocess.Popen(
             self.args, stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT,
-            env=self.env, cwd=REPO, start_new_session=True)
+            env=self.env, cwd=self.root, start_new_session=True)
         return self
 
     def running(self):
@@ -462,7 +474,7 @@ def bench_latency(driver, domain_id, args):
         pt_stream = driver.stream(Float64MultiArray, '/pt', depth=100)
         driver.connect(pt_stream, passthrough)
         for rate in rates:
-            executors = ('single_threaded',) + (EXECUTOR_OPTIONS if rate == 1000.0 else ())
+            executors = ('single_threaded',) + (EXECUTOR_OPTIONS if rate >= 1000.0 else ())
             for executor in executors:
                 prefix = f'/sh_{executor}'
                 shaper = Target('shaper', domain_id, shaper_args(
@@ -473,7 +485,7 @@ def bench_latency(driver, domain_id, args):
                     samples = {'passthrough': [], 'shaper': []}
                     lost = {'passthrough': 0, 'shaper': 0}
                     pairs = [('passthrough', pt_stream), ('shaper', sh_stream)]
-                    for round_ in range(args.rounds):
+                    for round_ in range(args.latency_rounds):
                         for name, stream in (pairs if round_ % 2 == 0 else pairs[::-1]):
                             latencies, missing = latency_trial(driver, stream, rate,
                                                                args.latency_seconds)
@@ -513,20 +525,27 @@ def latency_table(rows):
 # ----------------------------------------------------------------------------------------------
 # CPU.
 
-def timer_target(kind, domain_id, n_axes_type='float64_multi_array', rate_hz=1000.0,
-                 executor='single_threaded', qos_depth=10):
-    """Return a timer-mode target at ``rate_hz``."""
+def timer_target(kind, domain_id, type_name='float64_multi_array', rate_hz=1000.0,
+                 executor='single_threaded', qos_depth=10, root=None):
+    """
+    Return a timer-mode target at ``rate_hz`` (``root``: another tree's shaper).
+
+    Its topics are under ``/<type_name>`` (one participant cannot have one topic with two
+    types, and the driver keeps its publishers).
+    """
+    prefix = f'/{type_name}'
     if kind == 'shaper':
         return Target('shaper', domain_id, shaper_args(
-            'timer', rate_hz, type_name=n_axes_type, qos_depth=qos_depth, executor=executor))
-    return Target('passthrough', domain_id, [], passthrough_options(
-        'timer', rate_hz, type_name=n_axes_type, qos_depth=qos_depth))
+            'timer', rate_hz, type_name=type_name, qos_depth=qos_depth, executor=executor,
+            prefix=prefix), root=root)
+    return Target('passthrough', domain_id, passthrough_args(prefix), passthrough_options(
+        'timer', rate_hz, type_name=type_name, qos_depth=qos_depth))
 
 
-def cpu_trial(driver, domain_id, kind, n_axes, seconds, input_hz):
+def cpu_trial(driver, domain_id, kind, n_axes, seconds, input_hz, executor='single_threaded'):
     """Return (CPU fraction of one core, output rate Hz, missed ticks) of one timer run."""
-    with timer_target(kind, domain_id) as target:
-        stream = driver.stream(Float64MultiArray, '', depth=10)
+    with timer_target(kind, domain_id, executor=executor) as target:
+        stream = driver.stream(Float64MultiArray, '/float64_multi_array', depth=10)
         driver.connect(stream, target)
         warm = int(2.0 * input_hz)
         count = warm + int(seconds * input_hz)
@@ -550,21 +569,26 @@ def cpu_trial(driver, domain_id, kind, n_axes, seconds, input_hz):
     return cpu, rate, missed
 
 
+CPU_RUNS = {'passthrough': ('passthrough', 'single_threaded'),
+            'shaper': ('shaper', 'single_threaded'), 'shaper_events': ('shaper', 'events')}
+
+
 def bench_cpu(driver, domain_id, args):
     """CPU in timer mode at 1 kHz, shaper and passthrough alternating; return rows."""
     rows = []
     for n_axes in (6, 100):
-        cpu = {'passthrough': [], 'shaper': []}
-        rates = {'passthrough': [], 'shaper': []}
-        missed = {'passthrough': 0, 'shaper': 0}
-        order = ['passthrough', 'shaper']
+        cpu = {name: [] for name in CPU_RUNS}
+        rates = {name: [] for name in CPU_RUNS}
+        missed = dict.fromkeys(CPU_RUNS, 0)
+        order = list(CPU_RUNS)
         for round_ in range(args.rounds):
-            for kind in (order if round_ % 2 == 0 else order[::-1]):
+            for name in (order if round_ % 2 == 0 else order[::-1]):
+                kind, executor = CPU_RUNS[name]
                 c, r, m = cpu_trial(driver, domain_id, kind, n_axes, args.cpu_seconds,
-                                    args.input_hz)
-                cpu[kind].append(c)
-                rates[kind].append(r)
-                missed[kind] += m
+                                    args.input_hz, executor)
+                cpu[name].append(c)
+                rates[name].append(r)
+                missed[name] += m
         row = {'axes': n_axes, 'cpu': {k: float(np.median(v)) for k, v in cpu.items()},
                'cpu_runs': cpu, 'rate': {k: float(np.median(v)) for k, v in rates.items()},
                'missed': missed, 'load': load()}
@@ -576,17 +600,19 @@ def bench_cpu(driver, domain_id, args):
 
 def cpu_table(rows, input_hz):
     """Return the Markdown lines of the CPU results."""
-    lines = ['| axes | passthrough CPU (% of a core) | shaper CPU | shaper / passthrough | '
-             'output rate (pt, shaper, Hz) | runs (pt; shaper) | target <= 1.25 |',
-             '|---:|---:|---:|---:|---|---|---|']
+    lines = ['| axes | node | executor | CPU (% of a core) | / passthrough | output rate (Hz) | '
+             'missed ticks | runs (% of a core) | target <= 1.25 |',
+             '|---:|---|---|---:|---:|---:|---:|---|---|']
     for row in rows:
-        pt, sh = row['cpu']['passthrough'], row['cpu']['shaper']
-        runs = '; '.join(', '.join(f'{100 * c:.1f}' for c in row['cpu_runs'][k])
-                         for k in ('passthrough', 'shaper'))
-        lines.append(
-            f'| {row["axes"]} | {100 * pt:.1f} | {100 * sh:.1f} | {sh / pt:.2f} | '
-            f'{row["rate"]["passthrough"]:.0f}, {row["rate"]["shaper"]:.0f} | {runs} | '
-            f'{verdict(sh / pt <= 1.25)} |')
+        pt = row['cpu']['passthrough']
+        for name, (kind, executor) in CPU_RUNS.items():
+            cpu = row['cpu'][name]
+            runs = ', '.join(f'{100 * c:.1f}' for c in row['cpu_runs'][name])
+            ratio = cpu / pt
+            lines.append(
+                f'| {row["axes"]} | {kind} | {executor} | {100 * cpu:.1f} | {ratio:.2f} | '
+                f'{row["rate"][name]:.0f} | {row["missed"][name]} | {runs} | '
+                + ('- |' if kind == 'passthrough' else f'{verdict(ratio <= 1.25)} |'))
     lines.append('')
     lines.append(f'Inputs at {input_hz:g} Hz (a random walk on every axis), outputs at 1 kHz '
                  'to a subscriber; CPU is the median of the runs.')
@@ -688,7 +714,7 @@ def capacity_table(result, seconds):
 def axes_trial(driver, domain_id, kind, n_axes, seconds, input_hz):
     """Return (missed ticks, ticks) of a timer run at 1 kHz with ``n_axes`` values."""
     with timer_target(kind, domain_id) as target:
-        stream = driver.stream(Float64MultiArray, '', depth=10)
+        stream = driver.stream(Float64MultiArray, '/float64_multi_array', depth=10)
         driver.connect(stream, target)
         make = array_messages(random_walk(64, n_axes, seed=n_axes))
         driver.drive(stream, input_hz, int(1.0 * input_hz), make)
@@ -710,11 +736,17 @@ def bench_axes(driver, domain_id, args):
         for kind in ('passthrough', 'shaper'):
             if kind in failing:
                 continue
-            missed, ticks = axes_trial(driver, domain_id, kind, n_axes, args.axes_seconds,
-                                       args.input_hz)
-            results[kind].append((n_axes, missed, ticks))
-            print(f'  axes {kind} {n_axes}: missed {missed} of {ticks + missed}', flush=True)
-            if missed > 0.001 * (ticks + missed):
+            # A trial over 0.1 % is run again (one hiccup of a shared machine is not a limit);
+            # the node fails the step when both are.
+            for attempt in range(2):
+                missed, ticks = axes_trial(driver, domain_id, kind, n_axes,
+                                           args.axes_seconds, args.input_hz)
+                results[kind].append((n_axes, missed, ticks))
+                print(f'  axes {kind} {n_axes}: missed {missed} of {ticks + missed}',
+                      flush=True)
+                if missed <= 0.001 * (ticks + missed):
+                    break
+            else:
                 failing.add(kind)
         if len(failing) == 2:
             break
@@ -734,9 +766,9 @@ def axes_table(result, seconds, input_hz):
         lines.append(f'| {kind} | {best[kind]} | {text} |')
     lines.append('')
     lines.append(f'Timer mode at 1 kHz, Float64MultiArray, inputs at {input_hz:g} Hz, '
-                 f"{seconds:g} s per trial; missed ticks are the nodes' own counts (a tick "
-                 'more than 1.5 periods after the previous one, the periods skipped). The '
-                 'ladder stops for a node at its first trial over 0.1 %.')
+                 f"{seconds:g} s per trial; missed ticks are the nodes' own counts (periods of "
+                 "the timer's grid without a tick). A trial over 0.1 % is run again; the "
+                 'ladder stops for a node at the first number of axes where both are.')
     return lines, best
 
 
@@ -773,13 +805,13 @@ def retune_cycle(rng):
     return next_change
 
 
-def timer_trial(driver, domain_id, kind, executor, seconds, retune):
+def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, label=None):
     """Return the tick statistics of a 1 kHz timer run of ``seconds``."""
     rate_hz = 1000.0
     period_ns = 1e9 / rate_hz
     with timer_target(kind, domain_id, 'twist_stamped', rate_hz, executor,
-                      qos_depth=100) as target:
-        stream = driver.stream(TwistStamped, '', depth=1000, keep=True)
+                      qos_depth=100, root=root) as target:
+        stream = driver.stream(TwistStamped, '/twist_stamped', depth=1000, keep=True)
         driver.connect(stream, target)
         make = twist_messages(random_walk(1000, 6, seed=5, step=0.05))
         input_hz = 100.0
@@ -826,10 +858,11 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune):
     missed_stamps = int(round((stamps[-1] - stamps[0]) / period_ns)) + 1 - len(stamps) \
         if len(stamps) > 1 else 0
     result = {
-        'kind': kind, 'executor': executor, 'retune': retune, 'seconds': seconds,
+        'kind': label or kind, 'executor': executor, 'retune': retune, 'seconds': seconds,
         'outputs': int(len(stamps)), 'interval_us': percentiles(intervals, 1e-3),
         'missed_stamps': missed_stamps, 'late_ticks': late,
-        'missed_node': int(after['missed_ticks']) - int(before['missed_ticks']),
+        'missed_node': int(after['missed_ticks']) - int(before['missed_ticks'])
+        if 'missed_ticks' in after else None,
         'longest_retune_s': float(after.get('longest_retune_s', 'nan')),
         'longest_sample_s': float(after.get('longest_sample_s', 'nan')),
         'retunes': {k: v for k, v in retunes.items() if k != 'round_trip_s'},
@@ -848,9 +881,24 @@ def bench_timer(driver, domain_id, args):
         runs += [('shaper', executor, False, args.option_seconds),
                  ('shaper', executor, True, args.option_seconds)]
     runs.append(('passthrough', '-', False, args.option_seconds))
-    return [timer_trial(driver, domain_id, kind, executor if kind == 'shaper' else
+    rows = [timer_trial(driver, domain_id, kind, executor if kind == 'shaper' else
                         'single_threaded', seconds, retune)
             for kind, executor, retune, seconds in runs]
+    if args.baseline:
+        with tempfile.TemporaryDirectory(prefix='peis_baseline_') as root:
+            export_tree(args.baseline, root)
+            for retune in (False, True):
+                rows.append(timer_trial(driver, domain_id, 'shaper', 'single_threaded',
+                                        args.option_seconds, retune, root=root,
+                                        label=f'shaper @ {args.baseline}'))
+    return rows
+
+
+def export_tree(ref, directory):
+    """Write peis_ros/ and config/ of git ``ref`` into ``directory`` (git archive, read-only)."""
+    archive = subprocess.run(['git', '-C', REPO, 'archive', ref, 'peis_ros', 'config'],
+                             check=True, capture_output=True).stdout
+    subprocess.run(['tar', '-x', '-C', directory], input=archive, check=True)
 
 
 def timer_table(rows):
@@ -864,13 +912,15 @@ def timer_table(rows):
         iv = row['interval_us']
         rt = row['retune_round_trip_ms']
         retunes = row['retunes']
-        shaper = row['kind'] == 'shaper'
+        shaper = row['kind'].startswith('shaper')
+        node_missed = '-' if row['missed_node'] is None else row['missed_node']
+        longest = [('-' if math.isnan(v) else f'{1e3 * v:.{digits}f}') for v, digits in
+                   ((row['longest_retune_s'], 1), (row['longest_sample_s'], 2))]
         lines.append(
             f'| {row["kind"]} | {row["executor"] if shaper else "single"} | '
             f'{"yes" if row["retune"] else "no"} | {row["seconds"]:g} | {iv[0]:.0f} / '
             f'{iv[1]:.0f} / {iv[2]:.0f} | {row["late_ticks"]} | {row["missed_stamps"]}; '
-            f'{row["missed_node"]} | '
-            f'{1e3 * row["longest_retune_s"]:.1f} | {1e3 * row["longest_sample_s"]:.2f} | '
+            f'{node_missed} | {longest[0]} | {longest[1]} | '
             + (f'{retunes["sent"]} / {retunes["accepted"]} / {retunes["refused"]} | '
                f'{rt[0]:.1f} / {rt[2]:.1f} |' if row['retune'] else '- | - |'))
     return lines
@@ -883,7 +933,7 @@ def shutdown_trial(driver, domain_id, executor, signal_number):
     """Return (exit code, seconds to exit, traceback printed) of a signal under traffic."""
     target = timer_target('shaper', domain_id, executor=executor)
     with target:
-        stream = driver.stream(Float64MultiArray, '', depth=10)
+        stream = driver.stream(Float64MultiArray, '/float64_multi_array', depth=10)
         driver.connect(stream, target)
         make = array_messages(random_walk(100, 6, seed=3))
         driver.drive(stream, 1000.0, 500, make)
@@ -935,15 +985,19 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--only', nargs='+', choices=SECTIONS, default=list(SECTIONS))
     parser.add_argument('--rounds', type=int, default=2, help='alternating rounds per trial')
-    parser.add_argument('--latency-seconds', type=float, default=4.0)
+    parser.add_argument('--latency-rounds', type=int, default=3)
+    parser.add_argument('--latency-seconds', type=float, default=5.0)
     parser.add_argument('--cpu-seconds', type=float, default=8.0)
     parser.add_argument('--capacity-seconds', type=float, default=2.0)
-    parser.add_argument('--capacity-refine', type=int, default=2)
+    parser.add_argument('--capacity-refine', type=int, default=3)
     parser.add_argument('--axes-seconds', type=float, default=3.0)
     parser.add_argument('--timer-seconds', type=float, default=60.0)
     parser.add_argument('--option-seconds', type=float, default=20.0,
                         help='timer runs of the executor options and the passthrough')
     parser.add_argument('--shutdown-repeat', type=int, default=2)
+    parser.add_argument('--baseline', metavar='GIT_REF',
+                        help='also time the shaper of this commit (git archive) in the timer '
+                             'section, e.g. d170b81 (before issue 6)')
     parser.add_argument('--input-hz', type=float, default=100.0,
                         help='input rate of the timer-mode sections')
     parser.add_argument('--quick', action='store_true',
@@ -952,6 +1006,7 @@ def main():
     args = parser.parse_args()
     if args.quick:
         args.rounds, args.latency_seconds, args.cpu_seconds = 1, 1.0, 2.0
+        args.latency_rounds = 1
         args.capacity_seconds, args.capacity_refine, args.axes_seconds = 1.0, 0, 1.0
         args.timer_seconds = args.option_seconds = 3.0
         args.shutdown_repeat = 1

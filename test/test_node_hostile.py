@@ -19,6 +19,8 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 import numpy as np
+from peis_ros.channels import InputRejected, make_codec, MAX_LAYOUT_DIMS, MAX_NAME_CHARS
+from peis_ros.channels import STAMP_RESYNC_AFTER
 import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import Graph, NodeProcess, reserved_domain_id
@@ -165,6 +167,63 @@ def node(tmp_path_factory):
             assert process.running(), f'the node died:\n{process.output()}'
             assert 'Traceback' not in process.output(), process.output()
 
+
+# ----------------------------------------------------------------------------------------------
+# The codecs alone (no ROS graph).
+
+def test_codec_bounds_on_names_and_layouts():
+    codec = make_codec('float64_multi_array', axes=2)
+    many = _array([1.0, 2.0], [MultiArrayDimension(label='d')] * (MAX_LAYOUT_DIMS + 1))
+    long_label = _array([1.0, 2.0], [MultiArrayDimension(label='x' * (MAX_NAME_CHARS + 1))])
+    for msg in (many, long_label):
+        with pytest.raises(InputRejected) as rejected:
+            codec.decode(msg)
+        assert rejected.value.reason == 'too_large'
+    fine = _array([1.0, 2.0], [MultiArrayDimension(label='x' * MAX_NAME_CHARS, size=2)])
+    np.testing.assert_array_equal(codec.decode(fine), [1.0, 2.0])
+    joints = make_codec('joint_state')
+    with pytest.raises(InputRejected) as rejected:
+        joints.decode(_joints(['x' * (MAX_NAME_CHARS + 1)], [0.0]))
+    assert rejected.value.reason == 'too_large' and joints.size is None
+    twist = make_codec('twist_stamped')
+    with pytest.raises(InputRejected) as rejected:
+        twist.decode(_twist(0.0, frame_id='f' * (MAX_NAME_CHARS + 1)))
+    assert rejected.value.reason == 'too_large'
+
+
+def test_stamp_order_drops_older_stamps_and_resyncs():
+    codec = make_codec('twist_stamped')
+    codec.decode(_twist(1.0, 100.0))
+    codec.decode(_twist(1.0, 100.0))  # equal: taken
+    codec.decode(_twist(1.0, 0.0))  # unset: never judged
+    for k in range(STAMP_RESYNC_AFTER):
+        with pytest.raises(InputRejected) as rejected:
+            codec.decode(_twist(2.0, 50.0 + k))
+        assert rejected.value.reason == 'out_of_order'
+    # As many in a row: the source's clock was reset; this one is taken and is the reference.
+    np.testing.assert_array_equal(codec.decode(_twist(3.0, 60.0))[:1], [3.0])
+    assert codec.stamps.resyncs == 1
+    with pytest.raises(InputRejected):
+        codec.decode(_twist(2.0, 59.0))
+    codec.forget_stamps()  # a new publisher
+    codec.decode(_twist(2.0, 1.0))
+    joints = make_codec('joint_state', joints=JOINTS)
+    joints.decode(_joints(JOINTS, [0.0] * 3, stamp_s=10))
+    with pytest.raises(InputRejected) as rejected:
+        joints.decode(_joints(JOINTS, [0.0] * 3, stamp_s=9))
+    assert rejected.value.reason == 'out_of_order'
+
+
+def test_encode_refills_one_message():
+    codec = make_codec('float64_multi_array', axes=2)
+    first = codec.encode(np.array([1.0, 2.0]))
+    assert list(first.data) == [1.0, 2.0]
+    second = codec.encode(np.array([3.0, 4.0]))
+    assert second is first and list(second.data) == [3.0, 4.0]
+
+
+# ----------------------------------------------------------------------------------------------
+# The node.
 
 def _kept_ticking(node, channel, start, seconds):
     """Check that outputs kept coming while the node was flooded; return their rate (Hz)."""
