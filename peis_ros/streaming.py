@@ -336,15 +336,19 @@ class StreamingShaper:
         """Process input ``u`` (shape checked); return the internal output array."""
         u_bytes = u.tobytes()
         changed = u_bytes != self._input_bytes
-        if changed and self._started and np.array_equal(u, self._last_input()):
-            # Equal values, other bytes: -0.0 after 0.0 is no move.
-            changed = False
-            u_bytes = self._input_bytes
         if changed:
-            # (math.isfinite over a list is the cheapest check for a few axes.)
-            if not (all(map(math.isfinite, u.tolist())) if u.size <= 32
-                    else np.isfinite(u).all()):
+            # (Python floats over a list are the cheapest checks for a few axes.)
+            few = u.size <= 32
+            values = u.tolist() if few else None
+            # Equal values with other bytes need a zero (-0.0 after 0.0 is no move): only
+            # then compare the values.
+            if self._started and (0.0 in values if few else not u.all()) and \
+                    np.array_equal(u, self._last_input()):
+                changed = False
+                u_bytes = self._input_bytes
+            elif not (all(map(math.isfinite, values)) if few else np.isfinite(u).all()):
                 raise ValueError(f'input must be finite, got {u!r}')
+        if changed:
             if not self._started:
                 self._rest(u.copy())
                 self._step_index = 1
