@@ -9,6 +9,8 @@ drives /clock one period at a time, which makes every tick deterministic.
 
 import contextlib
 import os
+import signal
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
@@ -199,12 +201,30 @@ class TestDefaultConfigTimerMode:
             graph.set_parameters([Parameter('publish_when_settled', value=True)])
 
     def test_diagnostics_count_timer_overruns(self, node):
+        """A node stopped for 0.3 s (30 periods at 100 Hz) counts one late tick, 29 missed."""
+        graph = node['graph']
+
+        def shaper_values(after: int):
+            graph.spin_until(lambda: len(node['diagnostics']) > after, 5.0, '/diagnostics')
+            status = node['diagnostics'][-1].status[0]
+            return {kv.key: kv.value for kv in status.values}
+
+        before = shaper_values(len(node['diagnostics']))
+        assert before['mode'] == 'timer'
         count = len(node['diagnostics'])
-        node['graph'].spin_until(lambda: len(node['diagnostics']) > count, 5.0, '/diagnostics')
-        shaper = node['diagnostics'][-1].status[0]
-        values = {kv.key: kv.value for kv in shaper.values}
-        assert values['mode'] == 'timer'
-        assert int(values['timer_overruns']) >= 0
+        pid = node['process'].process.pid
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            time.sleep(0.3)
+        finally:
+            os.kill(pid, signal.SIGCONT)
+        # The first report after the stop may have been due during it: take the second.
+        after = shaper_values(count + 1)
+        overruns = int(after['timer_overruns']) - int(before['timer_overruns'])
+        missed = int(after['missed_ticks']) - int(before['missed_ticks'])
+        assert overruns >= 1
+        assert 24 <= missed <= 36, missed
+        assert int(after['ticks']) > int(before['ticks'])
 
 
 class TestArmJointStateConfig:
