@@ -18,6 +18,7 @@
     rate_hz: 50.0
     mode: timer
     publish_when_settled: true
+    input_timeout_s: 0.5         # no command for 0.5 s: bring the trolley to a shaped stop
     channels: [trolley]
     trolley:
       type: twist_stamped

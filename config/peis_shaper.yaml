@@ -17,6 +17,7 @@
     discretization: exact        # exact, linear or round
     enabled: true                # false: pass through unshaped (bumpless)
     publish_when_settled: true   # keep streaming at rate_hz once the output is still
+    input_timeout_s: 0.5         # twist channels: no input for 0.5 s -> shaped stop (0: never)
 
     # Fixed at start-up.
     rate_hz: 100.0               # sample rate; match the controller's command rate

@@ -140,6 +140,8 @@ class Codec:
     message_type = None
     # Whether outputs carry a stamp (encode's ``stamp``).
     stamped = False
+    # Whether the values are velocities (input_timeout_s brings them to zero).
+    velocity = False
 
     def __init__(self, axes: int = 0, max_axes: int = 256):
         self.max_axes = int(max_axes)
@@ -265,6 +267,7 @@ class TwistCodec(Codec):
 
     type_name = 'twist'
     message_type = Twist
+    velocity = True
 
     def __init__(self, axes: int = 0, max_axes: int = 256):
         super().__init__(6, max_axes)
@@ -286,6 +289,7 @@ class TwistStampedCodec(Codec):
     type_name = 'twist_stamped'
     message_type = TwistStamped
     stamped = True
+    velocity = True
 
     def __init__(self, axes: int = 0, max_axes: int = 256):
         super().__init__(6, max_axes)

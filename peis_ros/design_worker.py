@@ -38,12 +38,16 @@ WORKER_NICE = 19
 _SINGLE_THREADED = dict.fromkeys(('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'),
                                  '1')
 _PR_SET_PDEATHSIG = 1
+_LEFT_TO_THE_NODE = (signal.SIGINT, signal.SIGTERM)
 
 
 def _start_worker() -> None:
     """Initialize the worker process: leave signals to the node, die with it, yield the CPU."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    # Started with them blocked (see _worker_environment): one sent meanwhile is dropped now.
+    if hasattr(signal, 'pthread_sigmask'):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _LEFT_TO_THE_NODE)
     # Background work: on a busy machine the node's samples (and whatever else runs) go first;
     # the caller of the retune waits a little longer instead. SCHED_IDLE, not just nice 19:
     # the kernel preempts an idle-policy task as soon as any other wakes up, while a nice 19
@@ -103,12 +107,24 @@ class DesignWorker:
     @staticmethod
     @contextlib.contextmanager
     def _worker_environment():
-        """Start workers with one BLAS thread (idle BLAS threads spin, at normal priority)."""
+        """
+        Start workers with one BLAS thread and SIGINT/SIGTERM blocked.
+
+        One BLAS thread: idle BLAS threads spin, at normal priority. The signals: a Ctrl-C
+        reaches the whole process group, and a worker still starting (a second or so of
+        imports before its initializer ignores them) would die of it with a traceback; the
+        mask is inherited through the exec, so they wait until the initializer drops them.
+        """
         saved = {name: os.environ.get(name) for name in _SINGLE_THREADED}
         os.environ.update(_SINGLE_THREADED)
+        masked = hasattr(signal, 'pthread_sigmask')
+        if masked:
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, _LEFT_TO_THE_NODE)
         try:
             yield
         finally:
+            if masked:
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
             for name, value in saved.items():
                 if value is None:
                     os.environ.pop(name, None)
@@ -174,10 +190,12 @@ class DesignWorker:
         if pool is None:
             return
         processes = list((getattr(pool, '_processes', None) or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
+        # Killed before the pool shuts down: a worker still starting (reading its start-up
+        # data) would otherwise find the pool's semaphores gone and print a traceback.
         for process in processes:
             with contextlib.suppress(OSError, ValueError, AttributeError):
                 process.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
         for process in processes:
             with contextlib.suppress(OSError, ValueError, AttributeError):
                 process.join(1.0)

@@ -149,6 +149,13 @@ OUTPUT_PARAMETERS = (
         'publish_when_settled', True,
         'Timer mode: keep publishing at rate_hz when the output has settled (controllers '
         'expect a steady stream); false: publish only while the output moves.'),
+    ParameterSpec(
+        'input_timeout_s', 0.5,
+        'Timer mode, twist and twist_stamped channels: seconds (node clock) without an '
+        'accepted input after which the velocity command is brought to zero, shaped (a source '
+        'that died must not leave its last velocity streaming); 0: never. Position channels '
+        'hold their last setpoint.',
+        minimum=0.0, maximum=3600.0),
 )
 
 # Read-only parameters fixed at start-up.

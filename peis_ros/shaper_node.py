@@ -150,6 +150,11 @@ class _Channel:
         # Publishers matched on the input topic: now, and ever (restarts count again).
         self.publishers = 0
         self.publishers_seen = 0
+        # Timer mode: time (ns, node clock) of the last accepted input, None to restart the
+        # count at the next tick; whether input_timeout_s has zeroed the (velocity) input.
+        self.last_input_ns: Optional[int] = None
+        self.timed_out = False
+        self.input_timeouts = 0
 
     @property
     def dropped_total(self) -> int:
@@ -217,6 +222,7 @@ class ShaperNode(Node):
         self._mode = values['mode']
         self.executor_name = values['executor']
         self._publish_when_settled = bool(values['publish_when_settled'])
+        self._input_timeout_ns = round(1e9 * float(values['input_timeout_s']))
         # Held while the streams are stepped or their shaper swapped: the parameter services
         # (and the designs they start) run in their own thread.
         self._lock = threading.Lock()
@@ -461,6 +467,8 @@ class ShaperNode(Node):
         for parameter in parameters:
             if parameter.name == 'publish_when_settled':
                 self._publish_when_settled = bool(parameter.value)
+            elif parameter.name == 'input_timeout_s':
+                self._input_timeout_ns = round(1e9 * float(parameter.value))
         design, self._pending_design = self._pending_design, None
         if design is None:
             return
@@ -571,7 +579,10 @@ class ShaperNode(Node):
             channel.stream = StreamingShaper(
                 self._design.active_discrete, self._sample_period, n_axes=values.size,
                 initial=values)
-        if self._mode == 'message':
+        if self._mode == 'timer':
+            channel.last_input_ns = self._now_ns()
+            channel.timed_out = False
+        else:
             self._measure_arrival(channel, self._now_ns())
             self._step(channel, self._stamp() if channel.codec.stamped else None,
                        publish_always=True)
@@ -628,8 +639,28 @@ class ShaperNode(Node):
             stamp = self._stamp() if self._stamped else None
             for channel in self._channels:
                 if channel.stream is not None:
+                    if channel.codec.velocity and not channel.timed_out:
+                        self._check_input_timeout(channel, tick_ns)
                     self._step(channel, stamp, publish_always=self._publish_when_settled)
         self._longest_sample_s = max(self._longest_sample_s, time.perf_counter() - started)
+
+    def _check_input_timeout(self, channel: _Channel, tick_ns: int) -> None:
+        """Bring a velocity input to zero (shaped) when its source went quiet too long."""
+        if channel.last_input_ns is None:
+            channel.last_input_ns = tick_ns  # restart the count (after a clock jump)
+            return
+        timeout_ns = self._input_timeout_ns
+        if not timeout_ns or tick_ns - channel.last_input_ns <= timeout_ns:
+            return
+        channel.timed_out = True
+        channel.input_timeouts += 1
+        if not channel.latest.any():
+            return
+        channel.latest = np.zeros_like(channel.latest)
+        self._warn(('timeout', channel.name), lambda: (
+            f'channel {channel.name}: no input on {channel.subscription.topic_name} for '
+            f'{(tick_ns - channel.last_input_ns) * 1e-9:.3g} s (input_timeout_s='
+            f'{self._input_timeout_ns * 1e-9:g}): bringing the velocity to zero'))
 
     def _guard_clock_topic(self) -> None:
         """
@@ -673,6 +704,7 @@ class ShaperNode(Node):
             for channel in self._channels:
                 channel.arrivals.clear()
                 channel.codec.forget_stamps()
+                channel.last_input_ns = None
         self._warn(('clock',), lambda: f'the node clock jumped by '
                                        f'{jump.delta.nanoseconds * 1e-9:+.9g} s; shaping goes '
                                        'on from the current output')
@@ -810,6 +842,9 @@ class ShaperNode(Node):
         }
         if channel.codec.stamps is not None:
             values['stamp_resyncs'] = str(channel.codec.stamps.resyncs)
+        if channel.codec.velocity and self._mode == 'timer':
+            values['input_timeouts'] = str(channel.input_timeouts)
+            values['timed_out'] = 'true' if channel.timed_out else 'false'
         values.update({f'dropped_{r}': str(channel.dropped[r]) for r in DROP_REASONS})
         if self._mode == 'message':
             values['arrival_rate_hz'] = repr(channel.arrival_rate_hz)
@@ -910,13 +945,22 @@ def spin(node: Node, executor_name: str = 'single_threaded') -> None:
     if executor_name not in EXECUTORS:
         raise ValueError(f'executor {executor_name!r} is not one of {", ".join(EXECUTORS)}')
     context = node.context
-    if executor_name == 'events':
-        from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor(context=context)
-    else:
-        executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
     try:
+        if executor_name == 'events':
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor(context=context)
+        else:
+            # A signal in __init__ (the context shut down under it) leaves an executor whose
+            # __del__ fails on a missing attribute, with a traceback: give it the attribute.
+            executor = SingleThreadedExecutor.__new__(SingleThreadedExecutor)
+            executor._sigint_gc = None
+            executor.__init__(context=context)
+    except Exception:
+        if context.ok():
+            raise
+        return
+    try:
+        executor.add_node(node)
         if executor_name == 'events':
             while context.ok():
                 executor.spin_once(timeout_sec=EVENTS_SPIN_TIMEOUT_S)

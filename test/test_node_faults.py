@@ -140,7 +140,9 @@ class SimTimeNode:
 @contextlib.contextmanager
 def _sim_time_node(executor):
     with reserved_domain_id() as domain_id:
-        args = ['-p', 'use_sim_time:=true', '-p', 'setpoint.type:=twist_stamped',
+        # (input_timeout_s off: one command is held through more than 0.5 s of ticks.)
+        args = ['-p', 'use_sim_time:=true', '-p', 'input_timeout_s:=0.0',
+                '-p', 'setpoint.type:=twist_stamped',
                 '-p', f'executor:={executor}']
         with NodeProcess(domain_id, args) as process:
             graph = Graph(domain_id)

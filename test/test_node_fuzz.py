@@ -39,7 +39,7 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
 READ_ONLY = ('rate_hz', 'mode', 'channels', 'qos_depth', 'qos_reliability', 'max_axes',
              'executor', 'setpoint.type', 'setpoint.axes', 'setpoint.input_topic')
-WRITABLE = SHAPER_PARAMETER_NAMES + ('publish_when_settled',)
+WRITABLE = SHAPER_PARAMETER_NAMES + ('publish_when_settled', 'input_timeout_s')
 INT64 = 2 ** 63 - 1
 
 # Any value a parameter message can carry (no empty lists: their type is ambiguous).
@@ -78,6 +78,7 @@ _PLAUSIBLE = {
     'discretization': st.sampled_from(('exact', 'linear', 'round', 'nearest')),
     'enabled': st.booleans(),
     'publish_when_settled': st.booleans(),
+    'input_timeout_s': st.one_of(_spread(0.0, 10.0), st.integers(min_value=0, max_value=5)),
 }
 # Mostly the writable names (four in five), then read-only, undeclared and odd ones.
 _NAME = st.one_of(
@@ -159,7 +160,7 @@ def _parameter_objects(pairs):
 
 def _coerced(name, value):
     """Return the value the node holds after accepting ``value`` for ``name``."""
-    if name in ('zeta', 'omega_n', 'vtol') and isinstance(value, int) and \
+    if name in ('zeta', 'omega_n', 'vtol', 'input_timeout_s') and isinstance(value, int) and \
             not isinstance(value, bool):
         return float(value)
     return value

@@ -39,6 +39,9 @@ peis_shaper:
     rate_hz: {RATE_HZ}
     qos_depth: 10000
     max_axes: {MAX_AXES}
+    # Off: the channels rest at one good value through barrages longer than 0.5 s of bad
+    # input, which accepts nothing (test_node_timeout.py: the twist would be stopped).
+    input_timeout_s: 0.0
     channels: [array, joints, stamped]
     array: {{type: float64_multi_array, axes: 3}}
     joints: {{type: joint_state, joints: [{', '.join(JOINTS)}]}}

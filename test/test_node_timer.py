@@ -90,8 +90,10 @@ def arm_node():
 @pytest.fixture(scope='class')
 def crane_node():
     """Start the node on simulated time, with the integer zeta:=0."""
+    # (input_timeout_s off: one command is held through responses longer than 0.5 s.)
     with _start('crane_twist_stamped.yaml',
-                ['-p', 'use_sim_time:=true', '-p', 'zeta:=0']) as (process, graph):
+                ['-p', 'use_sim_time:=true', '-p', 'zeta:=0',
+                 '-p', 'input_timeout_s:=0.0']) as (process, graph):
         outputs = graph.subscribe(TwistStamped, '/cmd_vel_shaped')
         graph.wait_for_publisher('/cmd_vel_shaped')
         publisher = graph.publisher(TwistStamped, '/cmd_vel')

@@ -97,7 +97,8 @@ def _table(msg):
 
 def test_parameters_are_described_with_ranges(node):
     names = ['shaper', 'humps', 'zeta', 'omega_n', 'vtol', 'design', 'discretization',
-             'enabled', 'publish_when_settled', 'rate_hz', 'mode', 'channels', 'qos_depth',
+             'enabled', 'publish_when_settled', 'input_timeout_s', 'rate_hz', 'mode',
+             'channels', 'qos_depth',
              'qos_reliability', 'max_axes', 'setpoint.type', 'setpoint.input_topic',
              'setpoint.output_topic', 'setpoint.axes', 'setpoint.joints']
     client = node.graph.parameters()
@@ -118,6 +119,8 @@ def test_parameters_are_described_with_ranges(node):
     assert (humps_range.from_value, humps_range.to_value) == (1, 3)
     assert 'zvd' in descriptors['shaper'].additional_constraints
     assert descriptors['omega_n'].floating_point_range[0].from_value > 0.0
+    [timeout_range] = descriptors['input_timeout_s'].floating_point_range
+    assert (timeout_range.from_value, timeout_range.to_value) == (0.0, 3600.0)
 
 
 def test_read_only_parameter_is_refused(node):

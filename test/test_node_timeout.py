@@ -1,0 +1,128 @@
+"""
+input_timeout_s: a velocity source that goes quiet is brought to a shaped stop; positions hold.
+
+One node process in timer mode at 100 Hz shapes a Twist channel and a two-value position
+channel with a 10 Hz mode's PEI-IS2 (15 samples), input_timeout_s 0.3 s. After one message
+on each, the velocity output must rise to the command, hold it until the timeout, then fall
+to zero exactly as the core shapes a step from the command to zero, and the position output
+must stay where it was; a new command moves the velocity again; 0 turns the timeout off.
+"""
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from ros_helpers import build_message, Graph, NodeProcess, oracle, reserved_domain_id
+from std_msgs.msg import Float64MultiArray
+
+pytestmark = pytest.mark.ros
+
+RATE_HZ = 100.0
+TIMEOUT_S = 0.3
+CONFIG = f"""
+peis_shaper:
+  ros__parameters:
+    mode: timer
+    rate_hz: {RATE_HZ}
+    omega_n: 62.83185307179586
+    input_timeout_s: {TIMEOUT_S}
+    channels: [vel, pos]
+    vel: {{type: twist}}
+    pos: {{type: float64_multi_array, axes: 2}}
+"""
+
+
+def _twist_values(msg):
+    return np.array([msg.linear.x, msg.linear.y, msg.linear.z,
+                     msg.angular.x, msg.angular.y, msg.angular.z])
+
+
+@pytest.fixture(scope='module')
+def node(tmp_path_factory):
+    """Start the node; subscribe to both outputs and /diagnostics."""
+    config = tmp_path_factory.mktemp('timeout') / 'timeout.yaml'
+    config.write_text(CONFIG)
+    with reserved_domain_id() as domain_id:
+        with NodeProcess(domain_id, ['--params-file', str(config)]) as process:
+            graph = Graph(domain_id)
+            try:
+                harness = {
+                    'process': process, 'graph': graph,
+                    'vel': graph.subscribe(Twist, '/vel_shaped'),
+                    'pos': graph.subscribe(Float64MultiArray, '/pos_shaped'),
+                    'diagnostics': graph.subscribe(DiagnosticArray, '/diagnostics'),
+                }
+                graph.wait_for_publisher('/vel_shaped')
+                harness['vel_in'] = graph.publisher(Twist, '/vel')
+                harness['pos_in'] = graph.publisher(Float64MultiArray, '/pos')
+                harness['parameters'] = graph.shaper_parameters()
+                yield harness
+            finally:
+                graph.close()
+            assert process.running(), f'the node died:\n{process.output()}'
+            assert 'Traceback' not in process.output(), process.output()
+
+
+def _channel_status(node, channel):
+    count = len(node['diagnostics'])
+    node['graph'].spin_until(lambda: len(node['diagnostics']) > count + 1, 5.0, '/diagnostics')
+    for status in node['diagnostics'][-1].status:
+        if status.name.endswith(f'channel {channel}'):
+            return {kv.key: kv.value for kv in status.values}
+    raise AssertionError(f'no status of channel {channel}')
+
+
+def test_quiet_velocity_source_is_stopped_shaped_and_positions_hold(node):
+    graph = node['graph']
+    command = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.5])
+    position = np.array([1.0, 2.0])
+    node['pos_in'].publish(build_message('float64_multi_array', position))
+    node['vel_in'].publish(build_message('twist', command))
+    graph.spin_until(lambda: len(node['vel']) > 0 and len(node['pos']) > 0, 10.0, 'outputs')
+    graph.spin(TIMEOUT_S + 0.5)
+    outputs = np.array([_twist_values(m) for m in node['vel']])
+    # The first message is the rest value: the output starts there, holds, then stops.
+    np.testing.assert_array_equal(outputs[0], command)
+    held = int(np.argmax(np.any(outputs != command, axis=1)))
+    assert held > 0, 'the velocity never left the command'
+    # Held for the timeout, give or take a few ticks of scheduling.
+    assert 0.7 * TIMEOUT_S * RATE_HZ <= held <= 1.6 * TIMEOUT_S * RATE_HZ, held
+    stop = outputs[held - 1:]
+    signal = np.vstack([command, np.zeros((len(stop) - 1, 6))])
+    expected = oracle(node['parameters'], signal, initial=command)
+    np.testing.assert_allclose(stop, expected, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(stop[-1], np.zeros(6))
+    for msg in node['pos']:
+        np.testing.assert_array_equal(msg.data, position)
+    status = _channel_status(node, 'vel')
+    assert status['input_timeouts'] == '1'
+    assert status['timed_out'] == 'true'
+    assert 'input_timeouts' not in _channel_status(node, 'pos')
+
+    # A new command moves the velocity again (and, left alone, it times out again).
+    again = np.array([0.0, 0.25, 0.0, 0.0, 0.0, 0.0])
+    node['vel_in'].publish(build_message('twist', again))
+    graph.spin_until(lambda: np.array_equal(_twist_values(node['vel'][-1]), again), 5.0,
+                     'the new command')
+    graph.spin(TIMEOUT_S + 0.5)
+    np.testing.assert_array_equal(_twist_values(node['vel'][-1]), np.zeros(6))
+    assert _channel_status(node, 'vel')['input_timeouts'] == '2'
+
+
+def test_zero_turns_the_timeout_off(node):
+    graph = node['graph']
+    [result] = graph.set_parameters([Parameter('input_timeout_s', value=0)])
+    assert result.successful, result.reason
+    try:
+        command = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+        node['vel_in'].publish(build_message('twist', command))
+        graph.spin_until(lambda: np.array_equal(_twist_values(node['vel'][-1]), command), 5.0,
+                         'the command')
+        count = len(node['vel'])
+        graph.spin(2 * TIMEOUT_S + 0.2)
+        later = [_twist_values(m) for m in node['vel'][count:]]
+        assert len(later) > TIMEOUT_S * RATE_HZ
+        np.testing.assert_array_equal(later, [command] * len(later))
+    finally:
+        graph.set_parameters([Parameter('input_timeout_s', value=TIMEOUT_S)])
