@@ -861,7 +861,8 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
         'kind': label or kind, 'executor': executor, 'retune': retune, 'seconds': seconds,
         'outputs': int(len(stamps)), 'interval_us': percentiles(intervals, 1e-3),
         'missed_stamps': missed_stamps, 'late_ticks': late,
-        'missed_node': int(after['missed_ticks']) - int(before['missed_ticks'])
+        # (The node's count can be one high for a tick, until the next one comes on time.)
+        'missed_node': max(int(after['missed_ticks']) - int(before['missed_ticks']), 0)
         if 'missed_ticks' in after else None,
         'longest_retune_s': float(after.get('longest_retune_s', 'nan')),
         'longest_sample_s': float(after.get('longest_sample_s', 'nan')),
