@@ -24,10 +24,8 @@ commands and the plant responses. ``--short`` is the CI mode.
 
 import argparse
 import contextlib
-import fcntl
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -38,6 +36,7 @@ from typing import Dict, List, NamedTuple, Optional, Sequence
 import numpy as np
 from peis_ros.design import format_yaml, report, shaper_label
 from peis_ros.discrete import DiscreteShaper, discretize
+from peis_ros.domain_ids import NoFreeDomainId, reserved_domain_id
 from peis_ros.plant import ModalPlant, Mode, vibration_amplitude
 from peis_ros.sensitivity import residual_vibration
 from peis_ros.shapers import make_shaper
@@ -235,23 +234,11 @@ def _domain_id():
             raise DemoError(f'ROS_DOMAIN_ID={given!r} is not a domain id (0..232)')
         yield int(given)
         return
-    ids = list(range(1, 201))
-    random.shuffle(ids)
-    for domain_id in ids:
-        lock = open(os.path.join(tempfile.gettempdir(), f'peis_ros_domain_{domain_id}.lock'),
-                    'w')
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            lock.close()
-            continue
-        try:
+    try:
+        with reserved_domain_id() as domain_id:
             yield domain_id
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
-            lock.close()
-        return
-    raise DemoError('no free ROS_DOMAIN_ID in 1..200 (set ROS_DOMAIN_ID)')
+    except NoFreeDomainId as error:
+        raise DemoError(f'{error} (set ROS_DOMAIN_ID)') from None
 
 
 class _NodeProcess:

@@ -5,10 +5,7 @@ Every ROS process here keeps discovery on loopback and gets its own ROS_DOMAIN_I
 with the same lock files as the ``ros_domain_id`` fixture of conftest.py.
 """
 
-import contextlib
-import fcntl
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -18,6 +15,7 @@ import time
 from geometry_msgs.msg import Twist, TwistStamped
 import numpy as np
 from peis_ros.discrete import discretize
+from peis_ros.domain_ids import reserved_domain_id  # noqa: F401 (the tests' import)
 from peis_ros.shapers import make_shaper
 from peis_ros.streaming import shape_signal
 import rclpy
@@ -36,27 +34,6 @@ SHAPER_PARAMETER_NAMES = ('shaper', 'humps', 'zeta', 'omega_n', 'vtol', 'design'
 # Reliable and deep enough that a burst of test messages is never thinned out.
 DEEP_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
                       reliability=ReliabilityPolicy.RELIABLE)
-
-
-@contextlib.contextmanager
-def reserved_domain_id():
-    """Hold a ROS_DOMAIN_ID (1..200) no other test uses, for the ``with`` block."""
-    ids = list(range(1, 201))
-    random.shuffle(ids)
-    for domain_id in ids:
-        lock = open(os.path.join('/tmp', f'peis_ros_domain_{domain_id}.lock'), 'w')
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            lock.close()
-            continue
-        try:
-            yield domain_id
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
-            lock.close()
-        return
-    raise RuntimeError('no free ROS_DOMAIN_ID in 1..200')
 
 
 def ros_env(domain_id, **extra):
