@@ -14,7 +14,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_PYTHON_CHECK_FIELDS := 1
 export MPLBACKEND := Agg
 
-.PHONY: test demo bench bench-node figures venv clean
+.PHONY: test demo bench bench-node soak figures venv clean
 
 venv: $(STAMP)
 
@@ -34,9 +34,13 @@ bench: $(STAMP)
 	$(PY) bench/bench_design.py
 	$(PY) bench/bench_streaming.py
 
-# The node under load against a passthrough node (about 15 minutes).
+# The node under load against a passthrough node (about 13 minutes): docs/benchmarks.md.
 bench-node: $(STAMP)
 	$(PY) bench/bench_node.py
+
+# 10^6 samples through the node with retunes (about 8 minutes): docs/reliability.md.
+soak: $(STAMP)
+	$(PY) bench/soak_node.py --progress
 
 figures: $(STAMP)
 	$(PY) -m peis_ros.design figures docs/figures

@@ -25,8 +25,9 @@ Sections (``--only`` picks some):
   that the node's design cache never answers: humps=2, vtol=0.05 and a new omega_n (three
   two-hump designs), humps=3 (a three-hump design), vtol=0.45..0.49 (refused: three humps
   cannot reach it), humps=1 and a new omega_n. Target: no missed tick caused by retuning.
-  (BENCH_RETUNE=cached or none swaps the cycle for cached values or no design at all: the
-  diagnosis in docs/benchmarks.md.)
+  (BENCH_RETUNE=cached or none swaps the cycle for cached values or no design at all, and
+  BENCH_IDLE_LOAD=20/100 runs an idle-priority CPU burner, busy 20 ms of every 100, through
+  the section: the diagnosis in docs/benchmarks.md.)
 - shutdown: SIGINT and SIGTERM under 1 kHz traffic, per executor: time to exit, exit code,
   traceback or not.
 
@@ -43,13 +44,11 @@ Usage: python bench/bench_node.py [--only SECTION ...] [--baseline GIT_REF] [--q
 import argparse
 import array
 import contextlib
-import fcntl
 from importlib import metadata
 import json
 import math
 import os
 import platform
-import random
 import signal
 import subprocess
 import sys
@@ -59,6 +58,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 import numpy as np
+from peis_ros.domain_ids import reserved_domain_id
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
@@ -78,26 +78,6 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 # ----------------------------------------------------------------------------------------------
 # Processes.
-
-@contextlib.contextmanager
-def reserved_domain_id():
-    """Hold a ROS_DOMAIN_ID (1..200) no test or benchmark uses (test/conftest.py's locks)."""
-    ids = list(range(1, 201))
-    random.shuffle(ids)
-    for domain_id in ids:
-        lock = open(os.path.join('/tmp', f'peis_ros_domain_{domain_id}.lock'), 'w')
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            lock.close()
-            continue
-        try:
-            yield domain_id
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
-            lock.close()
-        return
-    raise RuntimeError('no free ROS_DOMAIN_ID in 1..200')
 
 
 def node_env(domain_id):
@@ -902,6 +882,43 @@ def export_tree(ref, directory):
     subprocess.run(['tar', '-x', '-C', directory], input=archive, check=True)
 
 
+# A CPU burner at the lowest priority (SCHED_IDLE, as the node's design worker): busy for
+# BURST_MS, then asleep for the rest of PERIOD_MS, until killed.
+_IDLE_BURNER = """
+import os, time
+os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+burst_s, period_s = {burst_ms} / 1000.0, {period_ms} / 1000.0
+while True:
+    start = time.perf_counter()
+    while time.perf_counter() - start < burst_s:
+        pass
+    time.sleep(period_s - burst_s)
+"""
+
+
+@contextlib.contextmanager
+def idle_load(spec):
+    """
+    Run an idle-priority CPU burner for the block when ``spec`` is 'BURST_MS/PERIOD_MS'.
+
+    BENCH_IDLE_LOAD=20/100 is what a design worker busy 20 ms of every 100 ms costs the
+    loop, with no retune at all: the diagnosis of the retune rows in docs/benchmarks.md.
+    """
+    if not spec:
+        yield
+        return
+    burst_ms, period_ms = (float(v) for v in spec.split('/'))
+    print(f'  idle-priority load: busy {burst_ms:g} ms of every {period_ms:g} ms', flush=True)
+    burner = subprocess.Popen(
+        [sys.executable, '-c', _IDLE_BURNER.format(burst_ms=burst_ms, period_ms=period_ms)],
+        start_new_session=True)
+    try:
+        yield
+    finally:
+        burner.kill()
+        burner.wait()
+
+
 def timer_table(rows):
     """Return the Markdown lines of the timer results."""
     lines = ['| node | executor | retune every 100 ms | run (s) | tick interval p50 / p99 / '
@@ -1037,7 +1054,8 @@ def main():
                 lines, _ = axes_table(result, args.axes_seconds, args.input_hz)
                 tables.append(('Capacity: axes at 1 kHz before ticks are missed', lines))
             if 'timer' in args.only:
-                rows = results['timer'] = bench_timer(driver, domain_id, args)
+                with idle_load(os.environ.get('BENCH_IDLE_LOAD', '')):
+                    rows = results['timer'] = bench_timer(driver, domain_id, args)
                 tables.append(('Timer quality at 1 kHz', timer_table(rows)))
             if 'shutdown' in args.only:
                 rows = results['shutdown'] = bench_shutdown(driver, domain_id, args)
