@@ -9,8 +9,8 @@ declares every :class:`ParameterSpec` with its descriptor, checks the values wit
 import re
 from typing import Any, Dict, NamedTuple, Optional, Tuple
 
-from peis_ros.discrete import DiscreteShaper, discretize
-from peis_ros.shapers import ImpulseTrain, make_shaper, SHAPER_NAMES
+from peis_ros.discrete import DiscreteShaper, DISCRETIZATION_METHODS, discretize
+from peis_ros.shapers import DESIGN_METHODS, ImpulseTrain, make_shaper, SHAPER_NAMES
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 
@@ -25,8 +25,8 @@ CHANNEL_TYPES = ('float64', 'float64_multi_array', 'joint_state', 'twist', 'twis
 MODES = ('timer', 'message')
 EXECUTORS = ('single_threaded', 'events')
 RELIABILITIES = ('reliable', 'best_effort')
-DESIGN_METHODS = ('exact', 'fit')
-DISCRETIZATIONS = ('exact', 'linear', 'round')
+# The names the core accepts (one source of truth).
+DISCRETIZATIONS = DISCRETIZATION_METHODS
 
 # ParameterType names used in messages to users, as they would write them in YAML.
 _TYPE_WORDS = {

@@ -863,7 +863,7 @@ class _ParameterHost:
     samples, every tick due meanwhile would be late or missed. So the node is created without
     parameter services, and rclpy's ParameterService is set up for it on a hidden helper node
     (``_<node>_parameters``, same namespace, same service names ``<node>/set_parameters``
-    etc.) spun by a SingleThreadedExecutor in a daemon thread. The services call the node's
+    etc.) spun by rclpy's EventsExecutor in a daemon thread. The services call the node's
     own parameter methods, so every callback and check is the node's; the swap of the shaper
     into the streams is guarded by the node's lock. The switch interval of the interpreter is
     lowered to SWITCH_INTERVAL_S so that the samples get the GIL back within that time while

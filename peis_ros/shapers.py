@@ -24,7 +24,7 @@ import numpy as np
 from scipy import optimize
 
 __all__ = [
-    'ImpulseTrain', 'ZVFactor', 'PEIParameters', 'SHAPER_NAMES',
+    'ImpulseTrain', 'ZVFactor', 'PEIParameters', 'SHAPER_NAMES', 'DESIGN_METHODS',
     'zv', 'zvd', 'ei', 'ei2', 'ei3', 'pei', 'pei_parameters', 'pei_from_perturbations',
     'hump_peaks', 'make_shaper',
 ]
@@ -81,8 +81,12 @@ def _check_humps(humps):
     return int(humps)
 
 
+# PEI design methods: numerical solution of the design conditions, or the paper's fits.
+DESIGN_METHODS = ('exact', 'fit')
+
+
 def _check_method(method):
-    if method not in ('exact', 'fit'):
+    if method not in DESIGN_METHODS:
         raise ValueError(f"method={method!r} must be 'exact' (numerical design) or "
                          "'fit' (the paper's formulas)")
     return method
