@@ -140,6 +140,9 @@ class StreamingShaper:
         value = None if initial is None else self._value(initial, 'initial')
         self._shape = (self._n_axes,)
         self._scalar = np.empty(1)
+        # Few axes: the last input as Python floats too (list == compares values, so -0.0
+        # equals 0.0, in a fraction of a numpy call).
+        self._few = self._n_axes <= 32
         if value is None:
             self._wait_for_first_sample()
         else:
@@ -304,6 +307,7 @@ class StreamingShaper:
         self._current = _Segment(self._shaper, None, self._n_axes)
         self._old: List[_Segment] = []
         self._input_bytes = value.tobytes()
+        self._input_values = value.tolist() if self._few else None
         self._output = value.copy()
         self._started = True
 
@@ -312,6 +316,7 @@ class StreamingShaper:
         self._rest(np.zeros(self._n_axes))
         self._started = False
         self._input_bytes = b''  # differs from every sample: the first one is 'changed'
+        self._input_values = None
         self._output = np.full(self._n_axes, np.nan)
 
     def _grow(self, span: int) -> None:
@@ -337,16 +342,17 @@ class StreamingShaper:
         u_bytes = u.tobytes()
         changed = u_bytes != self._input_bytes
         if changed:
-            # (Python floats over a list are the cheapest checks for a few axes.)
-            few = u.size <= 32
-            values = u.tolist() if few else None
-            # Equal values with other bytes need a zero (-0.0 after 0.0 is no move): only
-            # then compare the values.
-            if self._started and (0.0 in values if few else not u.all()) and \
-                    np.array_equal(u, self._last_input()):
-                changed = False
-                u_bytes = self._input_bytes
-            elif not (all(map(math.isfinite, values)) if few else np.isfinite(u).all()):
+            # Other bytes, maybe equal values: -0.0 after 0.0 is no move.
+            if self._few:
+                values = u.tolist()
+                changed = values != self._input_values
+                finite = not changed or all(map(math.isfinite, values))
+            else:
+                # (Equal values with other bytes need a zero: compare only then.)
+                changed = not (self._started and not u.all()
+                               and np.array_equal(u, self._last_input()))
+                finite = not changed or np.isfinite(u).all()
+            if not finite:
                 raise ValueError(f'input must be finite, got {u!r}')
         if changed:
             if not self._started:
@@ -361,6 +367,8 @@ class StreamingShaper:
         if changed:
             self._last_change = k
             self._input_bytes = u_bytes
+            if self._few:
+                self._input_values = values
             if k + self._current.span > due:
                 self._due = due = k + self._current.span
         elif k > due:
