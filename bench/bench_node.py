@@ -32,10 +32,10 @@ Sections (``--only`` picks some):
   traceback or not.
 
 Every ROS process keeps discovery on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) on a
-ROS_DOMAIN_ID reserved with the lock files of test/conftest.py, runs in its own process group
-and is ended by PID (SIGINT, SIGKILL if it hangs). The node processes run without
+ROS_DOMAIN_ID reserved with the lock files of peis_ros/domain_ids.py, runs in its own process
+group and is ended by PID (SIGINT, SIGKILL if it hangs). The node processes run without
 ROS_PYTHON_CHECK_FIELDS (rosidl's default: no per-field checks), as in production. The whole
-run takes about 12 minutes on 2 cores; the load average is printed at its start and end.
+run takes about 13 minutes on 2 cores; the load average is printed at its start and end.
 
 Usage: python bench/bench_node.py [--only SECTION ...] [--baseline GIT_REF] [--quick]
        [--json FILE]

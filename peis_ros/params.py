@@ -151,7 +151,8 @@ OUTPUT_PARAMETERS = (
         'expect a steady stream); false: publish only while the output moves.'),
     ParameterSpec(
         'input_timeout_s', 0.5,
-        'Timer mode, twist and twist_stamped channels: seconds (node clock) without an '
+        'Timer mode, twist and twist_stamped channels: seconds (steady clock, or simulated time '
+        'with use_sim_time) without an '
         'accepted input after which the velocity command is brought to zero, shaped (a source '
         'that died must not leave its last velocity streaming); 0: never. Position channels '
         'hold their last setpoint.',
