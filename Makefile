@@ -33,6 +33,7 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/bench_design.py
 	$(PY) bench/bench_streaming.py
+	$(PY) bench/bench_callbacks.py
 
 # The node under load against a passthrough node (about 13 minutes): docs/benchmarks.md.
 bench-node: $(STAMP)

@@ -150,8 +150,9 @@ class _Channel:
         # Publishers matched on the input topic: now, and ever (restarts count again).
         self.publishers = 0
         self.publishers_seen = 0
-        # Timer mode: time (ns, node clock) of the last accepted input, None to restart the
-        # count at the next tick; whether input_timeout_s has zeroed the (velocity) input.
+        # Timer mode: time (ns, the ticks' clock: steady, or simulated) of the last accepted
+        # input, None to restart the count at the next tick; whether input_timeout_s has
+        # zeroed the (velocity) input.
         self.last_input_ns: Optional[int] = None
         self.timed_out = False
         self.input_timeouts = 0
@@ -718,9 +719,9 @@ class ShaperNode(Node):
         Log ``message()`` at ``level`` unless the same ``key`` was logged in ``period_s``.
 
         Throttled here, not by rclpy: rclpy's logger inspects the caller's frame and source
-        file on every call, throttled or not (0.5 to 3 ms), which a stream of bad messages
-        would pay per message, and retunes in the parameter thread while the samples wait for
-        the GIL.
+        file on every call, throttled or not (631 us, bench/bench_callbacks.py), which a
+        stream of bad messages would pay per message, and retunes in the parameter thread
+        while the samples wait for the GIL.
         """
         now = time.monotonic()
         last = self._warned.get(key)
@@ -987,7 +988,7 @@ def main(args=None) -> int:
     try:
         node = ShaperNode()
         # Everything built so far lives as long as the process (modules, the node, its
-        # design): exempt it from the collector, whose full pass over it takes 10-20 ms, a
+        # design): exempt it from the collector, whose full pass over it takes ~28 ms, a
         # stall of as many ticks at 1 kHz. Later full passes scan only newer objects.
         gc.collect()
         gc.freeze()

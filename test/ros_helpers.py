@@ -5,6 +5,7 @@ Every ROS process here keeps discovery on loopback and gets its own ROS_DOMAIN_I
 with the same lock files as the ``ros_domain_id`` fixture of conftest.py.
 """
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -199,6 +200,31 @@ class Graph:
     def shaper_parameters(self, node_name='peis_shaper'):
         """Return {name: value} of the node's shaper parameters and rate_hz."""
         return self.get_parameters(SHAPER_PARAMETER_NAMES + ('rate_hz',), node_name)
+
+
+@contextlib.contextmanager
+def running_node(ros_args, make_harness, traceback_free=True):
+    """
+    Run the node on a domain of its own; yield ``make_harness(process, graph)``.
+
+    A harness that fails to build (an AssertionError) is reported with the node's output. At
+    the end the graph is closed and the node must still be running and, with
+    ``traceback_free``, must not have printed a traceback.
+    """
+    with reserved_domain_id() as domain_id:
+        with NodeProcess(domain_id, list(ros_args)) as process:
+            graph = Graph(domain_id)
+            try:
+                try:
+                    harness = make_harness(process, graph)
+                except AssertionError as error:
+                    raise AssertionError(f'{error}\nnode output:\n{process.output()}')
+                yield harness
+            finally:
+                graph.close()
+            assert process.running(), f'the node died:\n{process.output()}'
+            if traceback_free:
+                assert 'Traceback' not in process.output(), process.output()
 
 
 def oracle_shaper(parameters):

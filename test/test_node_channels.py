@@ -14,8 +14,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 import numpy as np
 import pytest
-from ros_helpers import build_message, ChannelDriver, Graph, NodeProcess, oracle, oracle_shaper
-from ros_helpers import reserved_domain_id, signals_for
+from ros_helpers import build_message, ChannelDriver, oracle, oracle_shaper, running_node
+from ros_helpers import signals_for
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -73,18 +73,9 @@ def node(tmp_path_factory):
     """Start the five-channel node."""
     config = tmp_path_factory.mktemp('channels') / 'channels.yaml'
     config.write_text(CONFIG)
-    with reserved_domain_id() as domain_id:
-        with NodeProcess(domain_id, ['--params-file', str(config)]) as process:
-            graph = Graph(domain_id)
-            try:
-                try:
-                    harness = ChannelsNode(process, graph)
-                except AssertionError as error:
-                    raise AssertionError(f'{error}\nnode output:\n{process.output()}')
-                yield harness
-            finally:
-                graph.close()
-            assert process.running(), f'the node died:\n{process.output()}'
+    with running_node(['--params-file', str(config)], ChannelsNode,
+                      traceback_free=False) as harness:
+        yield harness
 
 
 @pytest.mark.parametrize('kind', ['step', 'ramp', 'random_steps'])

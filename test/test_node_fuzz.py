@@ -25,8 +25,8 @@ from peis_ros.shapers import SHAPER_NAMES
 import pytest
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import ChannelDriver, Graph, NodeProcess, oracle, oracle_shaper
-from ros_helpers import reserved_domain_id, SHAPER_PARAMETER_NAMES
+from ros_helpers import ChannelDriver, oracle, oracle_shaper, running_node
+from ros_helpers import SHAPER_PARAMETER_NAMES
 from std_msgs.msg import Float64MultiArray
 
 pytestmark = pytest.mark.ros
@@ -137,21 +137,10 @@ class FuzzedNode:
 @pytest.fixture(scope='module')
 def node():
     """Start the node in message mode on its defaults."""
-    with reserved_domain_id() as domain_id:
-        args = ['-p', 'mode:=message', '-p', f'rate_hz:={RATE_HZ}', '-p', 'qos_depth:=1000',
-                '-p', f'setpoint.axes:={N_AXES}']
-        with NodeProcess(domain_id, args) as process:
-            graph = Graph(domain_id)
-            try:
-                try:
-                    harness = FuzzedNode(process, graph)
-                except AssertionError as error:
-                    raise AssertionError(f'{error}\nnode output:\n{process.output()}')
-                yield harness
-            finally:
-                graph.close()
-            assert process.running(), f'the node died:\n{process.output()}'
-            assert 'Traceback' not in process.output(), process.output()
+    args = ['-p', 'mode:=message', '-p', f'rate_hz:={RATE_HZ}', '-p', 'qos_depth:=1000',
+            '-p', f'setpoint.axes:={N_AXES}']
+    with running_node(args, FuzzedNode) as harness:
+        yield harness
 
 
 def _parameter_objects(pairs):

@@ -23,7 +23,7 @@ from peis_ros.channels import InputRejected, make_codec, MAX_LAYOUT_DIMS, MAX_NA
 from peis_ros.channels import STAMP_RESYNC_AFTER
 import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import Graph, NodeProcess, reserved_domain_id
+from ros_helpers import running_node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -156,19 +156,8 @@ def node(tmp_path_factory):
     """Start the three-channel node, every channel at rest."""
     config = tmp_path_factory.mktemp('hostile') / 'hostile.yaml'
     config.write_text(CONFIG)
-    with reserved_domain_id() as domain_id:
-        with NodeProcess(domain_id, ['--params-file', str(config)]) as process:
-            graph = Graph(domain_id)
-            try:
-                try:
-                    harness = HostileNode(process, graph)
-                except AssertionError as error:
-                    raise AssertionError(f'{error}\nnode output:\n{process.output()}')
-                yield harness
-            finally:
-                graph.close()
-            assert process.running(), f'the node died:\n{process.output()}'
-            assert 'Traceback' not in process.output(), process.output()
+    with running_node(['--params-file', str(config)], HostileNode) as harness:
+        yield harness
 
 
 # ----------------------------------------------------------------------------------------------

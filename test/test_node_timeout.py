@@ -13,7 +13,7 @@ from geometry_msgs.msg import Twist
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from ros_helpers import build_message, Graph, NodeProcess, oracle, reserved_domain_id
+from ros_helpers import build_message, oracle, running_node
 from std_msgs.msg import Float64MultiArray
 
 pytestmark = pytest.mark.ros
@@ -38,30 +38,27 @@ def _twist_values(msg):
                      msg.angular.x, msg.angular.y, msg.angular.z])
 
 
+def _timeout_harness(process, graph):
+    harness = {
+        'process': process, 'graph': graph,
+        'vel': graph.subscribe(Twist, '/vel_shaped'),
+        'pos': graph.subscribe(Float64MultiArray, '/pos_shaped'),
+        'diagnostics': graph.subscribe(DiagnosticArray, '/diagnostics'),
+    }
+    graph.wait_for_publisher('/vel_shaped')
+    harness['vel_in'] = graph.publisher(Twist, '/vel')
+    harness['pos_in'] = graph.publisher(Float64MultiArray, '/pos')
+    harness['parameters'] = graph.shaper_parameters()
+    return harness
+
+
 @pytest.fixture(scope='module')
 def node(tmp_path_factory):
     """Start the node; subscribe to both outputs and /diagnostics."""
     config = tmp_path_factory.mktemp('timeout') / 'timeout.yaml'
     config.write_text(CONFIG)
-    with reserved_domain_id() as domain_id:
-        with NodeProcess(domain_id, ['--params-file', str(config)]) as process:
-            graph = Graph(domain_id)
-            try:
-                harness = {
-                    'process': process, 'graph': graph,
-                    'vel': graph.subscribe(Twist, '/vel_shaped'),
-                    'pos': graph.subscribe(Float64MultiArray, '/pos_shaped'),
-                    'diagnostics': graph.subscribe(DiagnosticArray, '/diagnostics'),
-                }
-                graph.wait_for_publisher('/vel_shaped')
-                harness['vel_in'] = graph.publisher(Twist, '/vel')
-                harness['pos_in'] = graph.publisher(Float64MultiArray, '/pos')
-                harness['parameters'] = graph.shaper_parameters()
-                yield harness
-            finally:
-                graph.close()
-            assert process.running(), f'the node died:\n{process.output()}'
-            assert 'Traceback' not in process.output(), process.output()
+    with running_node(['--params-file', str(config)], _timeout_harness) as harness:
+        yield harness
 
 
 def _channel_status(node, channel):

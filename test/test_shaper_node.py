@@ -18,8 +18,8 @@ import pytest
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import ChannelDriver, CONFIG_DIR, Graph, NodeProcess, oracle, oracle_shaper
-from ros_helpers import reserved_domain_id, signals_for
+from ros_helpers import ChannelDriver, CONFIG_DIR, oracle, oracle_shaper, running_node
+from ros_helpers import signals_for
 from std_msgs.msg import Float64MultiArray
 
 pytestmark = pytest.mark.ros
@@ -69,20 +69,10 @@ class DefaultNode:
 @pytest.fixture(scope='module')
 def node():
     """Start the node on the default config in message mode, a deep queue for bursts."""
-    with reserved_domain_id() as domain_id:
-        args = ['--params-file', os.path.join(CONFIG_DIR, 'peis_shaper.yaml'),
-                '-p', 'mode:=message', '-p', 'qos_depth:=1000']
-        with NodeProcess(domain_id, args) as process:
-            graph = Graph(domain_id)
-            try:
-                try:
-                    harness = DefaultNode(process, graph)
-                except AssertionError as error:
-                    raise AssertionError(f'{error}\nnode output:\n{process.output()}')
-                yield harness
-            finally:
-                graph.close()
-            assert process.running(), f'the node died:\n{process.output()}'
+    args = ['--params-file', os.path.join(CONFIG_DIR, 'peis_shaper.yaml'),
+            '-p', 'mode:=message', '-p', 'qos_depth:=1000']
+    with running_node(args, DefaultNode, traceback_free=False) as harness:
+        yield harness
 
 
 def _table(msg):
