@@ -11,8 +11,17 @@ import math
 import numpy as np
 from scipy import integrate, optimize
 
-__all__ = ['residual_vibration', 'sensitivity_curve', 'tolerable_bands', 'insensitivity',
-           'robustness_function', 'step_response']
+__all__ = ['residual_vibration', 'sensitivity_curve', 'tolerable_bands', 'tolerable_band',
+           'insensitivity', 'INSENSITIVITY_DEFINITIONS', 'worst_vibration',
+           'robustness_function', 'step_response', 'HUMP_RTOL']
+
+# A hump whose top is within this relative margin of vtol counts as within vtol: exact designs
+# put their humps at vtol, and rounding must not split the band there.
+HUMP_RTOL = 1e-6
+# 'contiguous': the width of the one band containing omega_n (the default, the honest number);
+# 'sum_of_bands': the total width of the stretches with V <= vtol between the edges where V
+# passes (1 + hump_margin) vtol, humps slightly above vtol cut out (the older definition).
+INSENSITIVITY_DEFINITIONS = ('contiguous', 'sum_of_bands')
 
 
 def _impulses(shaper):
@@ -152,17 +161,115 @@ def tolerable_bands(shaper, zeta, omega_n, vtol, hump_margin=0.25, max_ratio=100
     return bands
 
 
-def insensitivity(shaper, zeta, omega_n, vtol, hump_margin=0.25):
+def tolerable_band(shaper, zeta, omega_n, vtol, rtol=HUMP_RTOL, max_ratio=100.0):
     """
-    Return the insensitivity at ``vtol`` (Rew, Ha and Kim 2013).
+    The contiguous band of normalized frequency containing omega_n on which V <= vtol.
 
-    The width, in omega / omega_n, of the band around 1 where V <= vtol, the parts of humps
-    above ``vtol`` not counted.
+    V <= ``vtol (1 + rtol)`` counts as within (a hump top at vtol does not split the band).
+    The band is the one containing ratio 1; where V(1) is above that (a curve-fit hump a
+    little over vtol), the one containing the notch (local minimum of V) nearest to 1, and
+    ``None`` when there is no such notch below vtol on [0.5, 2].
 
-    See :func:`tolerable_bands` for where the band ends.
+    Returns
+    -------
+    tuple of float or None
+        ``(lo, hi)`` in omega / omega_n, the edges found to 1e-12.
+
     """
-    return float(sum(hi - lo for lo, hi in
-                     tolerable_bands(shaper, zeta, omega_n, vtol, hump_margin)))
+    _check_mode(zeta, omega_n)
+    if not 0.0 < vtol < 1.0:
+        raise ValueError(f'vtol={vtol!r} must be in (0, 1)')
+    limit = vtol * (1.0 + rtol)
+
+    def v(r):
+        return residual_vibration(shaper, zeta, omega_n * r)
+
+    step = 1e-3
+    start = 1.0
+    if v(start) > limit:
+        grid = np.arange(0.5, 2.0 + step, step)
+        values = v(grid)
+        inner = values[1:-1]
+        minima = np.flatnonzero((inner < values[:-2]) & (inner <= values[2:])
+                                & (inner <= limit)) + 1
+        if minima.size == 0:
+            return None
+        start = float(grid[minima[np.argmin(np.abs(grid[minima] - 1.0))]])
+    edges = []
+    for direction in (-1.0, 1.0):
+        r = start
+        while True:
+            grid = r + direction * step * np.arange(1, 2001)
+            grid = grid[(grid > 1e-9) & (grid <= max_ratio)]
+            if grid.size == 0:
+                edges.append(r)
+                break
+            above = np.flatnonzero(v(grid) > limit)
+            if above.size:
+                i = int(above[0])
+                inside = grid[i - 1] if i else r
+                edges.append(optimize.brentq(lambda x: v(x) - limit, inside, float(grid[i]),
+                                             xtol=1e-13))
+                break
+            r = float(grid[-1])
+    return float(edges[0]), float(edges[1])
+
+
+def insensitivity(shaper, zeta, omega_n, vtol, definition='contiguous', hump_margin=0.25):
+    """
+    Return the insensitivity at ``vtol``: a width in omega / omega_n.
+
+    ``definition='contiguous'`` (default): the width of :func:`tolerable_band`, the one band
+    containing omega_n (or the middle hump) on which V <= vtol (hump tops within 1e-6 of
+    vtol count as within). ``'sum_of_bands'``: the total width of :func:`tolerable_bands`,
+    which bridges humps up to ``(1 + hump_margin) vtol`` and counts both sides (it reports
+    more than the band a user can rely on; e.g. the 2-hump EI fit at zeta 0.05: 0.757 against
+    a contiguous 0.573).
+    """
+    if definition == 'contiguous':
+        band = tolerable_band(shaper, zeta, omega_n, vtol)
+        return 0.0 if band is None else band[1] - band[0]
+    if definition == 'sum_of_bands':
+        return float(sum(hi - lo for lo, hi in
+                         tolerable_bands(shaper, zeta, omega_n, vtol, hump_margin)))
+    raise ValueError(f'definition={definition!r} must be one of '
+                     f'{", ".join(INSENSITIVITY_DEFINITIONS)}')
+
+
+def worst_vibration(shaper, zeta, omega_n, lo, hi, samples=801):
+    """
+    Return ``(V, ratio)``: the largest residual vibration on [lo, hi] (in omega / omega_n).
+
+    Sampled on ``samples`` points, every local maximum of the samples (and the ends) then
+    refined by golden-section search on its neighbouring interval, so a hump top between
+    samples is found to ~1e-12 in frequency.
+    """
+    _check_mode(zeta, omega_n)
+    if not 0.0 < lo <= hi:
+        raise ValueError(f'need 0 < lo <= hi, got lo={lo!r}, hi={hi!r}')
+    ratios = np.linspace(lo, hi, samples)
+    values = sensitivity_curve(shaper, zeta, omega_n, ratios)
+    i = int(np.argmax(values))
+    best = (float(values[i]), float(ratios[i]))
+    inner = values[1:-1]
+    peaks = np.flatnonzero((inner >= values[:-2]) & (inner >= values[2:])) + 1
+    golden = (math.sqrt(5.0) - 1.0) / 2.0
+    for k in peaks:
+        if values[k] < 0.5 * best[0]:
+            continue
+        a, b = float(ratios[k - 1]), float(ratios[k + 1])
+        while b - a > 1e-12 * b:
+            m1, m2 = b - golden * (b - a), a + golden * (b - a)
+            v1, v2 = sensitivity_curve(shaper, zeta, omega_n, np.array([m1, m2]))
+            if v1 < v2:
+                a = m1
+            else:
+                b = m2
+        r = 0.5 * (a + b)
+        value = float(sensitivity_curve(shaper, zeta, omega_n, r))
+        if value > best[0]:
+            best = (value, r)
+    return best
 
 
 def _step_deflection(times, amplitudes, zeta, omega, t):

@@ -21,12 +21,13 @@ import types
 from typing import Dict, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
+from peis_ros import ei_exact
 from scipy import optimize
 
 __all__ = [
     'ImpulseTrain', 'ZVFactor', 'PEIParameters', 'SHAPER_NAMES', 'DESIGN_METHODS',
     'zv', 'zvd', 'ei', 'ei2', 'ei3', 'pei', 'pei_parameters', 'pei_from_perturbations',
-    'hump_peaks', 'make_shaper',
+    'hump_peaks', 'make_shaper', 'DEFAULT_UNCERTAINTY',
 ]
 
 # Times closer than this (relative to the train's duration) are one impulse.
@@ -88,7 +89,7 @@ DESIGN_METHODS = ('exact', 'fit')
 def _check_method(method):
     if method not in DESIGN_METHODS:
         raise ValueError(f"method={method!r} must be 'exact' (numerical design) or "
-                         "'fit' (the paper's formulas)")
+                         "'fit' (the published formulas)")
     return method
 
 
@@ -370,14 +371,20 @@ def _poly(coefficients, x):
     return sum(c * x ** i for i, c in enumerate(coefficients))
 
 
-def ei(vtol: float = 0.05, *, zeta: float, omega_n: float) -> ImpulseTrain:
+def ei(vtol: float = 0.05, method: str = 'exact', *, zeta: float,
+       omega_n: float) -> ImpulseTrain:
     """
-    Return the one-hump extra-insensitive shaper (three impulses, one damped period long).
+    Return the one-hump extra-insensitive shaper (three impulses, about one period long).
 
-    Singhose, Porter, Tuttle and Singer 1997 damped curve fit; at zeta = 0 it is the exact
-    closed form ``A = [(1+V)/4, (1-V)/2, (1+V)/4]``, ``t = [0, T/2, T]``. The residual
-    vibration peaks at about ``vtol`` at the nominal frequency.
+    ``method='exact'`` (default): amplitudes and times solved so that V = 0 at both notches
+    and the hump peak, at omega_n, equals ``vtol`` (:mod:`peis_ros.ei_exact`), zeta <= 0.5.
+    ``method='fit'``: the Singhose, Porter, Tuttle and Singer 1997 damped curve fit (the
+    numbers Klipper uses), zeta <= 0.4, vtol <= 0.2; at zeta = 0 the exact closed form
+    ``A = [(1+V)/4, (1-V)/2, (1+V)/4]``, ``t = [0, T/2, T]``. The fit's hump is only close to
+    ``vtol`` (4.9 % at zeta 0.1 for 5 %, 10.3 % at zeta 0.1 for 10 %).
     """
+    if _check_method(method) == 'exact':
+        return _ei_exact(1, vtol, zeta, omega_n)
     zeta = _check_zeta(zeta, EI_MAX_ZETA[1])
     omega_n = _check_omega_n(omega_n)
     vtol = _check_vtol(vtol)
@@ -397,35 +404,66 @@ def ei(vtol: float = 0.05, *, zeta: float, omega_n: float) -> ImpulseTrain:
         raise ValueError(f'the EI fit breaks down at zeta={zeta:g}, vtol={vtol:g} (its middle '
                          'impulse leaves the shaper); lower vtol or zeta')
     return ImpulseTrain([0.0, t2 * period, period], [a1, 1.0 - a1 - a3, a3], name='ei',
-                        design={'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol})
+                        design={'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol,
+                                'method': 'fit'})
 
 
-def _multi_hump_ei(humps, time_rows, amplitude_rows, zeta, omega_n):
+def _ei_exact(humps, vtol, zeta, omega_n):
+    """Exact EI-family train: the dimensionless design scaled to omega_n (s)."""
+    zeta = _check_zeta(zeta, ei_exact.EI_MAX_ZETA_EXACT)
+    omega_n = _check_omega_n(omega_n)
+    vtol = _check_vtol(vtol)
+    if vtol < ei_exact.EI_MIN_VTOL:
+        raise ValueError(f'vtol={vtol:g} is below {ei_exact.EI_MIN_VTOL:g}, the smallest '
+                         'tolerance the exact EI designs are solved for')
+    solved = ei_exact.design_ei(humps, zeta, vtol)
+    member = ei_exact.EI_FAMILY[humps]
+    design = {'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol, 'method': 'exact'}
+    if humps > 1:
+        design['humps'] = humps
+    return ImpulseTrain(solved.times / omega_n, solved.amplitudes / solved.amplitudes.sum(),
+                        name=member.name, design=design)
+
+
+def _multi_hump_ei(humps, time_rows, amplitude_rows, vtol, method, zeta, omega_n):
+    if _check_method(method) == 'exact':
+        return _ei_exact(humps, vtol, zeta, omega_n)
+    vtol = _check_vtol(vtol)
+    if vtol != 0.05:
+        raise ValueError(f'vtol={vtol:g}: the published {humps}-hump EI fit is for 5 % only; '
+                         "use method='exact' for other tolerances")
     zeta = _check_zeta(zeta, EI_MAX_ZETA[humps])
     omega_n = _check_omega_n(omega_n)
     period = 2.0 * math.pi / omega_n
     times = [0.0] + [_poly(row, zeta) * period for row in time_rows]
     amplitudes = np.array([_poly(row, zeta) for row in amplitude_rows])
     return ImpulseTrain(times, amplitudes / amplitudes.sum(), name=f'ei{humps}',
-                        design={'zeta': zeta, 'omega_n': omega_n, 'vtol': 0.05})
+                        design={'zeta': zeta, 'omega_n': omega_n, 'vtol': 0.05,
+                                'humps': humps, 'method': 'fit'})
 
 
-def ei2(*, zeta: float, omega_n: float) -> ImpulseTrain:
+def ei2(vtol: float = 0.05, method: str = 'exact', *, zeta: float,
+        omega_n: float) -> ImpulseTrain:
     """
-    Return the two-hump EI shaper at V = 5 % (Singhose 1997 damped fit), zeta <= 0.3.
+    Return the two-hump EI shaper: four impulses over about 1.5 undamped periods.
 
-    Four impulses over 1.5 undamped periods.
+    ``method='exact'`` (default): V = 0 at omega_n and at both outer notches, both hump peaks
+    equal to ``vtol``, zeta <= 0.5. ``method='fit'``: the Singhose 1997 damped fit at
+    V = 5 % (Klipper's numbers), zeta <= 0.3; its humps reach 4.6 % to 5.4 %.
     """
-    return _multi_hump_ei(2, _EI2_TIMES, _EI2_AMPLITUDES, zeta, omega_n)
+    return _multi_hump_ei(2, _EI2_TIMES, _EI2_AMPLITUDES, vtol, method, zeta, omega_n)
 
 
-def ei3(*, zeta: float, omega_n: float) -> ImpulseTrain:
+def ei3(vtol: float = 0.05, method: str = 'exact', *, zeta: float,
+        omega_n: float) -> ImpulseTrain:
     """
-    Return the three-hump EI shaper at V = 5 % (Singhose 1997 damped fit), zeta <= 0.2.
+    Return the three-hump EI shaper: five impulses over about 2 undamped periods.
 
-    Five impulses over 2 undamped periods.
+    ``method='exact'`` (default): V = 0 at four notches, the three hump peaks (the middle one
+    at omega_n) equal to ``vtol``, zeta <= 0.5. ``method='fit'``: the Singhose 1997 damped fit
+    at V = 5 % (Klipper's numbers), zeta <= 0.2; its humps reach up to 5.5 %.
     """
-    return _multi_hump_ei(3, _EI3_TIMES, _EI3_AMPLITUDES, zeta, omega_n)
+    return _multi_hump_ei(3, _EI3_TIMES, _EI3_AMPLITUDES, vtol, method, zeta, omega_n)
 
 
 # --------------------------------------------------------------------------------------------
@@ -602,8 +640,11 @@ def hump_peaks(humps: int, zeta: float, params: PEIParameters) -> Tuple[float, .
     return tuple(peak for peak, _ in humps_found)
 
 
-# Upper limit on the perturbations: a factor's delay tau_d (1 - p) must stay well above 0 (the
-# factor cancels wn / (1 - p), 20 wn at this limit).
+# Upper limit on the perturbations. At p = 1 the factor with delay tau_d (1 - p) is the identity
+# (the design degenerates: it no longer has the hump count it is named for), so designs exist
+# on p < 1 only; 0.999 keeps that factor's notch, at wn / (1 - p), finite (1000 wn). Designs
+# that close to the limit need a high sample rate: the node refuses a rate at which a factor's
+# delay is shorter than one sample.
 PERTURBATION_MAX = 0.95
 
 
@@ -848,7 +889,8 @@ def pei(humps: int = 1, vtol: float = 0.05, method: str = 'exact', *,
     Return a perturbation-based extra-insensitive shaper (PEI-IS1, -IS2 or -IS3).
 
     PEI-IS1 is ``F1 F2`` (4 impulses, 2 tau_d), PEI-IS2 ``F0 F1 F2`` (8 impulses, 3 tau_d),
-    PEI-IS3 ``F1 F2 F3 F4`` (16 impulses, 4 tau_d), with ``F0`` the ZV factor of the mode and
+    PEI-IS3 ``F1 F2 F3 F4`` (15 impulses, 4 tau_d: of the 16 products two coincide, F1 F2's
+    tau_d (1 - eps) + tau_d (1 + eps) and F3 F4's tau_d (1 - delta) + tau_d (1 + delta)), with ``F0`` the ZV factor of the mode and
     ``F1, F2`` (``F3, F4``) ZV factors whose delays are ``tau_d (1 -+ eps)`` (``delta``).
     See :func:`pei_parameters` for ``vtol`` and ``method``.
     """
@@ -891,16 +933,23 @@ def pei_from_perturbations(humps: int, eps: float, delta: Optional[float] = None
 # --------------------------------------------------------------------------------------------
 # One entry point for tools and the node.
 
-SHAPER_NAMES = ('pei', 'zv', 'zvd', 'zvdd', 'zvddd', 'ei', 'ei2', 'ei3', 'none')
+SHAPER_NAMES = ('pei', 'zv', 'zvd', 'zvdd', 'zvddd', 'ei', 'ei2', 'ei3', 'si', 'auto', 'none')
+# Default fractional frequency uncertainty of 'si' and 'auto' (+-20 %).
+DEFAULT_UNCERTAINTY = 0.2
 
 
 def make_shaper(shaper: str, *, zeta: float, omega_n: float, vtol: float = 0.05,
-                humps: int = 1, method: str = 'exact') -> ImpulseTrain:
+                humps: int = 1, method: str = 'exact',
+                uncertainty: float = DEFAULT_UNCERTAINTY) -> ImpulseTrain:
     """
     Build a shaper by name (one of ``SHAPER_NAMES``); arguments a shaper ignores are unused.
 
-    ``'none'`` is the identity (no shaping); ``humps`` and ``method`` are for ``'pei'``,
-    ``vtol`` for ``'pei'`` and ``'ei'`` (``'ei2'`` and ``'ei3'`` are fixed at 5 %).
+    ``'none'`` is the identity (no shaping); ``humps`` is for ``'pei'``, ``vtol`` and
+    ``method`` for ``'pei'`` and the EI family (``'ei'``, ``'ei2'``, ``'ei3'``: exact designs
+    by default, the published fits with ``method='fit'``, 5 % only for ``'ei2'``/``'ei3'``).
+    ``'si'`` and ``'auto'`` use ``uncertainty`` (fraction u: the band omega_n (1 -+ u)): the
+    specified-insensitivity shaper of that band, and the shortest shaper of the registry with
+    V <= vtol on it (:mod:`peis_ros.auto`; the train's ``design['auto_report']`` says why).
     """
     if shaper == 'none':
         return ImpulseTrain.identity()
@@ -909,9 +958,15 @@ def make_shaper(shaper: str, *, zeta: float, omega_n: float, vtol: float = 0.05,
     if shaper in ('zv', 'zvd', 'zvdd', 'zvddd'):
         return zvd(len(shaper) - 2, zeta=zeta, omega_n=omega_n)
     if shaper == 'ei':
-        return ei(vtol, zeta=zeta, omega_n=omega_n)
+        return ei(vtol, method, zeta=zeta, omega_n=omega_n)
     if shaper == 'ei2':
-        return ei2(zeta=zeta, omega_n=omega_n)
+        return ei2(vtol, method, zeta=zeta, omega_n=omega_n)
     if shaper == 'ei3':
-        return ei3(zeta=zeta, omega_n=omega_n)
+        return ei3(vtol, method, zeta=zeta, omega_n=omega_n)
+    if shaper in ('si', 'auto'):
+        from peis_ros import auto  # auto builds on this module
+        if shaper == 'si':
+            return auto.si_shaper(zeta, omega_n, vtol, uncertainty)
+        choice = auto.choose_shaper(zeta, omega_n, vtol, uncertainty)
+        return choice.train
     raise ValueError(f'shaper={shaper!r} is not one of {", ".join(SHAPER_NAMES)}')

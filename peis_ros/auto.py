@@ -1,0 +1,212 @@
+"""
+``shaper: auto``: the shortest shaper whose residual vibration stays below vtol on a band.
+
+Pure core, no ROS. The band is ``[omega_n (1 - u), omega_n (1 + u)]`` for a fractional
+frequency uncertainty ``u``. Every candidate of :data:`CANDIDATES` (ZV, ZVD^k, the exact EI
+family, the exact PEI-IS1/2/3, and the SI shaper for that band) is designed at (zeta, omega_n,
+vtol) and its worst V over the band computed (:func:`peis_ros.sensitivity.worst_vibration`).
+Among those with worst V <= vtol (1 + 1e-6) the shortest wins, ties (durations within 1e-9
+relative) broken by the largest margin (smallest worst V). The SI shaper is designed last,
+started from the grid LP and from the candidates that already meet the band, so it is never
+longer than they are.
+"""
+
+import math
+from typing import Callable, List, NamedTuple, Optional, Tuple
+
+import numpy as np
+from peis_ros import shapers
+from peis_ros.sensitivity import worst_vibration
+from peis_ros.si import design_si
+
+__all__ = ['Candidate', 'CANDIDATES', 'Evaluation', 'AutoChoice', 'choose_shaper',
+           'si_shaper', 'band_of', 'UNCERTAINTY_MIN', 'UNCERTAINTY_MAX', 'MEET_RTOL']
+
+UNCERTAINTY_MIN = 0.01
+UNCERTAINTY_MAX = 0.7
+# Worst V within this relative margin of vtol meets the band (exact designs touch vtol).
+MEET_RTOL = 1e-6
+# Durations this close (relative) are a tie, broken by margin.
+_TIE_RTOL = 1e-9
+
+
+class Candidate(NamedTuple):
+    """
+    One shaper auto considers (a registry row).
+
+    Attributes
+    ----------
+    name : str
+        Short name of the design (``'zvd'``, ``'ei2'``, ``'pei3'``...).
+    label : str
+        Display name.
+    parameters : tuple of str
+        Design parameters used.
+    build : callable
+        ``build(zeta, omega_n, vtol) -> ImpulseTrain`` (raises ValueError where undefined).
+
+    """
+
+    name: str
+    label: str
+    parameters: Tuple[str, ...]
+    build: Callable
+
+
+def _zvd(k):
+    return lambda zeta, omega_n, vtol: shapers.zvd(k, zeta=zeta, omega_n=omega_n)
+
+
+def _ei(humps):
+    maker = {1: shapers.ei, 2: shapers.ei2, 3: shapers.ei3}[humps]
+    return lambda zeta, omega_n, vtol: maker(vtol, 'exact', zeta=zeta, omega_n=omega_n)
+
+
+def _pei(humps):
+    return lambda zeta, omega_n, vtol: shapers.pei(humps, vtol, 'exact', zeta=zeta,
+                                                   omega_n=omega_n)
+
+
+_MODE = ('zeta', 'omega_n')
+CANDIDATES = (
+    Candidate('zv', 'ZV', _MODE, _zvd(0)),
+    Candidate('zvd', 'ZVD', _MODE, _zvd(1)),
+    Candidate('zvdd', 'ZVDD', _MODE, _zvd(2)),
+    Candidate('zvddd', 'ZVDDD', _MODE, _zvd(3)),
+    Candidate('ei', 'EI', _MODE + ('vtol',), _ei(1)),
+    Candidate('ei2', '2H-EI', _MODE + ('vtol',), _ei(2)),
+    Candidate('ei3', '3H-EI', _MODE + ('vtol',), _ei(3)),
+    Candidate('pei1', 'PEI-IS1', _MODE + ('vtol',), _pei(1)),
+    Candidate('pei2', 'PEI-IS2', _MODE + ('vtol',), _pei(2)),
+    Candidate('pei3', 'PEI-IS3', _MODE + ('vtol',), _pei(3)),
+)
+
+
+class Evaluation(NamedTuple):
+    """One candidate's result: its train (or None and why), duration s, worst V, meets."""
+
+    name: str
+    label: str
+    train: Optional[shapers.ImpulseTrain]
+    duration: float
+    worst: float
+    meets: bool
+    reason: str
+
+
+class AutoChoice(NamedTuple):
+    """The chosen shaper, the band, and every candidate's evaluation (best first)."""
+
+    train: shapers.ImpulseTrain
+    chosen: Evaluation
+    band: Tuple[float, float]
+    evaluations: Tuple[Evaluation, ...]
+
+    @property
+    def runners_up(self) -> Tuple[Evaluation, ...]:
+        """Return the other candidates that meet the band, shortest first."""
+        return tuple(e for e in self.evaluations if e.meets and e is not self.chosen)
+
+    def summary(self, count: int = 3) -> str:
+        """One line: the choice, its duration, worst V over the band and the runners up."""
+        lo, hi = self.band
+        c = self.chosen
+        head = (f'auto: {c.label} ({c.duration:.6g} s, worst V {100.0 * c.worst:.4g} % on '
+                f'[{lo:.4g}, {hi:.4g}] omega_n)')
+        others = ', '.join(f'{e.label} {e.duration:.6g} s ({100.0 * e.worst:.4g} %)'
+                           for e in self.runners_up[:count])
+        return head + (f'; runners up: {others}' if others else '')
+
+
+def band_of(uncertainty: float) -> Tuple[float, float]:
+    """Return the band (lo, hi) in omega / omega_n of a fractional uncertainty."""
+    u = float(uncertainty)
+    if not (math.isfinite(u) and UNCERTAINTY_MIN <= u <= UNCERTAINTY_MAX):
+        raise ValueError(f'uncertainty={uncertainty!r} must be in [{UNCERTAINTY_MIN:g}, '
+                         f'{UNCERTAINTY_MAX:g}] (a fraction: 0.3 for +-30 % of omega_n)')
+    return 1.0 - u, 1.0 + u
+
+
+def _evaluate(name, label, train, zeta, omega_n, vtol, band):
+    worst, _ = worst_vibration(train, zeta, omega_n, *band)
+    meets = worst <= vtol * (1.0 + MEET_RTOL)
+    return Evaluation(name, label, train, train.duration, worst, meets,
+                      '' if meets else f'worst V {100.0 * worst:.4g} % > vtol')
+
+
+def si_shaper(zeta: float, omega_n: float, vtol: float, uncertainty: float,
+              starts=()) -> shapers.ImpulseTrain:
+    """
+    Return the SI shaper keeping V <= vtol on [omega_n (1 - u), omega_n (1 + u)].
+
+    ``starts``: further ImpulseTrains (designed for this omega_n) to start the refinement from.
+    """
+    zeta = shapers._check_zeta(zeta)
+    omega_n = shapers._check_omega_n(omega_n)
+    vtol = shapers._check_vtol(vtol)
+    lo, hi = band_of(uncertainty)
+    seeds = [(np.asarray(t.amplitudes), np.asarray(t.times) * omega_n) for t in starts]
+    solved = design_si(zeta, vtol, lo, hi, seeds)
+    return shapers.ImpulseTrain(
+        solved.times / omega_n, solved.amplitudes / solved.amplitudes.sum(), name='si',
+        design={'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol,
+                'uncertainty': float(uncertainty), 'worst': solved.worst})
+
+
+def choose_shaper(zeta: float, omega_n: float, vtol: float, uncertainty: float,
+                  include_si: bool = True) -> AutoChoice:
+    """
+    Choose the shortest shaper with V <= vtol over [omega_n (1 - u), omega_n (1 + u)].
+
+    Raises
+    ------
+    ValueError
+        For arguments out of range, or when no candidate meets the band (the message names
+        the candidate that comes closest).
+
+    """
+    zeta = shapers._check_zeta(zeta)
+    omega_n = shapers._check_omega_n(omega_n)
+    vtol = shapers._check_vtol(vtol)
+    band = band_of(uncertainty)
+    evaluations: List[Evaluation] = []
+    for candidate in CANDIDATES:
+        try:
+            train = candidate.build(zeta, omega_n, vtol)
+        except ValueError as error:
+            evaluations.append(Evaluation(candidate.name, candidate.label, None, math.inf,
+                                          math.inf, False, str(error)))
+            continue
+        evaluations.append(_evaluate(candidate.name, candidate.label, train, zeta, omega_n,
+                                     vtol, band))
+    if include_si:
+        meeting = sorted((e for e in evaluations if e.meets), key=lambda e: e.duration)
+        try:
+            train = si_shaper(zeta, omega_n, vtol, uncertainty,
+                              [e.train for e in meeting[:1]])
+            evaluations.append(_evaluate('si', 'SI', train, zeta, omega_n, vtol, band))
+        except ValueError as error:
+            evaluations.append(Evaluation('si', 'SI', None, math.inf, math.inf, False,
+                                          str(error)))
+    ranked = sorted(evaluations, key=lambda e: (not e.meets, e.duration, e.worst))
+    # Durations equal to within _TIE_RTOL: the larger margin first.
+    best = ranked[0]
+    if not best.meets:
+        closest = min((e for e in evaluations if e.train is not None),
+                      key=lambda e: e.worst / vtol, default=None)
+        near = '' if closest is None else (f'; closest: {closest.label} with worst V '
+                                           f'{100.0 * closest.worst:.4g} %')
+        raise ValueError(f'no shaper keeps V <= {vtol:g} over [{band[0]:g}, {band[1]:g}] '
+                         f'omega_n at zeta={zeta:g}{near}; raise vtol or lower uncertainty')
+    ties = [e for e in ranked if e.meets
+            and e.duration <= best.duration * (1.0 + _TIE_RTOL)]
+    best = min(ties, key=lambda e: e.worst)
+    ranked.remove(best)
+    ranked.insert(0, best)
+    train = best.train
+    choice = AutoChoice(train, best, band, tuple(ranked))
+    design = dict(train.design, uncertainty=float(uncertainty), auto_choice=best.name,
+                  auto_worst=best.worst, auto_report=choice.summary())
+    chosen_train = shapers.ImpulseTrain(train.times, train.amplitudes, factors=train.factors,
+                                        name=train.name, design=design)
+    return choice._replace(train=chosen_train)
