@@ -6,7 +6,9 @@ The baseline, timed in the same run, is what one would write without the package
 scipy.optimize.fsolve on hump peaks read off a dense frequency grid (2000 points per hump).
 
 Targets (issue 2): pei(humps=3, method='exact') median <= 5 ms inside the fit region and
-<= 50 ms anywhere a design exists; method='fit' <= 100 us.
+<= 50 ms anywhere a design exists; method='fit' <= 100 us. Issue 14: exact 3-hump EI <= 5 ms,
+SI <= 50 ms, shaper auto <= 100 ms (medians, printed with their ratio to the exact PEI-IS3
+design timed in the same run).
 
 Usage: python bench/bench_design.py [--repeat N]
 """
@@ -95,6 +97,7 @@ def main():
             train_times.extend(timed(lambda z=zeta, v=vtol, h=humps:
                                      shapers.pei(h, v, 'fit', zeta=z, omega_n=WN), args.repeat))
         print(row(f'pei humps={humps} fit (with the ImpulseTrain)', train_times))
+    robust_rows(args.repeat, inside, results)
     baseline = []
     for zeta, vtol in inside[::3]:
         baseline.extend(timed(lambda z=zeta, v=vtol: naive_pei3(z, v), 1))
@@ -102,6 +105,36 @@ def main():
     ours = statistics.median(results[(3, 'fit region')])
     print(f'\nexact three-hump design vs baseline (median, fit region): '
           f'{statistics.median(baseline) / ours:.1f}x faster')
+
+
+def robust_rows(repeat, inside, results):
+    """Rows for the exact EI family, SI and auto (issue 14), with their ratio to PEI-IS3."""
+    from peis_ros import auto
+    pei3 = statistics.median(results[(3, 'fit region')])
+    targets = {'ei3': 5e-3, 'si': 50e-3, 'auto': 100e-3}
+    medians = {}
+    for humps, maker in ((1, shapers.ei), (2, shapers.ei2), (3, shapers.ei3)):
+        times = []
+        for zeta, vtol in inside:
+            times.extend(timed(lambda z=zeta, v=vtol, m=maker:
+                               m(v, zeta=z, omega_n=WN), repeat))
+        medians[f'ei{humps}'] = statistics.median(times)
+        print(row(f'ei humps={humps} exact, fit region', times))
+    rng = np.random.default_rng(2)
+    cases = [(float(rng.uniform(0.0, 0.1)), float(rng.uniform(0.05, 0.5))) for _ in range(6)]
+    for label, fn in (('si', lambda z, u: auto.si_shaper(z, WN, 0.05, u)),
+                      ('auto', lambda z, u: auto.choose_shaper(z, WN, 0.05, u))):
+        times = []
+        for zeta, u in cases:
+            times.extend(timed(lambda z=zeta, u=u, f=fn: f(z, u), max(1, repeat // 2)))
+        medians[label] = statistics.median(times)
+        print(row(f'{label} vtol=5 %, zeta 0..0.1, u 0.05..0.5', times))
+    print()
+    for name, target in targets.items():
+        verdict = 'met' if medians[name] <= target else 'NOT met'
+        print(f'{name}: median {medians[name] * 1e3:.2f} ms = {medians[name] / pei3:.2f} x '
+              f'exact PEI-IS3 ({pei3 * 1e3:.2f} ms); target {target * 1e3:g} ms {verdict}')
+    print()
 
 
 def _refused(design):

@@ -8,11 +8,12 @@
 /**:
   ros__parameters:
     # The shaper; all of these can be retuned live with `ros2 param set`.
-    shaper: pei                  # pei, zv, zvd, zvdd, zvddd, ei, ei2, ei3 or none
+    shaper: pei                  # pei, zv, zvd, zvdd, zvddd, ei, ei2, ei3, si, auto or none
     humps: 2                     # PEI-IS2: V <= 5 % for 0.68..1.53 x omega_n here
     zeta: 0.05                   # damping ratio of the mode
     omega_n: 12.566370614359172  # rad/s: a 2 Hz mode (2 * pi * 2)
     vtol: 0.05                   # tolerated residual vibration: 5 %
+    uncertainty: 0.2             # si and auto: V <= vtol on omega_n (1 -+ 0.2)
     design: exact                # exact or fit (the paper's formulas)
     discretization: exact        # exact, linear or round
     enabled: true                # false: pass through unshaped (bumpless)

@@ -20,7 +20,12 @@ from peis_ros.sensitivity import worst_vibration
 from peis_ros.si import design_si
 
 __all__ = ['Candidate', 'CANDIDATES', 'Evaluation', 'AutoChoice', 'choose_shaper',
-           'si_shaper', 'band_of', 'UNCERTAINTY_MIN', 'UNCERTAINTY_MAX', 'MEET_RTOL']
+           'si_shaper', 'band_of', 'auto_table', 'format_auto_table', 'TABLE_UNCERTAINTIES',
+           'TABLE_ZETAS', 'UNCERTAINTY_MIN', 'UNCERTAINTY_MAX', 'MEET_RTOL']
+
+# The docs' table: uncertainties and damping ratios.
+TABLE_UNCERTAINTIES = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6)
+TABLE_ZETAS = (0.0, 0.05, 0.1)
 
 UNCERTAINTY_MIN = 0.01
 UNCERTAINTY_MAX = 0.7
@@ -210,3 +215,35 @@ def choose_shaper(zeta: float, omega_n: float, vtol: float, uncertainty: float,
     chosen_train = shapers.ImpulseTrain(train.times, train.amplitudes, factors=train.factors,
                                         name=train.name, design=design)
     return choice._replace(train=chosen_train)
+
+
+def auto_table(vtol: float = 0.05, zetas=TABLE_ZETAS, uncertainties=TABLE_UNCERTAINTIES):
+    """
+    Return rows ``(zeta, u, choice or None, with SI: (label, periods), without: same)``.
+
+    Durations in undamped periods 2 pi / omega_n; None where nothing meets the band.
+    """
+    period = 2.0 * math.pi
+    rows = []
+    for zeta in zetas:
+        for u in uncertainties:
+            cells = []
+            for include_si in (True, False):
+                try:
+                    choice = choose_shaper(zeta, 1.0, vtol, u, include_si=include_si)
+                    cells.append((choice.chosen.label, choice.chosen.duration / period))
+                except ValueError:
+                    cells.append(None)
+            rows.append((zeta, u, cells[0], cells[1]))
+    return rows
+
+
+def format_auto_table(rows, vtol: float = 0.05) -> str:
+    """Return the rows of :func:`auto_table` as a Markdown table."""
+    def cell(item):
+        return 'none' if item is None else f'{item[0]} ({item[1]:.3f})'
+    lines = ['| zeta | uncertainty | auto picks (periods) | without SI (periods) |',
+             '|---:|---:|---|---|']
+    for zeta, u, with_si, without in rows:
+        lines.append(f'| {zeta:g} | +-{100 * u:g} % | {cell(with_si)} | {cell(without)} |')
+    return '\n'.join(lines) + f'\n\nvtol = {100 * vtol:g} %; durations in undamped periods.\n'

@@ -19,8 +19,9 @@ import sys
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
+from peis_ros.auto import auto_table, choose_shaper, format_auto_table
 from peis_ros.discrete import DISCRETIZATION_METHODS, discretize, min_sample_rate
-from peis_ros.sensitivity import residual_vibration, tolerable_bands
+from peis_ros.sensitivity import insensitivity, residual_vibration, tolerable_band
 from peis_ros.shapers import ei, ei2, ei3, ImpulseTrain, make_shaper, pei, pei_parameters
 from peis_ros.shapers import pei_from_perturbations, zvd
 from scipy import optimize
@@ -30,14 +31,16 @@ __all__ = ['DESIGN_SHAPERS', 'shaper_label', 'hump_count', 'comparison_shapers',
            'write_sensitivity_plot', 'write_step_plot', 'make_figures', 'FIGURES', 'main']
 
 PROG = 'peis_design'
-DESIGN_SHAPERS = ('pei', 'zv', 'zvd', 'zvdd', 'zvddd', 'ei', 'ei2', 'ei3')
+DESIGN_SHAPERS = ('pei', 'zv', 'zvd', 'zvdd', 'zvddd', 'ei', 'ei2', 'ei3', 'si', 'auto')
+# Shapers --design applies to.
+DESIGNED_SHAPERS = ('pei', 'ei', 'ei2', 'ei3')
 # Frequency errors of --step-plot: actual / modeled natural frequency.
 STEP_PLOT_RATIOS = (0.7, 1.0, 1.3)
 # A local minimum of a non-product shaper's V below this counts as a design notch.
 NOTCH_THRESHOLD = 1e-2
 
 _LABELS = {'zv': 'ZV', 'zvd': 'ZVD', 'zvdd': 'ZVDD', 'zvddd': 'ZVDDD', 'ei': 'EI',
-           'ei2': '2H-EI', 'ei3': '3H-EI'}
+           'ei2': '2H-EI', 'ei3': '3H-EI', 'si': 'SI'}
 _HUMPS = {'zv': 1, 'zvd': 1, 'zvdd': 2, 'zvddd': 3, 'ei': 1, 'ei2': 2, 'ei3': 3}
 
 
@@ -52,9 +55,22 @@ def shaper_label(train: ImpulseTrain) -> str:
     return _LABELS.get(train.name, train.name)
 
 
-def hump_count(shaper: str, humps: int) -> int:
-    """Return the hump count a shaper is compared at: ``humps`` for pei, fixed for the others."""
-    return humps if shaper == 'pei' else _HUMPS[shaper]
+def hump_count(shaper: str, humps: int, train: Optional[ImpulseTrain] = None) -> int:
+    """
+    Return the hump count a shaper is compared at: ``humps`` for pei, fixed for the others.
+
+    ``si`` and ``auto`` take that of the designed ``train`` (SI: its hump peaks on the band).
+    """
+    if shaper == 'pei':
+        return humps
+    if shaper in ('si', 'auto') and train is not None:
+        if train.name.startswith('pei'):
+            return int(train.design.get('humps', humps))
+        if train.name in _HUMPS:
+            return _HUMPS[train.name]
+        # SI: an n-impulse train compares best with the (n - 2)-hump shapers (as EI's).
+        return min(3, max(1, len(train) - 2))
+    return _HUMPS[shaper]
 
 
 def comparison_shapers(humps: int, zeta: float, omega_n: float, vtol: float,
@@ -69,8 +85,7 @@ def comparison_shapers(humps: int, zeta: float, omega_n: float, vtol: float,
         (_LABELS[('zvd', 'zvdd', 'zvddd')[humps - 1]], lambda: zvd(humps, zeta=zeta,
                                                                    omega_n=omega_n)),
         (_LABELS[('ei', 'ei2', 'ei3')[humps - 1]],
-         lambda: (ei(vtol, zeta=zeta, omega_n=omega_n) if humps == 1 else
-                  (ei2 if humps == 2 else ei3)(zeta=zeta, omega_n=omega_n))),
+         lambda: ({1: ei, 2: ei2, 3: ei3}[humps](vtol, method, zeta=zeta, omega_n=omega_n))),
         (f'PEI-IS{humps}', lambda: pei(humps, vtol, method, zeta=zeta, omega_n=omega_n)),
     ]
     out = []
@@ -125,20 +140,26 @@ def hump_peaks_between(shaper, zeta: float, omega_n: float, notches: Sequence[fl
 
 
 def _band_summary(shaper, zeta, omega_n, vtol):
-    bands = tolerable_bands(shaper, zeta, omega_n, vtol)
-    return [[float(lo), float(hi)] for lo, hi in bands], float(sum(hi - lo for lo, hi in bands))
+    """Return the contiguous band around omega_n with V <= vtol (as a list) and its width."""
+    band = tolerable_band(shaper, zeta, omega_n, vtol)
+    if band is None:
+        return [], 0.0
+    return [[float(band[0]), float(band[1])]], float(band[1] - band[0])
 
 
 def report(train: ImpulseTrain, *, shaper: str, zeta: float, omega_n: float, vtol: float,
            humps: int, method: str, rate_hz: Optional[float] = None,
-           discretization: str = 'exact') -> Dict:
+           discretization: str = 'exact', uncertainty: Optional[float] = None,
+           choice=None) -> Dict:
     """
     Return every number the CLI shows about a design, as plain JSON-ready values.
 
     Keys: the inputs, ``label``, ``eps``/``delta`` (PEI), ``duration_s``, ``tau_d_s``,
     ``bands`` and ``insensitivity`` (at ``vtol``), ``notches`` and ``humps_peaks`` of the
     continuous design, ``impulses`` and ``min_rate_hz``; with ``rate_hz``, ``discrete``: the
-    taps and the discrete design's V at every notch, its humps and insensitivity.
+    taps and the discrete design's V at every notch, its humps and insensitivity. With
+    ``choice`` (an :class:`peis_ros.auto.AutoChoice`), ``auto``: the chosen shaper, its
+    duration and worst V over the band, the runners up and the candidates refused (and why).
     """
     tau_d = math.pi / (omega_n * math.sqrt(1.0 - zeta * zeta))
     bands, width = _band_summary(train, zeta, omega_n, vtol)
@@ -147,7 +168,7 @@ def report(train: ImpulseTrain, *, shaper: str, zeta: float, omega_n: float, vto
         'shaper': shaper, 'label': shaper_label(train), 'name': train.name,
         'zeta': zeta, 'omega_n': omega_n, 'frequency_hz': omega_n / (2.0 * math.pi),
         'vtol': vtol, 'design': method, 'discretization': discretization,
-        'humps': hump_count(shaper, humps),
+        'humps': hump_count(shaper, humps, train), 'uncertainty': uncertainty,
         'eps': train.design.get('eps'), 'delta': train.design.get('delta'),
         'duration_s': train.duration, 'tau_d_s': tau_d,
         'duration_tau_d': train.duration / tau_d,
@@ -159,6 +180,16 @@ def report(train: ImpulseTrain, *, shaper: str, zeta: float, omega_n: float, vto
                      for t, a in zip(train.times, train.amplitudes)],
         'min_rate_hz': min_sample_rate(train),
     }
+    if choice is not None:
+        out['auto'] = {
+            'choice': choice.chosen.name, 'label': choice.chosen.label,
+            'band': list(choice.band), 'duration_s': choice.chosen.duration,
+            'worst_v': choice.chosen.worst,
+            'runners_up': [{'name': e.name, 'label': e.label, 'duration_s': e.duration,
+                            'worst_v': e.worst} for e in choice.runners_up],
+            'not_meeting': [{'name': e.name, 'label': e.label, 'reason': e.reason}
+                            for e in choice.evaluations if not e.meets],
+        }
     if rate_hz is not None:
         discrete = discretize(train, 1.0 / rate_hz, method=discretization)
         d_bands, d_width = _band_summary(discrete, zeta, omega_n, vtol)
@@ -198,6 +229,18 @@ def format_text(data: Dict) -> str:
         f"mode: zeta = {data['zeta']:g}, omega_n = {data['omega_n']:.6g} rad/s "
         f"({data['frequency_hz']:.6g} Hz), tau_d = {data['tau_d_s']:.9f} s",
     ]
+    auto = data.get('auto')
+    if auto is not None:
+        lo, hi = auto['band']
+        lines.append(f"auto: {auto['label']} is the shortest shaper with V <= "
+                     f"{_percent(data['vtol'])} on omega/omega_n in [{lo:.4g}, {hi:.4g}] "
+                     f"(uncertainty {data['uncertainty']:g}): {auto['duration_s']:.6g} s, "
+                     f"worst V {_percent(auto['worst_v'])}")
+        for e in auto['runners_up']:
+            lines.append(f"  runner up: {e['label']}, {e['duration_s']:.6g} s, worst V "
+                         f"{_percent(e['worst_v'])}")
+        for e in auto['not_meeting']:
+            lines.append(f"  not meeting the band: {e['label']}: {e['reason']}")
     if data['eps'] is not None:
         lines.append(f"eps = {data['eps']:.9f}")
     if data['delta'] is not None:
@@ -282,6 +325,7 @@ def format_yaml(data: Dict) -> str:
         f"    zeta: {_yaml_float(data['zeta'])}",
         f"    omega_n: {_yaml_float(data['omega_n'])}",
         f"    vtol: {_yaml_float(data['vtol'])}",
+        f"    uncertainty: {_yaml_float(data['uncertainty'] or 0.2)}",
         f"    design: {data['design']}",
     ]
     lines.append(f"    discretization: {data['discretization']}")
@@ -389,8 +433,7 @@ def _insensitivity_sweep(humps: int, zetas) -> List[Tuple[str, List[float]]]:
         for label, train, _ in comparison_shapers(humps, float(zeta), 1.0, FIGURE_VTOL):
             value = math.nan
             if train is not None:
-                value = sum(hi - lo for lo, hi in tolerable_bands(train, float(zeta), 1.0,
-                                                                  FIGURE_VTOL))
+                value = insensitivity(train, float(zeta), 1.0, FIGURE_VTOL)
             curves.setdefault(label, []).append(value)
     # PEI first: it is the subject of the figure.
     return sorted(curves.items(), key=lambda item: not item[0].startswith('PEI'))
@@ -532,8 +575,12 @@ def _design_parser() -> argparse.ArgumentParser:
                               ' the hump height of pei and ei, and the level insensitivity is '
                               'measured at for all')
     shaping.add_argument('--design', choices=('exact', 'fit'), default='exact',
-                         help='pei design: exact (hump peaks solved to vtol, default) or fit '
-                              "(the paper's formulas, on their region only)")
+                         help='pei and EI-family design: exact (hump peaks solved to vtol, '
+                              "default) or fit (the published formulas: the paper's for pei, "
+                              "on their region only; Singhose's for ei, ei2, ei3 at 5 %%)")
+    shaping.add_argument('--uncertainty', type=_number, default=0.2,
+                         help='si and auto: fractional uncertainty u of omega_n (default 0.2 '
+                              '= +-20 %%): V <= vtol on omega_n (1 -+ u)')
     digital = parser.add_argument_group('digital implementation')
     digital.add_argument('--rate-hz', type=_positive, metavar='HZ',
                          help='sample rate: print the discrete taps and their residual '
@@ -569,13 +616,21 @@ def _figures_parser() -> argparse.ArgumentParser:
 
 def _run_design(args) -> int:
     omega_n = args.omega_n if args.omega_n is not None else 2.0 * math.pi * args.freq_hz
-    if args.shaper != 'pei' and args.design != 'exact':
-        raise DesignError(f'--design applies to --shaper pei only (got --shaper {args.shaper})')
-    train = make_shaper(args.shaper, zeta=args.zeta, omega_n=omega_n, vtol=args.vtol,
-                        humps=args.humps, method=args.design)
+    if args.shaper not in DESIGNED_SHAPERS and args.design != 'exact':
+        raise DesignError(f'--design applies to --shaper {", ".join(DESIGNED_SHAPERS)} only '
+                          f'(got --shaper {args.shaper})')
+    choice = None
+    if args.shaper == 'auto':
+        choice = choose_shaper(args.zeta, omega_n, args.vtol, args.uncertainty)
+        train = choice.train
+    else:
+        train = make_shaper(args.shaper, zeta=args.zeta, omega_n=omega_n, vtol=args.vtol,
+                            humps=args.humps, method=args.design, uncertainty=args.uncertainty)
     data = report(train, shaper=args.shaper, zeta=args.zeta, omega_n=omega_n, vtol=args.vtol,
                   humps=args.humps, method=args.design, rate_hz=args.rate_hz,
-                  discretization=args.discretization)
+                  discretization=args.discretization,
+                  uncertainty=args.uncertainty if args.shaper in ('si', 'auto') else None,
+                  choice=choice)
     if args.json:
         sys.stdout.write(json.dumps(data, indent=2) + '\n')
     elif args.yaml:
@@ -594,6 +649,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the CLI on ``argv`` (default: sys.argv[1:]); return the exit status (2: error)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        if argv and argv[0] == 'auto-table':
+            # The docs' table of what shaper: auto picks (README), reproducible from here.
+            sys.stdout.write(format_auto_table(auto_table()))
+            return 0
         if argv and argv[0] == 'figures':
             args = _figures_parser().parse_args(argv[1:])
             for path in make_figures(args.outdir, quick=args.quick):

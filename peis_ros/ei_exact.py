@@ -417,40 +417,66 @@ def _solve(humps, zeta, vtol):
 
 
 @functools.lru_cache(maxsize=256)
+def _vtol_path(humps, zeta):
+    """
+    Designs at ``zeta`` for increasing vtol, and the largest vtol reached: (path, limit).
+
+    Walks up the anchor tolerances from EI_MIN_VTOL, each design continued from the previous
+    one, while the design exists; then bisects (log vtol, 30 steps) between the last design
+    found and the first missing.
+    """
+    member = EI_FAMILY[humps]
+    m, _ = _vtol_anchor(EI_MIN_VTOL)
+    path = []
+    v = None
+    while True:
+        v = VTOL_ANCHOR_BASE * VTOL_ANCHOR_RATIO ** m
+        if v >= 0.95:
+            return tuple(path), path[-1][0] if path else None
+        x = _solve(humps, zeta, v) if not path else \
+            _continue(member, path[-1][1], (zeta, path[-1][0]), (zeta, v))
+        if x is None or not _check_other_humps(_System(member, zeta, v), x, v):
+            break
+        path.append((v, _readonly(x)))
+        m += 1
+    if not path:
+        return (), None
+    lo, hi = math.log(path[-1][0]), math.log(v)
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        system = _System(member, zeta, math.exp(mid))
+        x = _newton(system, np.array(path[-1][1]))
+        if x is not None and _check_other_humps(system, x, math.exp(mid)):
+            lo = mid
+            path.append((math.exp(mid), _readonly(x)))
+        else:
+            hi = mid
+    return tuple(path), math.exp(lo)
+
+
 def ei_limit(humps: int, zeta: float) -> Optional[float]:
     """
     Return the largest vtol an exact ``humps``-hump EI design reaches at ``zeta`` (or None).
 
-    Walks up the anchor tolerances at ``zeta`` from EI_MIN_VTOL while the design exists,
-    then bisects (log vtol, 30 steps) between the last design found and the first missing,
-    each step continued from the last design found.
+    Found by continuation in vtol at ``zeta`` from EI_MIN_VTOL up (see ``_vtol_path``).
     """
-    member = EI_FAMILY[humps]
-    m0, _ = _vtol_anchor(EI_MIN_VTOL)
-    best, best_x = None, None
-    m = m0
-    while True:
-        v = VTOL_ANCHOR_BASE * VTOL_ANCHOR_RATIO ** m
-        if v >= 0.95:
-            return best
-        x = _solve(humps, zeta, v) if best_x is None else \
-            _continue(member, best_x, (zeta, best), (zeta, v))
-        if x is None or not _check_other_humps(_System(member, zeta, v), x, v):
-            break
-        best, best_x = v, x
-        m += 1
-    if best is None:
+    return _vtol_path(humps, float(zeta))[1]
+
+
+def _solve_along_path(humps, zeta, vtol):
+    """Fallback: continue from the vtol path's nearest design below vtol."""
+    path, limit = _vtol_path(humps, zeta)
+    if limit is None or vtol > limit:
         return None
-    lo, hi = math.log(best), math.log(v)
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        x = _newton(_System(member, zeta, math.exp(mid)), np.array(best_x))
-        if x is not None and _check_other_humps(_System(member, zeta, math.exp(mid)), x,
-                                                math.exp(mid)):
-            lo, best_x = mid, x
-        else:
-            hi = mid
-    return math.exp(lo)
+    below = [item for item in path if item[0] <= vtol]
+    if not below:
+        return None
+    v0, x0 = max(below, key=lambda item: item[0])
+    member = EI_FAMILY[humps]
+    x = _continue(member, x0, (zeta, v0), (zeta, vtol))
+    if x is None or not _check_other_humps(_System(member, zeta, vtol), x, vtol):
+        return None
+    return x
 
 
 def design_ei(humps: int, zeta: float, vtol: float) -> EIDesign:
@@ -474,6 +500,8 @@ def design_ei(humps: int, zeta: float, vtol: float) -> EIDesign:
     """
     member = EI_FAMILY[humps]
     x = _solve(humps, zeta, vtol)
+    if x is None:
+        x = _solve_along_path(humps, zeta, vtol)
     if x is None:
         limit = ei_limit(humps, zeta)
         label = member.label

@@ -108,7 +108,9 @@ SHAPER_PARAMETERS = (
     ParameterSpec(
         'shaper', 'pei',
         'Input shaper: pei (PEI-IS, robust, see humps and vtol), zv, zvd, zvdd, zvddd, '
-        'ei (vtol), ei2, ei3 (5 % humps) or none (no shaping).',
+        'ei, ei2, ei3 (one- to three-hump EI, humps at vtol), si (specified insensitivity: '
+        'V <= vtol on omega_n (1 -+ uncertainty)), auto (the shortest of these that keeps '
+        'V <= vtol on that band; the choice is on /diagnostics) or none (no shaping).',
         choices=SHAPER_NAMES),
     ParameterSpec(
         'humps', 2,
@@ -126,12 +128,18 @@ SHAPER_PARAMETERS = (
     ParameterSpec(
         'vtol', 0.05,
         'Tolerable residual vibration, a fraction (0.05 = 5 %): the hump height of pei and '
-        'ei (ignored by the other shapers).',
+        'the EI family, the bound of si and auto (ignored by zv and zvd^k).',
         minimum=1e-3, maximum=0.5),
     ParameterSpec(
+        'uncertainty', 0.2,
+        'shaper si and auto: fractional uncertainty u of omega_n (0.3 for +-30 %): the band '
+        'omega_n (1 - u) to omega_n (1 + u) on which V <= vtol (ignored by the others).',
+        minimum=0.01, maximum=0.7),
+    ParameterSpec(
         'design', 'exact',
-        "PEI design: exact (hump peaks solved to equal vtol) or fit (the paper's formulas, "
-        'only on their validity region).',
+        'PEI and EI-family design: exact (hump peaks solved to equal vtol) or fit (the '
+        "published formulas: the paper's for pei, only on their region; Singhose's EI fits, "
+        '5 % only for ei2 and ei3).',
         choices=DESIGN_METHODS),
     ParameterSpec(
         'discretization', 'exact',
@@ -260,6 +268,7 @@ class ShaperConfig(NamedTuple):
     design: str
     discretization: str
     enabled: bool
+    uncertainty: float = 0.2
 
     @classmethod
     def from_mapping(cls, values: Dict[str, Any]) -> 'ShaperConfig':
@@ -270,7 +279,9 @@ class ShaperConfig(NamedTuple):
         """Return the values that define the shaper, e.g. for error messages."""
         return (f'shaper={self.shaper}, humps={self.humps}, zeta={self.zeta:g}, '
                 f'omega_n={self.omega_n:g} rad/s, vtol={self.vtol:g}, design={self.design}, '
-                f'discretization={self.discretization}')
+                f'discretization={self.discretization}'
+                + (f', uncertainty={self.uncertainty:g}' if self.shaper in ('si', 'auto')
+                   else ''))
 
 
 class ShaperDesign(NamedTuple):
@@ -308,7 +319,8 @@ def design_train(config: ShaperConfig) -> ImpulseTrain:
             check_value(spec, getattr(config, spec.name))
     try:
         return make_shaper(config.shaper, zeta=config.zeta, omega_n=config.omega_n,
-                           vtol=config.vtol, humps=config.humps, method=config.design)
+                           vtol=config.vtol, humps=config.humps, method=config.design,
+                           uncertainty=config.uncertainty)
     except ValueError as error:
         raise ConfigError(str(error)) from None
 

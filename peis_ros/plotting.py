@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, PercentFormatter
 import numpy as np
 
-from peis_ros.sensitivity import sensitivity_curve, step_response, tolerable_bands
+from peis_ros.sensitivity import sensitivity_curve, step_response, tolerable_band
 from peis_ros.shapers import ImpulseTrain
 
 __all__ = ['new_figure', 'save', 'draw_sensitivity', 'sensitivity_figure', 'step_figure',
@@ -95,7 +95,8 @@ def draw_sensitivity(axis, shapers: Sequence[Tuple[str, object]], zeta: float,
                      label=f'Vtol = {100.0 * vtol:g} %')
         if band_of is not None and shapers:
             label, shaper = shapers[band_of]
-            bands = tolerable_bands(shaper, zeta, omega_n, vtol)
+            band = tolerable_band(shaper, zeta, omega_n, vtol)
+            bands = [] if band is None else [band]
             width = sum(hi - lo for lo, hi in bands)
             for number, (lo, hi) in enumerate(bands):
                 axis.axvspan(lo, hi, color=COLORS[band_of % len(COLORS)], alpha=0.12,

@@ -207,8 +207,11 @@ def tolerable_band(shaper, zeta, omega_n, vtol, rtol=HUMP_RTOL, max_ratio=100.0)
             above = np.flatnonzero(v(grid) > limit)
             if above.size:
                 i = int(above[0])
-                inside = grid[i - 1] if i else r
-                edges.append(optimize.brentq(lambda x: v(x) - limit, inside, float(grid[i]),
+                inside = float(grid[i - 1]) if i else r
+                # The edge is where V crosses vtol (or, past a hump top a hair above vtol,
+                # where it crosses the tolerance band's top).
+                level = vtol if v(inside) <= vtol else limit
+                edges.append(optimize.brentq(lambda x: v(x) - level, inside, float(grid[i]),
                                              xtol=1e-13))
                 break
             r = float(grid[-1])

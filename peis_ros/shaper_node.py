@@ -396,8 +396,9 @@ class ShaperNode(Node):
         train = design.train
         extra = ''.join(f', {key}={train.design[key]:.6g}' for key in ('eps', 'delta')
                         if key in train.design)
+        why = f"; {train.design['auto_report']}" if 'auto_report' in train.design else ''
         return (f'{train.name} ({len(train)} impulses over {train.duration:.6g} s{extra}; '
-                f'{len(design.discrete)} taps)')
+                f'{len(design.discrete)} taps{why})')
 
     # ----------------------------------------------------------------------------------------
     # Parameters at run time.
@@ -760,8 +761,13 @@ class ShaperNode(Node):
     def _publish_shaper(self) -> None:
         train = self._design.active_train
         discrete = self._design.active_discrete
-        self._train_publisher.publish(table_message(
-            {'time_s': train.times, 'amplitude': train.amplitudes}, 'impulse'))
+        message = table_message({'time_s': train.times, 'amplitude': train.amplitudes},
+                                'impulse')
+        if 'auto_report' in train.design:
+            # shaper auto: why this shaper, as a third (size 1) dimension's label.
+            message.layout.dim.append(MultiArrayDimension(
+                label=train.design['auto_report'], size=1, stride=1))
+        self._train_publisher.publish(message)
         delays = np.asarray(discrete.delays, dtype=np.float64)
         self._taps_publisher.publish(table_message(
             {'delay_samples': delays, 'time_s': delays * discrete.sample_period,
@@ -805,6 +811,11 @@ class ShaperNode(Node):
             'designs_in_worker': str(self._worker.designs if self._worker else 0),
             'clock_jumps': str(self._clock_jumps),
             'clock_rejected': str(self._clock_rejected),
+            'uncertainty': repr(config.uncertainty),
+            'auto_choice': str(train.design.get('auto_choice', '')),
+            'auto_worst_v': repr(float(train.design['auto_worst']))
+            if 'auto_worst' in train.design else '',
+            'auto_report': str(train.design.get('auto_report', '')),
         }
         return DiagnosticStatus(
             level=DiagnosticStatus.OK, name=f'{self.get_name()}: shaper',

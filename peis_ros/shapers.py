@@ -640,11 +640,15 @@ def hump_peaks(humps: int, zeta: float, params: PEIParameters) -> Tuple[float, .
     return tuple(peak for peak, _ in humps_found)
 
 
-# Upper limit on the perturbations. At p = 1 the factor with delay tau_d (1 - p) is the identity
-# (the design degenerates: it no longer has the hump count it is named for), so designs exist
-# on p < 1 only; 0.999 keeps that factor's notch, at wn / (1 - p), finite (1000 wn). Designs
-# that close to the limit need a high sample rate: the node refuses a rate at which a factor's
-# delay is shorter than one sample.
+# Upper limit on the perturbations, and why there is one. Designs exist up to p < 1 (at p = 1
+# the factor with delay tau_d (1 - p) is the identity), but past about 0.95 they stop being the
+# shaper they are named for: the factor's notch at wn / (1 - p) leaves for 20 wn and beyond, the
+# lobes between it and its neighbours become "humps" and the constrained peak stops growing
+# with p (measured, two humps: zeta 0.3 -> 0.0994 at p 0.95, 0.1012 at 0.97, 0.0817 at 0.99;
+# zeta 0.1 -> 0.414, 0.421, 0.263), so the monotone root-finding above and the limits it
+# reports hold only below the cap. It refuses, for example, the two-hump design at zeta 0.3
+# for vtol in (0.0994, 0.1012], found near p = 0.96; the error names the limit. A factor delay
+# under tau_d / 20 also needs a sample rate above 20 / tau_d to be realized exactly.
 PERTURBATION_MAX = 0.95
 
 

@@ -145,8 +145,10 @@ def _refine(zeta, vtol, amplitudes, times, lo, hi):
     base = np.linspace(lo, hi, _NLP_SAMPLES)
     scale = 1.0 / (vtol * vtol)
     x = np.concatenate((amplitudes, times[1:]))
+    # Never longer than the start: the objective only shortens it.
+    longest = float(times[-1])
     extra = _band_maxima(amplitudes, times, zeta, lo, hi)
-    for _ in range(3):
+    for _ in range(4):
         ratios = np.concatenate((base, extra))
 
         def split(x):
@@ -184,8 +186,8 @@ def _refine(zeta, vtol, amplitudes, times, lo, hi):
         ]
         result = optimize.minimize(
             lambda x: x[-1] / period, x, jac=lambda x: objective / period, method='SLSQP',
-            bounds=[(0.0, 1.0)] * n + [(0.0, None)] * (n - 1), constraints=constraints,
-            options={'maxiter': 60, 'ftol': 1e-13})
+            bounds=[(0.0, 1.0)] * n + [(0.0, longest)] * (n - 1), constraints=constraints,
+            options={'maxiter': 100, 'ftol': 1e-13})
         if not np.all(np.isfinite(result.x)):
             return None
         x = result.x

@@ -31,7 +31,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG_DIR = os.path.join(REPO, 'config')
 SHAPER_PARAMETER_NAMES = ('shaper', 'humps', 'zeta', 'omega_n', 'vtol', 'design',
-                          'discretization', 'enabled')
+                          'discretization', 'enabled', 'uncertainty')
 # Reliable and deep enough that a burst of test messages is never thinned out.
 DEEP_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
                       reliability=ReliabilityPolicy.RELIABLE)
@@ -234,7 +234,8 @@ def oracle_shaper(parameters):
         return make_shaper('none', zeta=0.0, omega_n=1.0), sample_period
     train = make_shaper(parameters['shaper'], zeta=parameters['zeta'],
                         omega_n=parameters['omega_n'], vtol=parameters['vtol'],
-                        humps=parameters['humps'], method=parameters['design'])
+                        humps=parameters['humps'], method=parameters['design'],
+                        uncertainty=parameters.get('uncertainty', 0.2))
     return discretize(train, sample_period, parameters['discretization']), sample_period
 
 

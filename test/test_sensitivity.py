@@ -94,7 +94,13 @@ def test_hump_above_vtol_is_not_counted():
     (a, b), (c, d) = bands
     r = np.linspace(b, c, 1001)[1:-1]
     assert np.all(sensitivity.sensitivity_curve(wide, zeta, WN, r) > vtol)
-    assert sensitivity.insensitivity(wide, zeta, WN, vtol) == pytest.approx((b - a) + (d - c))
+    assert sensitivity.insensitivity(wide, zeta, WN, vtol, 'sum_of_bands') == \
+        pytest.approx((b - a) + (d - c))
+    # The default counts only the one band a user can rely on: V(1) is above vtol, so the
+    # band holding the notch nearest to omega_n (1 / (1 + eps) here, the lower one).
+    eps = design.eps * 1.05
+    assert abs(1 / (1 + eps) - 1) < abs(1 / (1 - eps) - 1) and a < 1 / (1 + eps) < b
+    assert sensitivity.insensitivity(wide, zeta, WN, vtol) == pytest.approx(b - a, rel=1e-9)
     # A hump far above vtol ends the band instead.
     far = shapers.pei_from_perturbations(1, design.eps * 2.0, zeta=zeta, omega_n=WN)
     assert len(sensitivity.tolerable_bands(far, zeta, WN, vtol)) == 1
@@ -200,12 +206,14 @@ def test_robustness_function_ranks_pei_below_zvd():
 def test_exact_design_band_contains_every_notch(zeta, vtol, humps):
     train = shapers.pei(humps, vtol, zeta=zeta, omega_n=WN)
     eps = train.design['eps']
-    bands = sensitivity.tolerable_bands(train, zeta, WN, vtol)
-    lo, hi = bands[0][0], bands[-1][1]
+    lo, hi = sensitivity.tolerable_band(train, zeta, WN, vtol)
     assert lo < 1 / (1 + eps) and 1 / (1 - eps) < hi
     width = sensitivity.insensitivity(train, zeta, WN, vtol)
-    assert width == pytest.approx(sum(b - a for a, b in bands))
+    assert width == pytest.approx(hi - lo, rel=1e-12)
     assert width > 1 / (1 - eps) - 1 / (1 + eps)
+    # V <= vtol on the whole band: the humps at vtol do not split it.
+    r = np.linspace(lo, hi, 20001)
+    assert np.all(sensitivity.sensitivity_curve(train, zeta, WN, r) <= vtol * (1 + 1e-6))
 
 
 def test_bad_mode_arguments():

@@ -77,7 +77,7 @@ def node():
 
 def _table(msg):
     """Return the rows of a labelled shaper table: {row label: array}."""
-    rows, columns = msg.layout.dim
+    rows, columns = msg.layout.dim[:2]
     data = np.array(msg.data).reshape(rows.size, columns.size)
     return dict(zip(rows.label.split(','), data))
 
@@ -226,6 +226,50 @@ def test_accepted_retune_takes_effect_bumplessly(node):
         signals_for(N_AXES, np.random.default_rng(7))['step'] + target, node.hold())
     np.testing.assert_allclose(
         outputs, oracle(node.graph.shaper_parameters(), full, initial=rest), atol=1e-9)
+    node.restore()
+
+
+def test_auto_rechooses_live_and_bumplessly(node):
+    # shaper auto: the choice and why on ~/impulse_train and /diagnostics; a change of
+    # uncertainty (and of omega_n) re-chooses, bumplessly.
+    rest = node.channel.rest if node.channel.rest is not None else np.zeros(N_AXES)
+    trains = len(node.trains)
+    assert node.set_parameter('uncertainty', 0.1).successful
+    result = node.set_parameter('shaper', 'auto')
+    assert result.successful, result.reason
+    node.graph.spin_until(lambda: len(node.trains) > trains, 10.0, 'the auto impulse train')
+    label = node.trains[-1].layout.dim[2].label
+    assert label.startswith('auto: ') and 'worst V' in label and 'runners up' in label
+    narrow = make_shaper('auto', zeta=node.initial['zeta'], omega_n=node.initial['omega_n'],
+                         vtol=node.initial['vtol'],
+                         uncertainty=0.1)
+    np.testing.assert_allclose(_table(node.trains[-1])['time_s'], narrow.times, atol=1e-12)
+    for change in (('uncertainty', 0.45), ('omega_n', 15.0)):
+        target = rest + np.array([1.0, -0.5, 2.0])
+        before = np.vstack([np.repeat(rest[None], 2, axis=0),
+                            np.repeat(target[None], 10, axis=0)])
+        after = np.repeat(target[None], 5, axis=0)
+        trains = len(node.trains)
+        results = []
+        outputs, expected, unchanged, at = _drive_with_switch(
+            node, before, after, lambda: results.append(node.set_parameter(*change)))
+        assert results[0].successful, results[0].reason
+        np.testing.assert_allclose(outputs, expected, rtol=0, atol=1e-9)
+        _assert_bumpless(outputs, unchanged, at, len(outputs) - at)
+        node.graph.spin_until(lambda: len(node.trains) > trains, 10.0, 'a re-chosen train')
+        rest = node.channel.rest
+    parameters = node.graph.shaper_parameters()
+    chosen = make_shaper('auto', zeta=parameters['zeta'], omega_n=15.0, vtol=parameters['vtol'],
+                         uncertainty=0.45)
+    assert chosen.duration > narrow.duration  # a wider band needs a longer shaper
+    np.testing.assert_allclose(_table(node.trains[-1])['time_s'], chosen.times, atol=1e-12)
+    received = node.graph.subscribe(DiagnosticArray, '/diagnostics')
+    node.graph.spin_until(lambda: received, 5.0, '/diagnostics')
+    values = {kv.key: kv.value for kv in received[-1].status[0].values}
+    assert values['shaper'] == 'auto' and values['uncertainty'] == '0.45'
+    assert values['auto_choice'] == chosen.design['auto_choice']
+    assert values['auto_report'] == chosen.design['auto_report']
+    assert float(values['auto_worst_v']) <= parameters['vtol'] * (1 + 1e-6)
     node.restore()
 
 

@@ -291,7 +291,7 @@ def test_ei_undamped_closed_form(vtol):
 @pytest.mark.parametrize('zeta', [0.05, 0.1, 0.2, 0.3, 0.4])
 @pytest.mark.parametrize('vtol', [0.05, 0.1])
 def test_ei_damped_fit_peaks_near_vtol(zeta, vtol):
-    train = shapers.ei(vtol, zeta=zeta, omega_n=WN)
+    train = shapers.ei(vtol, 'fit', zeta=zeta, omega_n=WN)
     assert train.duration == pytest.approx(2 * tau_d(zeta), rel=1e-12)
     # The damped fit puts the hump near the design frequency at about vtol (within 10 %),
     # with a notch on either side.
@@ -310,7 +310,8 @@ def local_maxima(train, zeta, lo, hi, ceiling):
 @pytest.mark.parametrize('humps, zetas', [(2, [0.0, 0.1, 0.2, 0.3]), (3, [0.0, 0.1, 0.2])])
 def test_multi_hump_ei_structure(humps, zetas):
     for zeta in zetas:
-        train = (shapers.ei2 if humps == 2 else shapers.ei3)(zeta=zeta, omega_n=WN)
+        train = (shapers.ei2 if humps == 2 else shapers.ei3)(0.05, 'fit', zeta=zeta,
+                                                             omega_n=WN)
         assert len(train) == humps + 2
         assert math.fsum(train.amplitudes) == pytest.approx(1.0, abs=1e-15)
         # Duration (humps + 1) / 2 undamped periods, as the fits' last time says.
@@ -323,11 +324,14 @@ def test_multi_hump_ei_structure(humps, zetas):
 
 def test_ei_family_refuses_damping_outside_fit():
     with pytest.raises(ValueError, match='0.4'):
-        shapers.ei(0.05, zeta=0.45, omega_n=WN)
+        shapers.ei(0.05, 'fit', zeta=0.45, omega_n=WN)
     with pytest.raises(ValueError, match='0.3'):
-        shapers.ei2(zeta=0.31, omega_n=WN)
+        shapers.ei2(0.05, 'fit', zeta=0.31, omega_n=WN)
     with pytest.raises(ValueError, match='0.2'):
-        shapers.ei3(zeta=0.25, omega_n=WN)
+        shapers.ei3(0.05, 'fit', zeta=0.25, omega_n=WN)
+    # The exact designs go to zeta 0.5 and no further.
+    with pytest.raises(ValueError, match='0.5'):
+        shapers.ei3(0.01, zeta=0.55, omega_n=WN)
 
 
 # --- ImpulseTrain ----------------------------------------------------------------------------
@@ -427,4 +431,4 @@ def test_hump_peaks_agrees_with_dense_grid():
 def test_ei_fit_breakdown_is_reported():
     # At the corner of its domain the EI fit's middle impulse leaves the shaper: say so.
     with pytest.raises(ValueError, match='EI fit breaks down'):
-        shapers.ei(0.2, zeta=0.4, omega_n=WN)
+        shapers.ei(0.2, 'fit', zeta=0.4, omega_n=WN)
