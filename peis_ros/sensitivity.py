@@ -163,7 +163,7 @@ def tolerable_bands(shaper, zeta, omega_n, vtol, hump_margin=0.25, max_ratio=100
 
 def tolerable_band(shaper, zeta, omega_n, vtol, rtol=HUMP_RTOL, max_ratio=100.0):
     """
-    The contiguous band of normalized frequency containing omega_n on which V <= vtol.
+    Return the contiguous band of normalized frequency containing omega_n with V <= vtol.
 
     V <= ``vtol (1 + rtol)`` counts as within (a hump top at vtol does not split the band).
     The band is the one containing ratio 1; where V(1) is above that (a curve-fit hump a

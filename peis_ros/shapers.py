@@ -894,7 +894,8 @@ def pei(humps: int = 1, vtol: float = 0.05, method: str = 'exact', *,
 
     PEI-IS1 is ``F1 F2`` (4 impulses, 2 tau_d), PEI-IS2 ``F0 F1 F2`` (8 impulses, 3 tau_d),
     PEI-IS3 ``F1 F2 F3 F4`` (15 impulses, 4 tau_d: of the 16 products two coincide, F1 F2's
-    tau_d (1 - eps) + tau_d (1 + eps) and F3 F4's tau_d (1 - delta) + tau_d (1 + delta)), with ``F0`` the ZV factor of the mode and
+    tau_d (1 - eps) + tau_d (1 + eps) and F3 F4's tau_d (1 - delta) + tau_d (1 + delta)),
+    with ``F0`` the ZV factor of the mode and
     ``F1, F2`` (``F3, F4``) ZV factors whose delays are ``tau_d (1 -+ eps)`` (``delta``).
     See :func:`pei_parameters` for ``vtol`` and ``method``.
     """

@@ -23,7 +23,7 @@ clear error.
 """
 
 import math
-from typing import NamedTuple, Optional, Sequence, Tuple
+from typing import NamedTuple, Sequence, Tuple
 
 import numpy as np
 from scipy import optimize
@@ -32,9 +32,8 @@ __all__ = ['SIDesign', 'design_si', 'SI_MAX_PERIODS', 'SI_MAX_BAND_RATIO', 'SI_M
            'SI_MAX_RATIO', 'DIRECTIONS', 'SI_DESCRIPTION']
 
 # Data-like description (a registry row): name, label, the parameters it uses, humps (varies).
-SI_DESCRIPTION = {'name': 'si', 'label': 'SI', 'parameters': ('zeta', 'omega_n', 'vtol',
-                                                                'uncertainty'),
-                  'humps': None}
+SI_DESCRIPTION = {'name': 'si', 'label': 'SI',
+                  'parameters': ('zeta', 'omega_n', 'vtol', 'uncertainty'), 'humps': None}
 
 SI_MAX_PERIODS = 6.0
 SI_MAX_BAND_RATIO = 6.0
@@ -145,8 +144,9 @@ def _refine(zeta, vtol, amplitudes, times, lo, hi):
     base = np.linspace(lo, hi, _NLP_SAMPLES)
     scale = 1.0 / (vtol * vtol)
     x = np.concatenate((amplitudes, times[1:]))
-    # Never longer than the start: the objective only shortens it.
-    longest = float(times[-1])
+    # Times bounded near the start's duration (the objective only shortens a feasible start;
+    # an infeasible one may need a little more room).
+    longest = 1.25 * float(times[-1])
     extra = _band_maxima(amplitudes, times, zeta, lo, hi)
     for _ in range(4):
         ratios = np.concatenate((base, extra))
@@ -286,8 +286,16 @@ def design_si(zeta: float, vtol: float, lo: float, hi: float,
     candidates = ([_merge_grid(best[1][1], best[1][2])] if best is not None else []) + starts
     results = []
     for amplitudes, times in candidates:
+        tries = [(amplitudes, times)]
         refined = _refine(zeta, vtol, amplitudes, times, lo, hi)
-        for a, t in ([refined] if refined is not None else []) + [(amplitudes, times)]:
+        if refined is not None:
+            tries.insert(0, refined)
+            if _verified_worst(*refined, zeta, lo, hi) > vtol * (1.0 + _RTOL):
+                # Not converged onto the band yet: one more refinement from where it ended.
+                again = _refine(zeta, vtol, *refined, lo, hi)
+                if again is not None:
+                    tries.insert(0, again)
+        for a, t in tries:
             worst = _verified_worst(a, t, zeta, lo, hi)
             if worst <= vtol * (1.0 + _RTOL) and np.all(a > 0.0):
                 results.append((float(t[-1]), worst, a, t))

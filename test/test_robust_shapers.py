@@ -237,3 +237,11 @@ def test_auto_without_si_picks_among_the_fixed_families():
 def test_auto_refuses_an_unreachable_band_naming_the_closest():
     with pytest.raises(ValueError, match='closest'):
         auto.choose_shaper(0.0, WN, 0.001, 0.7)
+
+
+def test_pei3_has_fifteen_impulses():
+    # Of the 16 products of F1 F2 F3 F4, F1 F2's and F3 F4's delays both sum to 2 tau_d.
+    train = shapers.pei(3, 0.05, zeta=0.05, omega_n=WN)
+    assert len(train) == 15
+    tau_d = math.pi / (WN * math.sqrt(1 - 0.05 ** 2))
+    assert np.any(np.isclose(train.times, 2 * tau_d, rtol=0, atol=1e-12))
