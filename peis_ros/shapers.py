@@ -486,6 +486,14 @@ class _ProductPRV:
     Each factor with delay c tau_d contributes |A1 exp(-a) + A2 exp(j b)|, a = zeta wr c pi / s,
     b = wr c pi (s = sqrt(1 - zeta^2)); the PRV is their product. A factor depends on wr only
     through c wr, which gives the derivatives with respect to the delay scales c for free.
+
+    A factor's squared magnitude is computed as ``(e - A2)^2 + 4 e A2 cos^2(b / 2)``
+    (``e = A1 exp(-a)``), a sum of two non-negative terms. The textbook form
+    ``e^2 + A2^2 + 2 e A2 cos b`` subtracts numbers of order 1 to get a value of order
+    ``eps^2`` near the factor's notch: with perturbations of 1e-6 its slope was rounding noise
+    (off by ~100 in d log V / d wr), and numpy's vector math and the scalar math disagreed on
+    its sign, so a hump's maximum looked bracketed on the grid and not to the root finder
+    (scipy's "f(a) and f(b) must have different signs", numpy/scipy dependent).
     """
 
     # Grid points per hump interval for locating local maxima before refining them.
@@ -506,8 +514,9 @@ class _ProductPRV:
         a1, a2 = self.a1, self.a2
         for ra, rb in self.rates:
             e = a1 * math.exp(-ra * wr)
-            prod *= e * e + a2 * a2 + 2.0 * e * a2 * math.cos(rb * wr)
-        return math.sqrt(max(prod, 0.0))
+            ch = math.cos(0.5 * rb * wr)
+            prod *= (e - a2) * (e - a2) + 4.0 * e * a2 * ch * ch
+        return math.sqrt(prod)
 
     def factor_dlogs(self, wr):
         """Return d log V_k / d wr of every factor k at one normalized frequency."""
@@ -515,9 +524,10 @@ class _ProductPRV:
         out = []
         for ra, rb in self.rates:
             e = a1 * math.exp(-ra * wr)
-            c, sn = math.cos(rb * wr), math.sin(rb * wr)
-            sq = e * e + a2 * a2 + 2.0 * e * a2 * c
-            dsq = -2.0 * ra * e * e - 2.0 * a2 * e * (ra * c + rb * sn)
+            h = 0.5 * rb * wr
+            ch, sh = math.cos(h), math.sin(h)
+            sq = (e - a2) * (e - a2) + 4.0 * e * a2 * ch * ch
+            dsq = -2.0 * ra * e * (e - a2) - 4.0 * a2 * e * ch * (ra * ch + rb * sh)
             out.append(0.5 * dsq / max(sq, 1e-300))
         return out
 
@@ -530,11 +540,28 @@ class _ProductPRV:
         return [wr / c * d for c, d in zip(self.scales, self.factor_dlogs(wr))]
 
     def _grid(self, wr):
+        """Return V and d log V / d wr on an array of normalized frequencies (as above)."""
+        a2 = self.a2
         e = self.a1 * np.exp(-self.ra * wr)
-        c, sn = np.cos(self.rb * wr), np.sin(self.rb * wr)
-        sq = e * e + self.a2 * self.a2 + 2.0 * e * self.a2 * c
-        dsq = -2.0 * self.ra * e * e - 2.0 * self.a2 * e * (self.ra * c + self.rb * sn)
+        h = 0.5 * self.rb * wr
+        ch, sh = np.cos(h), np.sin(h)
+        sq = (e - a2) * (e - a2) + 4.0 * e * a2 * ch * ch
+        dsq = -2.0 * self.ra * e * (e - a2) - 4.0 * a2 * e * ch * (self.ra * ch + self.rb * sh)
         return np.sqrt(np.prod(sq, axis=0)), np.sum(0.5 * dsq / np.maximum(sq, 1e-300), axis=0)
+
+    def _refine(self, lo, hi):
+        """
+        Return the maximum of V on the grid cell [lo, hi] where the grid slope changes sign.
+
+        The bracket is checked with the function the root finder evaluates (scalar math):
+        next to a maximum the slope is a near-zero difference of large per-factor slopes, and
+        the grid's vector math can round it to the other sign. Where the scalar slope does not
+        change sign, V is monotonic on the cell (to rounding) and its maximum is an end.
+        """
+        slope_lo, slope_hi = self.dlog(lo), self.dlog(hi)
+        if slope_lo > 0.0 > slope_hi:
+            return optimize.brentq(self.dlog, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+        return lo if self.value(lo) >= self.value(hi) else hi
 
     def peaks(self, notches):
         """
@@ -558,10 +585,7 @@ class _ProductPRV:
             # Only maxima that could be the largest are worth refining.
             candidates = rising & (np.maximum(vi[:-1], vi[1:]) >= 0.5 * best[0])
             for i in np.flatnonzero(candidates):
-                peak = float(wi[i + 1])
-                if gi[i + 1] < 0.0:
-                    peak = optimize.brentq(self.dlog, wi[i], wi[i + 1], xtol=1e-15,
-                                           rtol=4 * np.finfo(float).eps)
+                peak = self._refine(float(wi[i]), float(wi[i + 1]))
                 value = self.value(peak)
                 if value >= best[0]:
                     best = (value, peak)

@@ -6,12 +6,22 @@ Set before anything imports rclpy: Fast DDS reads the discovery range when a con
 
 import os
 
+from hypothesis import settings
 from peis_ros.domain_ids import NoFreeDomainId, reserved_domain_id
 import pytest
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ['ROS_PYTHON_CHECK_FIELDS'] = '1'
 os.environ.setdefault('MPLBACKEND', 'Agg')
+
+# Hypothesis: in CI (CI set, as .ci/run does) every run draws the same examples and keeps no
+# example database, so a failure repeats on the next run and on another machine; locally the
+# draws vary (more coverage over time) and failures are saved in .hypothesis/. Both print the
+# reproduction blob. HYPOTHESIS_PROFILE=ci|dev overrides the choice.
+settings.register_profile('ci', derandomize=True, database=None, print_blob=True)
+settings.register_profile('dev', print_blob=True)
+_PROFILE = os.environ.get('HYPOTHESIS_PROFILE') or ('ci' if os.environ.get('CI') else 'dev')
+settings.load_profile(_PROFILE)
 
 
 @pytest.fixture

@@ -1,8 +1,9 @@
 """Tests of the shaper design core (peis_ros.shapers): every check value computed here."""
 
 import math
+import re
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 import numpy as np
 from peis_ros import shapers
 from peis_ros.shapers import ImpulseTrain, PEIParameters
@@ -235,19 +236,75 @@ domain = {'zeta': st.floats(0.0, 0.5), 'vtol': st.floats(0.001, 0.2),
           'humps': st.sampled_from([1, 2, 3])}
 
 
+# The exact design either designs or refuses with one of these (never a solver's own error).
+NAMED_REFUSALS = r'has no solution above vtol=[0-9.e+-]+ at zeta=|did not converge at zeta='
+
+
 @settings(max_examples=60, deadline=None)
 @given(**domain)
+# Raised scipy's "f(a) and f(b) must have different signs" (issue 17): on numpy 2.4 at
+# zeta = 1/3 and 2/9, vtol 0.07-0.5; on Ubuntu 24.04's numpy 1.26 / scipy 1.11 also at
+# zeta = 0.1, 1/6, 5/12... (bench/scan_pei_design.py found them; 0 failures since).
+@example(zeta=1 / 3, vtol=0.125, humps=3)
+@example(zeta=2 / 9, vtol=0.1, humps=3)
+@example(zeta=1 / 3, vtol=0.1, humps=3)
+@example(zeta=1 / 3, vtol=0.15, humps=3)
+@example(zeta=0.1, vtol=0.2, humps=3)
+@example(zeta=5 / 12, vtol=0.2, humps=3)
+@example(zeta=1 / 6, vtol=0.05, humps=3)
 def test_exact_design_never_exceeds_vtol(zeta, vtol, humps):
     try:
         params = shapers.pei_parameters(zeta, vtol, humps)
     except ValueError as err:
-        assert 'vtol' in str(err)
+        assert re.search(NAMED_REFUSALS, str(err)), str(err)
         return
     train = shapers.pei(humps, vtol, zeta=zeta, omega_n=WN)
     peaks = hump_peaks(train, zeta, humps, params)
     assert max(peaks) <= vtol * (1 + 1e-6)
     assert max(peaks) >= vtol * (1 - 1e-6)
     assert np.all(prv(train, zeta, notches(humps, params)) < 1e-9)
+
+
+# Damping ratios people type (thirds, sixths, ninths, tenths): floating-point ties likeliest.
+GRID_ZETAS = sorted({k / d for d in (3, 6, 9, 10) for k in range(d)
+                     if k / d <= 0.9})
+
+
+@pytest.mark.parametrize('zeta', GRID_ZETAS, ids=lambda z: f'zeta={z:.4g}')
+def test_pei3_design_grid_designs_or_names_its_limit(zeta):
+    # A coarse slice of bench/scan_pei_design.py (which scans all humps densely). Three humps
+    # is where the raw solver error escaped; every vtol either designs or names the limit.
+    for vtol in (0.01, 0.05, 0.1, 0.125, 0.15, 0.3):
+        try:
+            params = shapers.pei_parameters(zeta, vtol, 3)
+        except ValueError as err:
+            assert re.search(NAMED_REFUSALS, str(err)), (zeta, vtol, str(err))
+            continue
+        assert max(shapers.hump_peaks(3, zeta, params)) <= vtol * (1 + 1e-6)
+
+
+@pytest.mark.parametrize('zeta', [0.0, 0.1, 1 / 3, 0.6])
+@pytest.mark.parametrize('eps', [1e-6, 1e-4])
+def test_prv_is_accurate_next_to_a_notch(zeta, eps):
+    # The root cause of issue 17's solver error: a factor's |.|^2 computed as
+    # e^2 + A2^2 + 2 e A2 cos b loses all but ~4 digits next to its notch, so the slope's sign
+    # was rounding noise. Compare with the complex magnitude (absolute error ~1e-16 on a value
+    # ~eps) and the vector path with the scalar one.
+    prv_core = shapers._ProductPRV(zeta, (1 - eps, 1 + eps))
+    a1, a2 = zv_amplitudes(zeta)
+    s = math.sqrt(1 - zeta ** 2)
+    wr = np.linspace(1 / (1 + eps), 1 / (1 - eps), 9)[1:-1]
+    expected = np.ones_like(wr)
+    for c in (1 - eps, 1 + eps):
+        b = math.pi * c * wr
+        expected *= np.abs(a1 * np.exp(-zeta * b / s) + a2 * np.exp(1j * b))
+    scalar = np.array([prv_core.value(x) for x in wr])
+    np.testing.assert_allclose(scalar, expected, rtol=1e-8)
+    grid_values, grid_slopes = prv_core._grid(wr)
+    np.testing.assert_allclose(grid_values, expected, rtol=1e-8)
+    scalar_slopes = np.array([prv_core.dlog(x) for x in wr])
+    np.testing.assert_allclose(grid_slopes, scalar_slopes, rtol=1e-6,
+                               atol=1e-9 * np.max(np.abs(scalar_slopes)))
 
 
 @settings(max_examples=40, deadline=None)
