@@ -122,7 +122,8 @@ def _band_maxima(amplitudes, times, zeta, lo, hi, samples=400):
     golden = (math.sqrt(5.0) - 1.0) / 2.0
     for k in np.flatnonzero((inner >= v[:-2]) & (inner >= v[2:])) + 1:
         a, b = r[k - 1], r[k + 1]
-        for _ in range(40):
+        # 30 golden steps: the maximum's frequency to 1e-6 of a grid step.
+        for _ in range(30):
             m1, m2 = b - golden * (b - a), a + golden * (b - a)
             v1, v2 = _vibration(amplitudes, times, zeta, [m1, m2])
             if v1 < v2:
