@@ -44,8 +44,6 @@ def test_exact_ei_family_humps_equal_vtol_or_limit_error(humps, zeta, vtol):
     assert math.fsum(train.amplitudes) == pytest.approx(1.0, abs=1e-12)
     # Every hump between the outer notches peaks at vtol (to 1e-6), and there are `humps`.
     r, v = local_maxima(train, zeta, 0.2, 3.0)
-    notch_r, notch_v = local_maxima(
-        shapers.ImpulseTrain(train.times, train.amplitudes), zeta, 0.2, 3.0)
     humps_found = [(ri, vi) for ri, vi in zip(r, v) if vi > 0.5 * vtol and ri < 2.5]
     inner = sorted(humps_found)[:humps]
     assert len(inner) >= humps
