@@ -17,7 +17,7 @@ from typing import Callable, List, NamedTuple, Optional, Tuple
 import numpy as np
 from peis_ros import shapers
 from peis_ros.sensitivity import worst_vibration
-from peis_ros.si import design_si
+from peis_ros.si import design_si, single_threaded_blas
 
 __all__ = ['Candidate', 'CANDIDATES', 'Evaluation', 'AutoChoice', 'choose_shaper',
            'si_shaper', 'band_of', 'auto_table', 'format_auto_table', 'TABLE_UNCERTAINTIES',
@@ -170,6 +170,11 @@ def choose_shaper(zeta: float, omega_n: float, vtol: float, uncertainty: float,
         the candidate that comes closest).
 
     """
+    with single_threaded_blas():
+        return _choose(zeta, omega_n, vtol, uncertainty, include_si)
+
+
+def _choose(zeta, omega_n, vtol, uncertainty, include_si):
     zeta = shapers._check_zeta(zeta)
     omega_n = shapers._check_omega_n(omega_n)
     vtol = shapers._check_vtol(vtol)

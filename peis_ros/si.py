@@ -27,8 +27,9 @@ from typing import NamedTuple, Sequence, Tuple
 
 import numpy as np
 from scipy import optimize
+from threadpoolctl import ThreadpoolController
 
-__all__ = ['SIDesign', 'design_si', 'SI_MAX_PERIODS', 'SI_MAX_BAND_RATIO', 'SI_MIN_RATIO',
+__all__ = ['SIDesign', 'design_si', 'single_threaded_blas', 'SI_MAX_PERIODS', 'SI_MAX_BAND_RATIO', 'SI_MIN_RATIO',
            'SI_MAX_RATIO', 'DIRECTIONS', 'SI_DESCRIPTION']
 
 # Data-like description (a registry row): name, label, the parameters it uses, humps (varies).
@@ -51,6 +52,17 @@ _BISECTIONS = 3
 _RTOL = 1e-6
 
 
+# SLSQP (scipy >= 1.16 calls BLAS/LAPACK) gives last bits that depend on how many threads
+# OpenBLAS uses, and the optimizer turns them into different designs (1e-11 s and more): every
+# design runs with one BLAS thread, so it is a pure function of its arguments in any process.
+_BLAS = ThreadpoolController()
+
+
+def single_threaded_blas():
+    """Return a context manager limiting BLAS to one thread (bits independent of the process)."""
+    return _BLAS.limit(limits=1, user_api='blas')
+
+
 class SIDesign(NamedTuple):
     """An SI design in dimensionless units: amplitudes (sum 1) and times ``t omega_n``."""
 
@@ -66,9 +78,21 @@ def _matrix(zeta, times, ratios):
     return np.exp(zeta * r * (times - times[-1])) * np.exp(1j * r * s * times)
 
 
+def _response(h, amplitudes):
+    """
+    Return h . amplitudes row by row, summed without BLAS.
+
+    A BLAS matrix product may split its sums over threads (OpenBLAS does, with a thread
+    count that depends on the environment and the machine), so its last bits, and through
+    the optimizers a design's last digits, would depend on the process: numpy's own sum does
+    not, and makes every design a pure function of its arguments.
+    """
+    return np.sum(h * amplitudes, axis=-1)
+
+
 def _vibration(amplitudes, times, zeta, ratios):
-    return np.abs(_matrix(zeta, np.asarray(times, float), np.asarray(ratios, float))
-                  @ amplitudes)
+    return np.abs(_response(_matrix(zeta, np.asarray(times, float),
+                                    np.asarray(ratios, float)), amplitudes))
 
 
 def _lp(zeta, duration, ratios):
@@ -105,7 +129,7 @@ def _merge_grid(amplitudes, times, threshold=1e-5):
             j += 1
         a = amplitudes[i:j + 1]
         out_a.append(a.sum())
-        out_t.append(float(np.dot(a, times[i:j + 1]) / a.sum()))
+        out_t.append(float(np.sum(a * times[i:j + 1]) / a.sum()))
         i = j + 1
     out_t = np.array(out_t)
     out_t -= out_t[0]
@@ -118,20 +142,17 @@ def _band_maxima(amplitudes, times, zeta, lo, hi, samples=400):
     r = np.linspace(lo, hi, samples)
     v = _vibration(amplitudes, times, zeta, r)
     inner = v[1:-1]
-    found = [lo, hi]
+    peaks = np.flatnonzero((inner >= v[:-2]) & (inner >= v[2:])) + 1
+    a, b = r[peaks - 1], r[peaks + 1]
     golden = (math.sqrt(5.0) - 1.0) / 2.0
-    for k in np.flatnonzero((inner >= v[:-2]) & (inner >= v[2:])) + 1:
-        a, b = r[k - 1], r[k + 1]
-        # 30 golden steps: the maximum's frequency to 1e-6 of a grid step.
-        for _ in range(30):
-            m1, m2 = b - golden * (b - a), a + golden * (b - a)
-            v1, v2 = _vibration(amplitudes, times, zeta, [m1, m2])
-            if v1 < v2:
-                a = m1
-            else:
-                b = m2
-        found.append(0.5 * (a + b))
-    return np.array(found)
+    # 30 golden steps, all maxima at once: each maximum's frequency to 1e-6 of a grid step.
+    for _ in range(30 if peaks.size else 0):
+        m1, m2 = b - golden * (b - a), a + golden * (b - a)
+        v12 = _vibration(amplitudes, times, zeta, np.concatenate((m1, m2)))
+        rising = v12[:peaks.size] < v12[peaks.size:]
+        a = np.where(rising, m1, a)
+        b = np.where(rising, b, m2)
+    return np.concatenate(([lo, hi], 0.5 * (a + b)))
 
 
 def _refine(zeta, vtol, amplitudes, times, lo, hi):
@@ -157,14 +178,14 @@ def _refine(zeta, vtol, amplitudes, times, lo, hi):
 
         def vib_constraint(x, ratios=ratios):
             a, t = split(x)
-            d = _matrix(zeta, t, ratios) @ a
+            d = _response(_matrix(zeta, t, ratios), a)
             # Scaled to O(1): 1 - (V / vtol)^2 >= 0.
             return 1.0 - (d.real ** 2 + d.imag ** 2) * scale
 
         def vib_jacobian(x, ratios=ratios):
             a, t = split(x)
             g = _matrix(zeta, t, ratios)
-            d = g @ a
+            d = _response(g, a)
             jac = np.empty((ratios.size, x.size))
             jac[:, :n] = -2.0 * (d.conjugate()[:, None] * g).real
             dd_dt = ratios[:, None] * lam * a[1:] * g[:, 1:]
@@ -183,7 +204,8 @@ def _refine(zeta, vtol, amplitudes, times, lo, hi):
             {'type': 'ineq', 'fun': vib_constraint, 'jac': vib_jacobian},
             {'type': 'eq', 'fun': lambda x: np.array([np.sum(x[:n]) - 1.0]),
              'jac': lambda x: np.concatenate((np.ones(n), np.zeros(n - 1)))[None, :]},
-            {'type': 'ineq', 'fun': lambda x: order @ x, 'jac': lambda x: order},
+            {'type': 'ineq', 'fun': lambda x: np.diff(x[n:], prepend=0.0),
+             'jac': lambda x: order},
         ]
         result = optimize.minimize(
             lambda x: x[-1] / period, x, jac=lambda x: objective / period, method='SLSQP',
@@ -247,6 +269,11 @@ def design_si(zeta: float, vtol: float, lo: float, hi: float,
         For a band out of the limits or no design within SI_MAX_PERIODS.
 
     """
+    with single_threaded_blas():
+        return _design_si(zeta, vtol, lo, hi, starts)
+
+
+def _design_si(zeta, vtol, lo, hi, starts):
     if not SI_MIN_RATIO <= lo < hi <= SI_MAX_RATIO:
         raise ValueError(f'the SI band [{lo:g}, {hi:g}] omega_n must satisfy {SI_MIN_RATIO:g} '
                          f'<= lo < hi <= {SI_MAX_RATIO:g}')

@@ -251,9 +251,10 @@ def test_auto_rechooses_live_and_bumplessly(node):
     initial = node.initial
     narrow = make_shaper('auto', zeta=initial['zeta'], omega_n=initial['omega_n'],
                          vtol=initial['vtol'], uncertainty=0.1)
-    # The SI refinement is a local optimizer: the node's worker and this process agree to
-    # its precision, not bit for bit.
-    np.testing.assert_allclose(_table(node.trains[-1])['time_s'], narrow.times, atol=1e-9)
+    # Every design is a pure function of its arguments (one BLAS thread, see peis_ros.si):
+    # the node's worker designs the same train as this process.
+    np.testing.assert_allclose(_table(node.trains[-1])['time_s'], narrow.times, rtol=0,
+                               atol=1e-12)
     for change in (('uncertainty', 0.45), ('omega_n', 15.0)):
         channel = node.channel
         rest = channel.rest if channel.rest is not None else np.zeros(N_AXES)
@@ -284,7 +285,8 @@ def test_auto_rechooses_live_and_bumplessly(node):
     chosen = make_shaper('auto', zeta=parameters['zeta'], omega_n=15.0, vtol=parameters['vtol'],
                          uncertainty=0.45)
     assert chosen.duration > narrow.duration  # a wider band needs a longer shaper
-    np.testing.assert_allclose(_table(node.trains[-1])['time_s'], chosen.times, atol=1e-9)
+    np.testing.assert_allclose(_table(node.trains[-1])['time_s'], chosen.times, rtol=0,
+                               atol=1e-12)
     received = node.graph.subscribe(DiagnosticArray, '/diagnostics')
     node.graph.spin_until(lambda: received, 5.0, '/diagnostics')
     values = {kv.key: kv.value for kv in received[-1].status[0].values}
