@@ -314,6 +314,10 @@ def _design_si(zeta, vtol, lo, hi, starts):
     candidates = ([_merge_grid(best[1][1], best[1][2])] if best is not None else []) + starts
     results = []
     for amplitudes, times in candidates:
+        if results and min(item[0] for item in results) < float(times[-1]):
+            # A start (a registry shaper) longer than the refined grid design already found:
+            # refining it is the expensive step and only needed where it is the shorter one.
+            continue
         tries = [(amplitudes, times)]
         refined = _refine(zeta, vtol, amplitudes, times, lo, hi)
         if refined is not None:
