@@ -28,6 +28,8 @@ setup(
         'console_scripts': [
             'peis_shaper = peis_ros.shaper_node:main',
             'peis_design = peis_ros.design:main',
+            'peis_identify = peis_ros.identify_cli:main',
+            'peis_identifier = peis_ros.identifier_node:main',
         ],
     },
 )

@@ -49,6 +49,7 @@ modes above 40 % of the sample rate are flagged ``near_nyquist``.
 """
 
 import math
+import warnings
 from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
@@ -546,7 +547,19 @@ def _io_statistics(u, y, t, period, shared, basis, poles, residual, jac, rate, t
 # --------------------------------------------------------------------------------------------
 # The estimator.
 
-def identify(record, sample_rate_hz: float, command=None, max_modes: int = MAX_MODES,
+def identify(record, sample_rate_hz: float, command=None, **options) -> 'Identification':
+    """
+    Identify up to ``max_modes`` lightly damped modes of a uniformly sampled record.
+
+    See :func:`_identify` for the parameters; ill-conditioned steps are expected while the
+    poles are refined (they are rejected), so scipy's LinAlgWarning is not passed on.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', linalg.LinAlgWarning)
+        return _identify(record, sample_rate_hz, command, **options)
+
+
+def _identify(record, sample_rate_hz: float, command=None, max_modes: int = MAX_MODES,
              trend_order: int = DEFAULT_TREND_ORDER,
              min_significance: float = DEFAULT_MIN_SIGNIFICANCE,
              max_zeta: float = DEFAULT_MAX_ZETA, min_cycles: float = DEFAULT_MIN_CYCLES,
