@@ -1,0 +1,106 @@
+"""
+The peis_identifier node in a real graph: the shaper, the identifier, a simulated plant.
+
+The plant (peis_ros.adapt_demo.run_adaptive) publishes its deflection plus sensor noise; the
+identifier, apply: true, retunes the shaper from the vibration after each move. Checked: it
+converges to within 1 % of the plant's mode within 3 moves, stops retuning once stable,
+retunes again when the mode changes (a payload change), never retunes a plant that does not
+vibrate; and it refuses unknown or unusable parameters.
+"""
+
+import math
+import os
+import subprocess
+import sys
+
+from peis_ros.adapt_demo import run_adaptive
+from peis_ros.domain_ids import reserved_domain_id
+from peis_ros.plant import Mode
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FIRST, SECOND = Mode(2 * math.pi * 2.5, 0.05), Mode(2 * math.pi * 3.0, 0.05)
+# Residual vibration (fraction of the unshaped move's) a converged shaper may leave above the
+# design's prediction at the true mode (0 for the exact discrete design): the estimate's error
+# (< 0.5 %) through PEI-IS2's flat notch, and rounding.
+CONVERGED_MARGIN = 0.005
+
+
+def _within(omega_n, mode, tolerance=0.01):
+    return abs(omega_n / mode.omega_n - 1.0) <= tolerance
+
+
+@pytest.fixture(scope='module')
+def payload_change():
+    """Eight moves: the plant's mode at 2.5 Hz for four, then 3.0 Hz (shaper starts at 2 Hz)."""
+    with reserved_domain_id() as domain_id:
+        return run_adaptive([FIRST] * 4 + [SECOND] * 4, domain_id=domain_id, seed=1)
+
+
+def _retunes_before(run, move):
+    """Retunes that landed before move ``move`` (1-based) began."""
+    return [r for r in run.retunes if r['sample'] < run.move_starts[move - 1]]
+
+
+def test_converges_within_three_moves_and_the_residual_falls(payload_change):
+    run = payload_change
+    detail = (run.retunes, run.moves, run.identifier_log[-3000:])
+    # After the windows of at most three moves the shaper is within 1 % of the mode.
+    converged = [r for r in _retunes_before(run, 4) if _within(r['omega_n'], FIRST)]
+    assert converged, detail
+    # And the residual of moves 4 (the latest) is the design's at the true frequency.
+    for row in run.moves[3:4]:
+        assert row.ratio <= row.predicted_true + CONVERGED_MARGIN, detail
+    assert run.moves[0].ratio > 0.02  # the mistuned start did vibrate
+
+
+def test_stops_retuning_once_stable(payload_change):
+    run = payload_change
+    first_converged = next(r for r in run.retunes if _within(r['omega_n'], FIRST))
+    later = [r for r in run.retunes if first_converged['sample'] < r['sample'] <
+             run.move_starts[4]]
+    assert later == [], (run.retunes, run.identifier_log[-3000:])
+    assert int(run.identifier_diagnostics['skipped_hysteresis']) + int(
+        run.identifier_diagnostics['skipped_low_confidence']) + int(
+        run.identifier_diagnostics['no_mode']) >= 2, run.identifier_diagnostics
+
+
+def test_retunes_again_when_the_mode_changes(payload_change):
+    run = payload_change
+    detail = (run.retunes, run.moves, run.identifier_log[-4000:])
+    after_change = [r for r in run.retunes if r['sample'] >= run.move_starts[4]]
+    assert after_change and _within(after_change[-1]['omega_n'], SECOND), detail
+    converged = [r for r in after_change if _within(r['omega_n'], SECOND)
+                 and r['sample'] < run.move_starts[7]]
+    assert converged, detail
+    assert run.moves[7].ratio <= run.moves[7].predicted_true + CONVERGED_MARGIN, detail
+    # Every retune was accepted by the shaper, and counted.
+    assert run.identifier_diagnostics['refused'] == '0'
+    assert int(run.identifier_diagnostics['retunes']) == len(run.retunes), detail
+
+
+def test_never_retunes_a_plant_without_vibration(ros_domain_id):
+    run = run_adaptive([None] * 4, domain_id=ros_domain_id, seed=2)
+    assert run.retunes == [], run.identifier_log
+    assert int(run.identifier_diagnostics['windows']) >= 3, run.identifier_diagnostics
+    assert run.identifier_diagnostics['retunes'] == '0'
+    assert int(run.identifier_diagnostics['no_mode']) == int(
+        run.identifier_diagnostics['windows']), run.identifier_log
+
+
+@pytest.mark.parametrize('args, message', [
+    (['-p', 'measurment.type:=imu'], 'unknown parameter(s) measurment.type'),
+    (['-p', 'measurement.type:=imu', '-p', 'measurement.axes:=[w]'], 'not an Imu axis'),
+    (['-p', 'window.kind:=both'], 'window.kind'),
+    (['-p', 'window.min_s:=5.0'], 'longer than'),
+    (['-p', 'max_modes:=7'], 'max_modes'),
+])
+def test_refuses_unusable_parameters(ros_domain_id, args, message):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    done = subprocess.run([sys.executable, '-m', 'peis_ros.identifier_node', '--ros-args',
+                           *args], capture_output=True, text=True, timeout=60, env=env,
+                          cwd=REPO)
+    assert done.returncode == 1, done
+    assert 'refusing to start' in done.stderr + done.stdout
+    assert message in done.stderr + done.stdout, done.stderr
