@@ -6,7 +6,8 @@ One ROS graph on localhost: the ``peis_shaper`` node (config/peis_shaper.yaml: P
 ``apply: true``) run as subprocesses; this process is the setpoint source and the simulated
 plant, whose mode is at 2.5 Hz. The plant steps once per shaped sample the node publishes (the
 source sends the next setpoint when one arrives) and publishes its deflection plus sensor noise
-as the identifier's measurement. After each move the identifier estimates the mode from the
+as the identifier's measurement (a JointState ``deflection``, stamped with the time the
+shaper sent the sample it responds to). After each move the identifier estimates the mode from the
 residual vibration and retunes the shaper's omega_n and zeta through its parameter services.
 
 Per move, the table shows the shaper's tuning during the move (from /parameter_events), the
@@ -205,6 +206,9 @@ def run_adaptive(plants: Sequence[Optional[Mode]], *, identifier_args: Sequence[
         stack.callback(shaper.stop)
         identifier = _Process([sys.executable, '-m', 'peis_ros.identifier_node', '--ros-args',
                                '--params-file', IDENTIFIER_CONFIG, '-p', 'apply:=true',
+                               '-p', 'measurement.type:=joint_state',
+                               '-p', 'measurement.axes:=[deflection]',
+                               '-p', 'window.max_s:=1.5',
                                *identifier_args], env)
         stack.callback(identifier.stop)
         record = _drive(raw, starts, plants, rate, period, noise_rms, rng, shaper, identifier,
@@ -252,7 +256,8 @@ def _drive(raw, starts, plants, rate, period, noise_rms, rng, shaper, identifier
     from rclpy.parameter import parameter_value_to_python
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
-    from std_msgs.msg import Float64, Float64MultiArray
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
 
     n = raw.size
     tuning = {'omega_n': float(parameters['omega_n']), 'zeta': float(parameters['zeta'])}
@@ -267,7 +272,7 @@ def _drive(raw, starts, plants, rate, period, noise_rms, rng, shaper, identifier
         qos = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE)
         setpoint = node.create_publisher(Float64MultiArray, 'setpoint', qos)
-        measurement = node.create_publisher(Float64, 'measurement', qos)
+        measurement = node.create_publisher(JointState, 'measurement', qos)
 
         def send():
             setpoint.publish(Float64MultiArray(data=[float(raw[min(state['next'], n - 1)])]))
@@ -286,7 +291,7 @@ def _drive(raw, starts, plants, rate, period, noise_rms, rng, shaper, identifier
                 state['plant'] = new
             tunings.append((tuning['omega_n'], tuning['zeta']))
 
-        def on_shaped(msg):
+        def on_shaped(msg, info):
             if state['next'] >= n or len(msg.data) != 1:
                 return
             k = len(shaped)
@@ -306,7 +311,12 @@ def _drive(raw, starts, plants, rate, period, noise_rms, rng, shaper, identifier
             velocities.append(velocity)
             deflection = position - output + noise_rms * float(rng.standard_normal())
             deflections.append(deflection)
-            measurement.publish(Float64(data=deflection))
+            # Stamped with the time the shaper sent the sample: the plant here may lag the
+            # shaper under load, a real sensor would not.
+            stamp = int(info['source_timestamp'])
+            sample = JointState(name=['deflection'], position=[deflection])
+            sample.header.stamp.sec, sample.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            measurement.publish(sample)
             state['next'] += 1
             state['last_arrival'] = time.monotonic()
             if state['next'] < n:

@@ -20,7 +20,7 @@ counted. ``apply: false`` (default) only reports.
     ros2 run peis_ros peis_identifier --ros-args --params-file config/peis_identifier.yaml
 """
 
-from collections import Counter
+from collections import Counter, deque
 from concurrent.futures import ThreadPoolExecutor
 import math
 import sys
@@ -55,7 +55,10 @@ MODE_FIELDS = ('axis', 'frequency_hz', 'omega_n', 'zeta', 'amplitude', 'frequenc
 DIAGNOSTICS_PERIOD_S = 1.0
 POLL_PERIOD_S = 0.02
 WARN_THROTTLE_S = 5.0
-SERVICE_TIMEOUT_S = 5.0
+# Measurements wait (s of source time) for the command stream to pass their stamp, then take
+# the latest command (a command stream that stopped while at rest).
+PAIRING_WAIT_S = 0.5
+COMMAND_HISTORY = 10000
 
 PARAMETERS = (
     ParameterSpec('measurement.type', 'float64',
@@ -233,7 +236,10 @@ class IdentifierNode(Node):
         self._dropped: Counter = Counter()
         self._last_modes: List = []
         self._last_message = 'waiting for the first window'
-        self._command: Optional[np.ndarray] = None
+        # Commands by source timestamp (ns), and measurements waiting for their command.
+        self._command_times: deque = deque(maxlen=COMMAND_HISTORY)
+        self._command_values: deque = deque(maxlen=COMMAND_HISTORY)
+        self._waiting: deque = deque()
         self._pending = None
         self._retune_in_flight = False
         self._warned: Dict[str, float] = {}
@@ -320,7 +326,7 @@ class IdentifierNode(Node):
             self._warned[key] = now
             self.get_logger().warning(message)
 
-    def _on_command(self, msg) -> None:
+    def _on_command(self, msg, info) -> None:
         try:
             if isinstance(msg, Float64):
                 values = np.array([msg.data], dtype=float)
@@ -335,9 +341,15 @@ class IdentifierNode(Node):
             self._warn('command', f'dropped a command message: {error} '
                                   f'({self._dropped["command"]} so far)')
             return
-        self._command = values
+        stamp = int(info['source_timestamp'])
+        if self._command_times and stamp < self._command_times[-1]:
+            self._dropped['command_out_of_order'] += 1
+            return
+        self._command_times.append(stamp)
+        self._command_values.append(values)
+        self._pair(stamp)
 
-    def _on_measurement(self, msg) -> None:
+    def _on_measurement(self, msg, info) -> None:
         try:
             values = self._read(msg)
             if not np.all(np.isfinite(values)):
@@ -347,9 +359,45 @@ class IdentifierNode(Node):
             self._warn('measurement', f'dropped a measurement message: {error} '
                                       f'({self._dropped["measurement"]} so far)')
             return
-        if self._command is None:
+        # The sample's time: the header stamp of Imu and JointState (when set), else the time
+        # it was sent; commands are timed by when they were sent.
+        header = getattr(msg, 'header', None)
+        if header is not None and (header.stamp.sec or header.stamp.nanosec):
+            stamp = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+        else:
+            stamp = int(info['source_timestamp'])
+        self._waiting.append((stamp, values))
+        self._pair(self._command_times[-1] if self._command_times else None)
+
+    def _pair(self, command_stamp: Optional[int]) -> None:
+        """
+        Pair the waiting measurements with the command at their source timestamps.
+
+        The executor may deliver the two streams in any order (one queue is served ahead of
+        the other under load), so each measurement waits until a command stamped at or after
+        it has arrived (or PAIRING_WAIT_S of newer measurements: the command stream paused),
+        and takes the latest command stamped before it.
+        """
+        if not self._command_times:
+            self._waiting.clear()
             return
-        window = self._windows.add(self._command, values)
+        newest = self._waiting[-1][0] if self._waiting else 0
+        wait_ns = int(PAIRING_WAIT_S * 1e9)
+        while self._waiting:
+            stamp, values = self._waiting[0]
+            if stamp > command_stamp and newest - stamp < wait_ns:
+                return
+            self._waiting.popleft()
+            # The latest command stamped at or before it: near the end, searched from there.
+            index = len(self._command_times) - 1
+            while index >= 0 and self._command_times[index] > stamp:
+                index -= 1
+            if index < 0:
+                continue  # before the first command
+            self._add_pair(self._command_values[index], values)
+
+    def _add_pair(self, command: np.ndarray, values: np.ndarray) -> None:
+        window = self._windows.add(command, values)
         if window is None:
             return
         if self._pending is not None:
