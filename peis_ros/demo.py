@@ -519,6 +519,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--output', default=DEFAULT_OUTPUT, metavar='FILE.png',
                         help=f'plot of commands and plant responses (default {DEFAULT_OUTPUT})')
     parser.add_argument('--no-plot', action='store_true', help='do not write the plot')
+    parser.add_argument('--adapt', action='store_true',
+                        help='the adaptive demo instead: peis_identifier retunes the shaper '
+                             'live (plant at 2.5 Hz, shaper starting at 2.0 Hz; see '
+                             'peis_ros.adapt_demo --help)')
     parser.add_argument('--config', default=DEFAULT_CONFIG,
                         help="the node's parameter file (default config/peis_shaper.yaml)")
     return parser
@@ -619,6 +623,11 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the demo on ``argv``; errors on one line: 2 for bad arguments/config, 1 else."""
+    arguments = sys.argv[1:] if argv is None else list(argv)
+    if '--adapt' in arguments:
+        # The adaptive demo (identifier retuning the shaper live): peis_ros/adapt_demo.py.
+        from peis_ros import adapt_demo
+        return adapt_demo.main([a for a in arguments if a != '--adapt'])
     try:
         return run(argv)
     except DemoError as error:

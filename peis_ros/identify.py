@@ -18,7 +18,8 @@ a move, ``y_k = sum_m exp(sigma_m t_k) (A_m cos w_m t_k + B_m sin w_m t_k) + P(t
 3. *Variable projection* (Golub and Pereyra) at the full rate: the amplitudes, phases and
    trend coefficients enter linearly and are solved exactly for given poles; the poles
    ``(sigma_m, w_m)`` are refined by Levenberg-Marquardt on the projected residual (Kaufman's
-   Jacobian). This is the least-squares (maximum likelihood in white noise) estimate, which
+   Jacobian), first on the block means (a warm start at a fraction of the cost), then at the
+   full rate. This is the least-squares (maximum likelihood in white noise) estimate, which
    comes close to the Cramer-Rao bound (:func:`cramer_rao_bound`; see bench/bench_identify.py),
    where the pencil alone or a PSD peak do not. The trend is co-fitted, so it cannot leak
    into a mode; the standard errors come from the Jacobian of all parameters.
@@ -626,30 +627,23 @@ def _identify(record, sample_rate_hz: float, command=None, max_modes: int = MAX_
         candidates, singular, decimation = _candidates(y, rate, max_modes, trend_order,
                                                        min_cycles, max_zeta)
         poles = np.array(candidates, dtype=float).reshape(-1, 2)
-        modes: List[IdentifiedMode] = []
-        fit = basis @ linalg.lstsq(basis, y, check_finite=False)[0] if basis.size \
-            else np.zeros(n)
-        trend_part = fit
-        while len(poles):
-            poles, state, rss = _varpro_output(t, y, basis, poles)
-            modes = _output_statistics(t, y, basis, poles, state, rss, rate,
-                                       confidence_tolerance)
-            reasons = [_reject_reason(mode, -p[0] / math.hypot(*p), duration, rate,
-                                      min_significance, max_zeta, min_cycles)
-                       for mode, p in zip(modes, poles)]
-            duplicate = _duplicate(modes)
-            if duplicate is not None and not reasons[duplicate]:
-                reasons[duplicate] = f'{modes[duplicate].frequency_hz:.4g} Hz: duplicate'
-            if not any(reasons):
-                columns, coefficients = state[0], state[1]
-                fit = columns @ coefficients
-                trend_part = basis @ coefficients[2 * len(poles):]
-                break
-            worst = min((i for i, reason in enumerate(reasons) if reason),
-                        key=lambda i: modes[i].significance)
-            rejected.append(reasons[worst])
-            poles = np.delete(poles, worst, axis=0)
-            modes = []
+        checks = (min_significance, max_zeta, min_cycles, confidence_tolerance, rejected)
+        if decimation > 1 and len(poles):
+            # Select and refine on the block means first (the same poles, a D times shorter
+            # record): the full-rate refinement then starts converged and takes a step or two.
+            blocks = n // decimation
+            z = y[:blocks * decimation].reshape(blocks, decimation).mean(axis=1)
+            centres = (np.arange(blocks) * decimation + 0.5 * (decimation - 1)) / rate
+            poles = _select(centres - centres[0], z, _polynomial(blocks, trend_order), poles,
+                            rate / decimation, duration, *checks)[0]
+        poles, state, modes = _select(t, y, basis, poles, rate, duration, *checks)
+        if modes:
+            fit = state[0] @ state[1]
+            trend_part = basis @ state[1][2 * len(poles):]
+        else:
+            fit = basis @ linalg.lstsq(basis, y, check_finite=False)[0] if basis.size \
+                else np.zeros(n)
+            trend_part = fit
         residual = y - fit
         return Identification(
             modes=tuple(sorted(modes, key=lambda m: m.frequency_hz)), method='output',
@@ -699,6 +693,32 @@ def _identify(record, sample_rate_hz: float, command=None, max_modes: int = MAX_
         sample_rate_hz=rate, samples=n, fit=fit, trend=trend_part,
         noise_rms=float(np.sqrt(np.mean(residual ** 2))), singular_values=singular,
         decimation=decimation, rejected=tuple(rejected))
+
+
+def _select(t, y, basis, poles, rate, duration, min_significance, max_zeta, min_cycles,
+            tolerance, rejected):
+    """
+    Refine ``poles`` (output only) and drop the weakest failing mode until all pass.
+
+    Returns (poles, fit state, modes); the reasons of the rejections are appended to
+    ``rejected``.
+    """
+    while len(poles):
+        poles, state, rss = _varpro_output(t, y, basis, poles)
+        modes = _output_statistics(t, y, basis, poles, state, rss, rate, tolerance)
+        reasons = [_reject_reason(mode, -p[0] / math.hypot(*p), duration, rate,
+                                  min_significance, max_zeta, min_cycles)
+                   for mode, p in zip(modes, poles)]
+        duplicate = _duplicate(modes)
+        if duplicate is not None and not reasons[duplicate]:
+            reasons[duplicate] = f'{modes[duplicate].frequency_hz:.4g} Hz: duplicate'
+        if not any(reasons):
+            return poles, state, modes
+        worst = min((i for i, reason in enumerate(reasons) if reason),
+                    key=lambda i: modes[i].significance)
+        rejected.append(reasons[worst])
+        poles = np.delete(poles, worst, axis=0)
+    return poles, None, []
 
 
 def _duplicate(modes: Sequence[IdentifiedMode]) -> Optional[int]:
@@ -753,15 +773,16 @@ def cramer_rao_bound(modes: Sequence[Tuple[float, float, float, float]], sample_
 
 
 def psd_half_power(record, sample_rate_hz: float, segment_s: Optional[float] = None,
-                   trend_order: int = DEFAULT_TREND_ORDER) -> Optional[Tuple[float, float]]:
+                   trend_order: int = DEFAULT_TREND_ORDER,
+                   peaks: int = 1) -> List[Tuple[float, float]]:
     """
-    The baseline: (frequency Hz, zeta) from a Welch PSD peak and its half-power bandwidth.
+    The baseline: (frequency Hz, zeta) of PSD peaks from a Welch PSD and the half-power width.
 
-    What accelerometer calibration tools do: Welch averages of Kaiser-windowed segments with
-    50 % overlap (``segment_s``, default the shorter of 0.5 s... at least 4 periods of the
-    lowest resolvable frequency: a quarter of the record), the peak interpolated by a parabola
-    through the three bins around it, zeta ~ (f2 - f1) / (2 fn) at the -3 dB points (linear
-    interpolation). Returns None when no peak with both half-power points exists.
+    What accelerometer calibration tools do: Welch averages of Kaiser-windowed (beta 6)
+    segments of ``segment_s`` (default a quarter of the record) with 50 % overlap, zero-padded
+    8 times; each of the ``peaks`` highest local maxima is interpolated by a parabola through
+    the three bins around it, and zeta ~ (f2 - f1) / (2 fn) at its -3 dB points (linear
+    interpolation). Peaks without both half-power points are left out.
     """
     y = _check_record(record)
     rate = float(sample_rate_hz)
@@ -775,21 +796,23 @@ def psd_half_power(record, sample_rate_hz: float, segment_s: Optional[float] = N
     nfft = max(segment, 1 << int(math.ceil(math.log2(segment * 8))))
     freqs, psd = signal.welch(y, fs=rate, window=('kaiser', 6.0), nperseg=segment,
                               noverlap=segment // 2, nfft=nfft, detrend=False)
-    peak = int(np.argmax(psd[1:])) + 1
-    if peak >= psd.size - 1:
-        return None
-    a, b, c = psd[peak - 1], psd[peak], psd[peak + 1]
-    denominator = a - 2 * b + c
-    shift = 0.5 * (a - c) / denominator if denominator != 0 else 0.0
+    maxima = signal.argrelmax(psd)[0]
+    maxima = maxima[np.argsort(psd[maxima])[::-1]][:peaks]
     resolution = freqs[1] - freqs[0]
-    frequency = freqs[peak] + shift * resolution
-    half = b / 2.0
-    below = np.flatnonzero(psd[:peak] < half)
-    above = np.flatnonzero(psd[peak:] < half)
-    if below.size == 0 or above.size == 0:
-        return None
-    i = below[-1]
-    f1 = freqs[i] + (half - psd[i]) / (psd[i + 1] - psd[i]) * resolution
-    j = peak + above[0]
-    f2 = freqs[j - 1] + (psd[j - 1] - half) / (psd[j - 1] - psd[j]) * resolution
-    return float(frequency), float((f2 - f1) / (2.0 * frequency))
+    found = []
+    for peak in maxima:
+        a, b, c = psd[peak - 1], psd[peak], psd[peak + 1]
+        denominator = a - 2 * b + c
+        shift = 0.5 * (a - c) / denominator if denominator != 0 else 0.0
+        frequency = freqs[peak] + shift * resolution
+        half = b / 2.0
+        below = np.flatnonzero(psd[:peak] < half)
+        above = np.flatnonzero(psd[peak:] < half)
+        if below.size == 0 or above.size == 0:
+            continue
+        i = below[-1]
+        f1 = freqs[i] + (half - psd[i]) / (psd[i + 1] - psd[i]) * resolution
+        j = peak + above[0]
+        f2 = freqs[j - 1] + (psd[j - 1] - half) / (psd[j - 1] - psd[j]) * resolution
+        found.append((float(frequency), float((f2 - f1) / (2.0 * frequency))))
+    return sorted(found)

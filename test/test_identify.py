@@ -196,7 +196,7 @@ def test_input_output_while_moving():
 def test_baseline_and_bad_input():
     rng = np.random.default_rng(2)
     record, _ = noisy([(5.0, 0.02, 1.0, 0.0)], 1000.0, 10000, rng)
-    frequency, zeta = psd_half_power(record, 1000.0)
+    (frequency, zeta), = psd_half_power(record, 1000.0)
     assert abs(frequency / 5.0 - 1) < 0.05 and 0 < zeta < 0.2
     with pytest.raises(ValueError, match='samples'):
         identify(np.zeros(5), 100.0)

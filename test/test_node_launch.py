@@ -30,3 +30,20 @@ def test_launch_description_has_config_argument_and_node():
     assert len(nodes) == 1
     assert nodes[0].node_package == 'peis_ros'
     assert nodes[0].node_executable == 'peis_shaper'
+
+
+def test_adaptive_launch_starts_the_shaper_and_the_identifier():
+    pytest.importorskip('launch', reason='launch is not installed (it comes with ROS 2)')
+    pytest.importorskip('launch_ros', reason='launch_ros is not installed (it comes with ROS 2)')
+    from launch.actions import DeclareLaunchArgument
+    from launch_ros.actions import Node
+
+    path = os.path.join(REPO, 'launch', 'peis_adaptive.launch.py')
+    spec = importlib.util.spec_from_file_location('peis_adaptive_launch', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    description = module.generate_launch_description()
+    arguments = {a.name for a in description.entities if isinstance(a, DeclareLaunchArgument)}
+    assert {'config', 'identifier_config', 'apply', 'namespace'} <= arguments
+    nodes = [e for e in description.entities if isinstance(e, Node)]
+    assert sorted(n.node_executable for n in nodes) == ['peis_identifier', 'peis_shaper']
