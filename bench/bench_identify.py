@@ -16,16 +16,15 @@ numpy loads): the node does not want it to compete with its own threads either.
 Usage: python bench/bench_identify.py [--records N]
 """
 
+import argparse
+import math
 import os
+import platform
+import statistics
+import time
 
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 os.environ.setdefault('OMP_NUM_THREADS', '1')
-
-import argparse  # noqa: E402
-import math  # noqa: E402
-import platform  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 from peis_ros.identify import cramer_rao_bound, damped_sinusoids, identify  # noqa: E402

@@ -33,7 +33,7 @@ from typing import Dict, List, NamedTuple, Optional, Sequence
 import numpy as np
 from peis_ros.discrete import discretize
 from peis_ros.domain_ids import NoFreeDomainId, reserved_domain_id
-from peis_ros.plant import ModalPlant, Mode, simulate, vibration_amplitude, zoh_matrices
+from peis_ros.plant import ModalPlant, Mode, vibration_amplitude, zoh_matrices
 from peis_ros.sensitivity import residual_vibration
 from peis_ros.shapers import make_shaper
 

@@ -11,8 +11,8 @@ below the hysteresis or within the estimate's own uncertainty. The peis_identifi
 (:mod:`peis_ros.identifier_node`) is the thin ROS shell around both.
 """
 
-import math
 from collections import deque
+import math
 from typing import Deque, List, NamedTuple, Optional
 
 import numpy as np

@@ -50,8 +50,8 @@ modes above 40 % of the sample rate are flagged ``near_nyquist``.
 """
 
 import math
-import warnings
 from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
+import warnings
 
 import numpy as np
 from scipy import linalg, optimize, signal, special
@@ -561,10 +561,10 @@ def identify(record, sample_rate_hz: float, command=None, **options) -> 'Identif
 
 
 def _identify(record, sample_rate_hz: float, command=None, max_modes: int = MAX_MODES,
-             trend_order: int = DEFAULT_TREND_ORDER,
-             min_significance: float = DEFAULT_MIN_SIGNIFICANCE,
-             max_zeta: float = DEFAULT_MAX_ZETA, min_cycles: float = DEFAULT_MIN_CYCLES,
-             confidence_tolerance: float = 0.01) -> Identification:
+              trend_order: int = DEFAULT_TREND_ORDER,
+              min_significance: float = DEFAULT_MIN_SIGNIFICANCE,
+              max_zeta: float = DEFAULT_MAX_ZETA, min_cycles: float = DEFAULT_MIN_CYCLES,
+              confidence_tolerance: float = 0.01) -> Identification:
     """
     Identify up to ``max_modes`` lightly damped modes of a uniformly sampled record.
 
@@ -776,7 +776,7 @@ def psd_half_power(record, sample_rate_hz: float, segment_s: Optional[float] = N
                    trend_order: int = DEFAULT_TREND_ORDER,
                    peaks: int = 1) -> List[Tuple[float, float]]:
     """
-    The baseline: (frequency Hz, zeta) of PSD peaks from a Welch PSD and the half-power width.
+    Return the baseline's (frequency Hz, zeta) of PSD peaks: Welch PSD and half-power width.
 
     What accelerometer calibration tools do: Welch averages of Kaiser-windowed (beta 6)
     segments of ``segment_s`` (default a quarter of the record) with 50 % overlap, zero-padded

@@ -214,9 +214,9 @@ def write_plot(out: str, results, columns: Dict[str, np.ndarray], rate: float) -
             spectrum_axis.axvline(mode.damped_frequency_hz, color=line.get_color(), ls=':',
                                   lw=1.0)
             spectrum_axis.annotate(f'{mode.frequency_hz:.4g} Hz, ζ={mode.zeta:.3g}',
-                                   (mode.damped_frequency_hz, 1.0), xycoords=('data',
-                                                                             'axes fraction'),
-                                   rotation=90, va='top', ha='right', fontsize=8)
+                                   (mode.damped_frequency_hz, 1.0),
+                                   xycoords=('data', 'axes fraction'), rotation=90, va='top',
+                                   ha='right', fontsize=8)
     record_axis.set_xlabel('time (s)')
     record_axis.set_ylabel('record')
     record_axis.legend(fontsize=8, loc='upper right')

@@ -104,3 +104,26 @@ def test_refuses_unusable_parameters(ros_domain_id, args, message):
     assert done.returncode == 1, done
     assert 'refusing to start' in done.stderr + done.stdout
     assert message in done.stderr + done.stdout, done.stderr
+
+
+def test_adaptive_demo_prints_the_residual_falling_to_the_prediction(ros_domain_id, tmp_path):
+    """``make demo ARGS="--adapt"``: the residual per move reaches the prediction in 3 moves."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+    output = tmp_path / 'adapt.png'
+    done = subprocess.run([sys.executable, '-m', 'peis_ros.demo', '--adapt', '--moves', '5',
+                           '--output', str(output)], capture_output=True, text=True,
+                          timeout=180, env=env, cwd=REPO)
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = []
+    for line in done.stdout.splitlines():
+        parts = line.split()
+        if len(parts) == 12 and parts[0].isdigit():
+            rows.append((int(parts[0]), float(parts[1]), float(parts[2]), float(parts[6]),
+                         float(parts[10])))
+    assert [row[0] for row in rows] == [1, 2, 3, 4, 5], done.stdout
+    assert rows[0][2] == pytest.approx(2.0) and rows[0][3] > 2.0, done.stdout  # mistuned
+    for _, plant_hz, tuned_hz, ratio_percent, predicted_true in rows[2:]:
+        assert abs(tuned_hz / plant_hz - 1) <= 0.01, done.stdout
+        assert ratio_percent <= predicted_true + 100 * CONVERGED_MARGIN, done.stdout
+    assert output.read_bytes().startswith(b'\x89PNG')

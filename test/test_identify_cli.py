@@ -75,8 +75,8 @@ def test_input_output_with_rate_and_command_column(tmp_path):
     t = np.arange(600) / rate
     command = np.clip((t - 0.5) / 0.3, 0, 1)
     position = simulate([Mode(2 * math.pi * 2.5, 0.05)], command, 1 / rate, initial=0.0)[:, 0]
-    path = write_csv(tmp_path / 'move.csv', {'cmd': command,
-                                              'pos': position + 0.001 * rng.standard_normal(600)})
+    measured = position + 0.001 * rng.standard_normal(600)
+    path = write_csv(tmp_path / 'move.csv', {'cmd': command, 'pos': measured})
     done = run_cli(path, '--rate-hz', '100', '--command-column', 'cmd', '--column', 'pos',
                    '--json', '--max-modes', '1')
     assert done.returncode == 0, done.stderr
@@ -87,8 +87,8 @@ def test_input_output_with_rate_and_command_column(tmp_path):
 
 def test_no_mode_is_an_answer(tmp_path, capsys):
     rng = np.random.default_rng(0)
-    path = write_csv(tmp_path / 'noise.csv', {'t': np.arange(500) / 50.0,
-                                               'y': rng.standard_normal(500)})
+    path = write_csv(tmp_path / 'noise.csv',
+                     {'t': np.arange(500) / 50.0, 'y': rng.standard_normal(500)})
     assert identify_cli.main([path, '--json']) == 0
     assert json.loads(capsys.readouterr().out)['modes'] == []
     assert identify_cli.main([path]) == 0
