@@ -32,7 +32,7 @@ import numpy as np
 from peis_ros.adaptive import MoveWindows, REASONS, RetunePolicy, WINDOW_MODES
 from peis_ros.identify import DEFAULT_MIN_SIGNIFICANCE, identify, MAX_MODES
 from peis_ros.params import ConfigError, ParameterSpec
-from rcl_interfaces.msg import ParameterType, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -277,9 +277,6 @@ class IdentifierNode(Node):
         if spec.choices and value not in spec.choices:
             raise ConfigError(f'{spec.name}={value!r} is not one of '
                               f'{", ".join(c or repr(c) for c in spec.choices)}')
-        if spec.parameter_type == ParameterType.PARAMETER_INTEGER and value == 0 and \
-                spec.minimum is not None and spec.minimum > 0:
-            raise ConfigError(f'{spec.name}=0 is below {spec.minimum}')
         return value
 
     def _check_unknown(self) -> None:

@@ -127,3 +127,32 @@ def test_adaptive_demo_prints_the_residual_falling_to_the_prediction(ros_domain_
         assert abs(tuned_hz / plant_hz - 1) <= 0.01, done.stdout
         assert ratio_percent <= predicted_true + 100 * CONVERGED_MARGIN, done.stdout
     assert output.read_bytes().startswith(b'\x89PNG')
+
+
+def test_measurement_readers():
+    """Imu axes, JointState joints by name or index, array indices; bad ones explained."""
+    from peis_ros.identifier_node import _array_reader, _imu_reader, _joint_reader
+    from peis_ros.identifier_node import ConfigError, MeasurementError
+    from sensor_msgs.msg import Imu, JointState
+    from std_msgs.msg import Float64MultiArray
+
+    imu = Imu()
+    imu.linear_acceleration.x, imu.linear_acceleration.z = 1.5, 9.81
+    imu.angular_velocity.y = -0.25
+    assert list(_imu_reader('', ['z', 'x'])(imu)) == [9.81, 1.5]
+    assert list(_imu_reader('angular_velocity', ['y'])(imu)) == [-0.25]
+    with pytest.raises(ConfigError, match='not an Imu axis'):
+        _imu_reader('', ['w'])
+    joints = JointState(name=['a', 'b'], position=[1.0, 2.0], velocity=[0.1, 0.2])
+    assert list(_joint_reader('', ['b', '0'])(joints)) == [2.0, 1.0]
+    assert list(_joint_reader('velocity', ['a'])(joints)) == [0.1]
+    with pytest.raises(MeasurementError, match='not in the message'):
+        _joint_reader('', ['c'])(joints)
+    with pytest.raises(MeasurementError, match='no effort'):
+        _joint_reader('effort', ['a'])(joints)
+    array = Float64MultiArray(data=[3.0, 4.0])
+    assert list(_array_reader(['1'])(array)) == [4.0]
+    with pytest.raises(MeasurementError, match='index 5'):
+        _array_reader(['5'])(array)
+    with pytest.raises(ConfigError, match='not an index'):
+        _array_reader(['x'])

@@ -50,10 +50,13 @@ def install(tmp_path_factory):
 
 def test_colcon_installs_executable_configs_and_launch_file(install):
     share = install / 'peis_ros' / 'share' / 'peis_ros'
-    assert (install / 'peis_ros' / 'lib' / 'peis_ros' / 'peis_shaper').is_file()
-    for config in ('peis_shaper.yaml', 'arm_joint_state.yaml', 'crane_twist_stamped.yaml'):
+    for executable in ('peis_shaper', 'peis_identify', 'peis_identifier'):
+        assert (install / 'peis_ros' / 'lib' / 'peis_ros' / executable).is_file(), executable
+    for config in ('peis_shaper.yaml', 'arm_joint_state.yaml', 'crane_twist_stamped.yaml',
+                   'peis_identifier.yaml'):
         assert (share / 'config' / config).is_file()
-    assert (share / 'launch' / 'peis_shaper.launch.py').is_file()
+    for launch in ('peis_shaper.launch.py', 'peis_adaptive.launch.py'):
+        assert (share / 'launch' / launch).is_file()
     assert (share / 'package.xml').is_file()
     assert (install / 'share' / 'ament_index' / 'resource_index' / 'packages' /
             'peis_ros').is_file() or \
