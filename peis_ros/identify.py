@@ -548,23 +548,11 @@ def _io_statistics(u, y, t, period, shared, basis, poles, residual, jac, rate, t
 # --------------------------------------------------------------------------------------------
 # The estimator.
 
-def identify(record, sample_rate_hz: float, command=None, **options) -> 'Identification':
-    """
-    Identify up to ``max_modes`` lightly damped modes of a uniformly sampled record.
-
-    See :func:`_identify` for the parameters; ill-conditioned steps are expected while the
-    poles are refined (they are rejected), so scipy's LinAlgWarning is not passed on.
-    """
-    with warnings.catch_warnings():
-        warnings.simplefilter('ignore', linalg.LinAlgWarning)
-        return _identify(record, sample_rate_hz, command, **options)
-
-
-def _identify(record, sample_rate_hz: float, command=None, max_modes: int = MAX_MODES,
-              trend_order: int = DEFAULT_TREND_ORDER,
-              min_significance: float = DEFAULT_MIN_SIGNIFICANCE,
-              max_zeta: float = DEFAULT_MAX_ZETA, min_cycles: float = DEFAULT_MIN_CYCLES,
-              confidence_tolerance: float = 0.01) -> Identification:
+def identify(record, sample_rate_hz: float, command=None, max_modes: int = MAX_MODES,
+             trend_order: int = DEFAULT_TREND_ORDER,
+             min_significance: float = DEFAULT_MIN_SIGNIFICANCE,
+             max_zeta: float = DEFAULT_MAX_ZETA, min_cycles: float = DEFAULT_MIN_CYCLES,
+             confidence_tolerance: float = 0.01) -> Identification:
     """
     Identify up to ``max_modes`` lightly damped modes of a uniformly sampled record.
 
@@ -600,6 +588,20 @@ def _identify(record, sample_rate_hz: float, command=None, max_modes: int = MAX_
         For an unusable record or argument (the message says which).
 
     """
+    # Ill-conditioned trial steps are expected while the poles are refined (they are
+    # rejected): scipy's LinAlgWarning about them is not the caller's business.
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', linalg.LinAlgWarning)
+        return _identify(record, sample_rate_hz, command, max_modes, trend_order,
+                         min_significance, max_zeta, min_cycles, confidence_tolerance)
+
+
+def _identify(record, sample_rate_hz: float, command=None, max_modes: int = MAX_MODES,
+              trend_order: int = DEFAULT_TREND_ORDER,
+              min_significance: float = DEFAULT_MIN_SIGNIFICANCE,
+              max_zeta: float = DEFAULT_MAX_ZETA, min_cycles: float = DEFAULT_MIN_CYCLES,
+              confidence_tolerance: float = 0.01) -> Identification:
+    """Identify the modes (see :func:`identify`); warnings are left to the caller."""
     y = _check_record(record)
     rate = float(sample_rate_hz)
     if not (math.isfinite(rate) and rate > 0.0):
