@@ -11,8 +11,9 @@ bound of the record (the least RMS error any unbiased estimator can have).
 Records: damped modes + a random offset and drift + white noise at SNR 20 dB (mean square of
 the noiseless record over the noise variance), fixed seeds. Target (issue 13): 10 s at 1 kHz
 identified in <= 100 ms (median CPU time of this process per record: wall time is also
-shown, but on a shared machine it mostly measures the other processes). BLAS runs single-threaded (set below, before
-numpy loads): the node does not want it to compete with its own threads either.
+shown, but on a shared machine it mostly measures the other processes). BLAS runs
+single-threaded (set below, before numpy loads): the node does not want it to compete with its
+own threads either.
 
 Usage: python bench/bench_identify.py [--records N]
 """
