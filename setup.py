@@ -26,7 +26,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'peis_shaper = peis_ros.shaper_node:main',
+            'peis_shaper = peis_ros.shaper_main:main',
             'peis_design = peis_ros.design:main',
         ],
     },

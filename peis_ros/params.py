@@ -6,8 +6,9 @@ declares every :class:`ParameterSpec` with its descriptor, checks the values wit
 :func:`check_value` and builds its shaper with :func:`build_shaper`.
 """
 
+import difflib
 import re
-from typing import Any, Dict, NamedTuple, Optional, Tuple
+from typing import Any, Dict, List, NamedTuple, Optional, Tuple
 
 from peis_ros.discrete import DiscreteShaper, DISCRETIZATION_METHODS, discretize
 from peis_ros.shapers import DESIGN_METHODS, ImpulseTrain, make_shaper, SHAPER_NAMES
@@ -18,10 +19,19 @@ __all__ = [
     'ConfigError', 'ParameterSpec', 'NODE_PARAMETERS', 'SHAPER_PARAMETERS', 'CHANNEL_TYPES',
     'MODES', 'EXECUTORS', 'RELIABILITIES', 'channel_parameters', 'check_value',
     'check_channel_name', 'ShaperConfig', 'ShaperDesign', 'build_shaper', 'design_train',
-    'realize',
+    'realize', 'INTERFACES', 'interface_parameter', 'known_parameter_names',
+    'unknown_parameters_error',
 ]
 
 CHANNEL_TYPES = ('float64', 'float64_multi_array', 'joint_state', 'twist', 'twist_stamped')
+# What a channel commands: position (rest at the first input, held when the source goes
+# quiet) or velocity (rest at zero, brought to zero shaped when the source goes quiet).
+INTERFACES = ('position', 'velocity')
+# The channel types whose <channel>.interface defaults to velocity.
+VELOCITY_TYPES = ('twist', 'twist_stamped')
+# Parameters rclpy itself declares (or reads) on every node: never unknown.
+RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+RCLPY_PARAMETER_PREFIXES = ('qos_overrides.',)
 MODES = ('timer', 'message')
 EXECUTORS = ('single_threaded', 'events')
 RELIABILITIES = ('reliable', 'best_effort')
@@ -173,8 +183,8 @@ STARTUP_PARAMETERS = (
         read_only=True, choices=MODES),
     ParameterSpec(
         'channels', ['setpoint'],
-        'Names of the setpoint streams to shape; each has <name>.type, .input_topic, '
-        '.output_topic, .axes and .joints parameters.',
+        'Names of the setpoint streams to shape; each has <name>.type, .interface, '
+        '.input_topic, .output_topic, .axes and (joint_state) .joints parameters.',
         read_only=True, constraints='names of letters, digits and _, starting with a letter'),
     ParameterSpec(
         'qos_depth', 10,
@@ -237,9 +247,55 @@ def channel_parameters(channel: str, max_axes: int) -> Tuple[ParameterSpec, ...]
         ParameterSpec(
             f'{channel}.joints', None,
             'joint_state only: joint names in output order; inputs are mapped by name and must '
-            'name exactly these joints. Unset: the names of the first message.',
+            'name exactly these joints. Declared only when given (a non-empty list); without '
+            'it the names of the first message are the joints.',
             read_only=True, type_=ParameterType.PARAMETER_STRING_ARRAY),
     )
+
+
+def interface_parameter(channel: str, channel_type: str) -> ParameterSpec:
+    """Return the read-only ``<channel>.interface``, its default given by the channel's type."""
+    default = 'velocity' if channel_type in VELOCITY_TYPES else 'position'
+    return ParameterSpec(
+        f'{channel}.interface', default,
+        'What the channel commands (default velocity for twist and twist_stamped, else '
+        'position). position: the shaper starts at rest at the first input and holds the last '
+        'setpoint when the input goes quiet. velocity: it starts at rest at zero (the first '
+        'command is shaped from 0) and, in timer mode, brings the command to zero, shaped, '
+        'after input_timeout_s without input (e.g. a forward velocity controller).',
+        read_only=True, choices=INTERFACES)
+
+
+def known_parameter_names(channels, max_axes: int = 256) -> List[str]:
+    """Return the names of every parameter the node declares with ``channels``."""
+    names = [spec.name for spec in NODE_PARAMETERS]
+    for channel in channels:
+        names += [spec.name for spec in channel_parameters(channel, max_axes)]
+        names.append(f'{channel}.interface')
+    return names
+
+
+def unknown_parameters_error(given, known) -> Optional[str]:
+    """
+    Return the refusal of the ``given`` parameter names that are not ``known``, or None.
+
+    rclpy's own parameters (use_sim_time, start_type_description_service, qos_overrides.*)
+    are known to every node. Each unknown name comes with the closest known one, if any, so
+    that a misspelling (``omegan_n``) is never silently ignored: ``unknown parameter
+    'omegan_n' (did you mean 'omega_n'?)``.
+    """
+    known = list(known)
+    allowed = set(known) | set(RCLPY_PARAMETERS)
+    unknown = sorted(name for name in set(given) if name not in allowed
+                     and not name.startswith(RCLPY_PARAMETER_PREFIXES))
+    if not unknown:
+        return None
+    described = []
+    for name in unknown:
+        close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+        described.append(f"'{name}'" + (f" (did you mean '{close[0]}'?)" if close else ''))
+    plural = 's' if len(unknown) > 1 else ''
+    return f'unknown parameter{plural} {", ".join(described)}'
 
 
 def check_value(spec: ParameterSpec, value: Any) -> Any:

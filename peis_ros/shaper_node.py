@@ -21,13 +21,16 @@ from typing import Dict, List, Optional, Union
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
-from peis_ros.channels import Codec, DROP_REASONS, InputRejected, make_codec
+from peis_ros import shaper_main
+from peis_ros.channels import Codec, DROP_REASONS, InputRejected, JointStateCodec, make_codec
 from peis_ros.design_worker import DesignWorker
 from peis_ros.discrete import min_sample_rate
 from peis_ros.params import build_shaper, channel_parameters, check_channel_name, check_value
 from peis_ros.params import ConfigError, EXECUTORS, NODE_PARAMETERS, OUTPUT_PARAMETERS
+from peis_ros.params import interface_parameter, known_parameter_names
 from peis_ros.params import ParameterSpec
 from peis_ros.params import realize, SHAPER_PARAMETERS, ShaperConfig, ShaperDesign
+from peis_ros.params import unknown_parameters_error
 from peis_ros.streaming import StreamingShaper
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 import rclpy
@@ -131,12 +134,16 @@ def table_message(rows: Dict[str, np.ndarray], column_label: str) -> Float64Mult
 class _Channel:
     """One shaped setpoint stream: its codec, topics, streaming shaper and counters."""
 
-    def __init__(self, name: str, codec: Codec):
+    def __init__(self, name: str, codec: Codec, velocity: bool):
         self.name = name
         self.codec = codec
+        # <name>.interface: velocity (rest at zero, input_timeout_s brings it to zero) or
+        # position (rest at the first input, held).
+        self.velocity = velocity
         self.subscription = None
         self.publisher = None
-        # Created by the first accepted input, at rest at its value.
+        # Created by the first accepted input, at rest at its value (position) or at zero
+        # (velocity).
         self.stream: Optional[StreamingShaper] = None
         self.latest: Optional[np.ndarray] = None
         self.last_output: Optional[np.ndarray] = None
@@ -184,6 +191,7 @@ class ShaperNode(Node):
         kwargs['start_parameter_services'] = False
         super().__init__(node_name, **kwargs)
         self._parameter_host = None
+        self._given_parameters = self._parameters_given()
         # Designs after start-up run in a worker process (the start-up one runs here: there
         # is no loop to stall yet).
         self._worker: Optional[DesignWorker] = None
@@ -217,6 +225,7 @@ class ShaperNode(Node):
 
     def _setup(self) -> None:
         values = {spec.name: self._declare(spec) for spec in NODE_PARAMETERS}
+        self._refuse_unknown_parameters(values['channels'], int(values['max_axes']))
         self._rate_hz = float(values['rate_hz'])
         self._sample_period = 1.0 / self._rate_hz
         self._period_ns = round(1e9 * self._sample_period)
@@ -362,13 +371,14 @@ class ShaperNode(Node):
     def _make_channel(self, name: str, max_axes: int, qos: QoSProfile) -> _Channel:
         check_channel_name(name)
         values = {spec.name.split('.', 1)[1]: self._declare(spec)
-                  for spec in channel_parameters(name, max_axes)}
+                  for spec in channel_parameters(name, max_axes)
+                  if not self._undeclared_when_not_given(spec)}
         try:
             codec = make_codec(values['type'], axes=int(values['axes']), max_axes=max_axes,
-                               joints=tuple(values['joints'] or ()))
+                               joints=tuple(values.get('joints') or ()))
         except ValueError as error:
             raise ConfigError(f'channel {name!r}: {error}') from None
-        channel = _Channel(name, codec)
+        channel = _Channel(name, codec, self._declare_interface(name, codec))
         events = SubscriptionEventCallbacks(
             matched=lambda info, channel=channel: self._on_matched(channel, info))
         try:
@@ -383,6 +393,53 @@ class ShaperNode(Node):
                 f'channel {name!r}: input_topic={values["input_topic"]!r} or output_topic='
                 f'{values["output_topic"]!r} is not a valid topic name: {error}') from None
         return channel
+
+    # Start-up: the parameters given, and what each channel commands.
+
+    def _parameters_given(self) -> frozenset:
+        """
+        Return the names of the parameters given to this node (params files, -p, overrides).
+
+        rclpy's public route, automatically_declare_parameters_from_overrides, cannot be
+        used: it declares every override statically typed from its value, and an empty list
+        in a params file (``joints: []``, which rcl reads as "not set") makes it raise
+        ValueError inside Node.__init__. The overrides rclpy read are in
+        ``Node._parameter_overrides`` (name -> Parameter), read here once, before any
+        declaration.
+        """
+        return frozenset(getattr(self, '_parameter_overrides', {}))
+
+    def _refuse_unknown_parameters(self, channels, max_axes: int) -> None:
+        """Raise ConfigError naming every given parameter the node does not have."""
+        error = unknown_parameters_error(self._given_parameters,
+                                         known_parameter_names(channels, max_axes))
+        if error is not None:
+            raise ConfigError(error)
+
+    def _undeclared_when_not_given(self, spec: ParameterSpec) -> bool:
+        """
+        Return True for an optional parameter without a value that is left undeclared.
+
+        A parameter declared without a value (``<channel>.joints`` unset) makes rclpy's
+        get_parameters service answer nothing at all for any request that names it, so
+        ``ros2 param dump`` printed ``ros__parameters: {}``; and rclpy cannot declare an
+        empty string array (``[]`` is taken as a byte array). So ``<channel>.joints`` is
+        declared only when given a non-empty list (an empty one means the same as none).
+        """
+        if spec.default is not None:
+            return False
+        given = getattr(self, '_parameter_overrides', {}).get(spec.name)
+        return given is None or given.type_ == Parameter.Type.NOT_SET
+
+    def _declare_interface(self, name: str, codec: Codec) -> bool:
+        """Declare ``<name>.interface``; return True for a velocity interface."""
+        velocity = self._declare(interface_parameter(name, codec.type_name)) == 'velocity'
+        if velocity and isinstance(codec, JointStateCodec):
+            raise ConfigError(
+                f'channel {name!r}: {name}.interface=velocity, but a joint_state channel '
+                'carries positions (they rest at the first input, never at zero): use '
+                'position, or a float64_multi_array channel for a velocity controller')
+        return velocity
 
     @staticmethod
     def _describe_channel(channel: _Channel) -> str:
@@ -576,10 +633,7 @@ class ShaperNode(Node):
         channel.received += 1
         channel.latest = values
         if channel.stream is None:
-            # At rest at the first input: never command a move towards zero at start-up.
-            channel.stream = StreamingShaper(
-                self._design.active_discrete, self._sample_period, n_axes=values.size,
-                initial=values)
+            channel.stream = self._new_stream(channel, values)
         if self._mode == 'timer':
             channel.last_input_ns = self._now_ns()
             channel.timed_out = False
@@ -587,6 +641,18 @@ class ShaperNode(Node):
             self._measure_arrival(channel, self._now_ns())
             self._step(channel, self._stamp() if channel.codec.stamped else None,
                        publish_always=True)
+
+    def _new_stream(self, channel: _Channel, first: np.ndarray) -> StreamingShaper:
+        """
+        Return the channel's stream, at rest where the machine is before its first input.
+
+        A position channel rests at the first input: never command a move towards zero at
+        start-up. A velocity channel rests at zero, where a machine at rest is: the first
+        command is shaped from 0 like any other step, not sent as a jump.
+        """
+        initial = np.zeros_like(first) if channel.velocity else first
+        return StreamingShaper(self._design.active_discrete, self._sample_period,
+                               n_axes=first.size, initial=initial)
 
     def _now_ns(self) -> int:
         """Return the time (ns) intervals are measured in: node clock on sim time, else steady."""
@@ -640,7 +706,7 @@ class ShaperNode(Node):
             stamp = self._stamp() if self._stamped else None
             for channel in self._channels:
                 if channel.stream is not None:
-                    if channel.codec.velocity and not channel.timed_out:
+                    if channel.velocity and not channel.timed_out:
                         self._check_input_timeout(channel, tick_ns)
                     self._step(channel, stamp, publish_always=self._publish_when_settled)
         self._longest_sample_s = max(self._longest_sample_s, time.perf_counter() - started)
@@ -843,7 +909,8 @@ class ShaperNode(Node):
         }
         if channel.codec.stamps is not None:
             values['stamp_resyncs'] = str(channel.codec.stamps.resyncs)
-        if channel.codec.velocity and self._mode == 'timer':
+        values['interface'] = 'velocity' if channel.velocity else 'position'
+        if channel.velocity and self._mode == 'timer':
             values['input_timeouts'] = str(channel.input_timeouts)
             values['timed_out'] = 'true' if channel.timed_out else 'false'
         values.update({f'dropped_{r}': str(channel.dropped[r]) for r in DROP_REASONS})
@@ -978,12 +1045,20 @@ def spin(node: Node, executor_name: str = 'single_threaded') -> None:
 
 
 def main(args=None) -> int:
-    """Run the peis_shaper node until SIGINT/SIGTERM; return 1 if its parameters are unusable."""
+    """
+    Run the peis_shaper node until SIGINT/SIGTERM; return 1 if its parameters are unusable.
+
+    Any number of SIGINT/SIGTERM, at any moment, end it with exit code 0 and no traceback
+    (:mod:`peis_ros.shaper_main`, where the ``peis_shaper`` executable starts, takes the
+    signals before the heavy imports; here they are taken at the latest).
+    """
+    shaper_main.take_signals()
     try:
         rclpy.init(args=args)
     except Exception as error:  # rcl's argument or params-file parse error
         print(f'peis_shaper: cannot start ROS: {error}', file=sys.stderr)
         return 1
+    shaper_main.ros_started()
     node = None
     try:
         node = ShaperNode()

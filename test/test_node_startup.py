@@ -35,6 +35,22 @@ CASES = {
                         ['axes=3 but a twist message has 6 values']),
     'joints_on_an_array': ('channels: [arm]\narm:\n  joints: [a, b]',
                            ['joints are only for joint_state channels']),
+    'unknown_interface': ('channels: [arm]\narm:\n  interface: torque',
+                          ["arm.interface='torque' is not one of: position, velocity"]),
+    'velocity_joint_state': ('channels: [arm]\narm:\n  type: joint_state\n'
+                             '  interface: velocity',
+                             ['arm.interface=velocity, but a joint_state channel carries '
+                              'positions']),
+    # A misspelled parameter is never ignored: the node would shape for the default mode.
+    'misspelled_parameter': ('omegan_n: 20.0',
+                             ["unknown parameter 'omegan_n' (did you mean 'omega_n'?)"]),
+    'misspelled_channel_parameter': ('channels: [trolley]\ntrolley:\n  typ: twist',
+                                     ["unknown parameter 'trolley.typ' (did you mean "
+                                      "'trolley.type'?)"]),
+    'parameters_of_no_channel': ('channels: [trolley]\ntrolly:\n  type: twist\n'
+                                 'rate: 50.0',
+                                 ["unknown parameters 'rate' (did you mean 'rate_hz'?), "
+                                  "'trolly.type' (did you mean 'trolley.type'?)"]),
 }
 
 
@@ -74,6 +90,40 @@ def test_bad_value_refuses_start_up(refused, case):
     for phrase in CASES[case][1]:
         assert phrase in output, output
     assert 'Traceback' not in output, output
+
+
+def test_unknown_parameter_refusal_is_one_fatal_line(refused):
+    code, output = refused['misspelled_parameter']
+    fatal = [line for line in output.splitlines() if '[FATAL]' in line]
+    assert len(fatal) == 1, output
+    assert fatal[0].endswith("refusing to start: unknown parameter 'omegan_n' (did you mean "
+                             "'omega_n'?)"), output
+    assert 'shaping' not in output, output
+
+
+def test_misspelled_command_line_parameter_refuses_start_up(ros_domain_id):
+    with NodeProcess(ros_domain_id, ['-p', 'omegan_n:=20.0']) as process:
+        code = process.wait(30.0)
+        output = process.output()
+    assert code == 1, output
+    assert "unknown parameter 'omegan_n' (did you mean 'omega_n'?)" in output, output
+    assert 'Traceback' not in output, output
+
+
+def test_rclpy_parameters_and_empty_joints_are_not_unknown(tmp_path, ros_domain_id):
+    path = tmp_path / 'allowed.yaml'
+    path.write_text(_yaml('channels: [arm]\narm:\n  type: joint_state\n  joints: []\n'
+                          'qos_overrides:\n  /parameter_events:\n    publisher:\n'
+                          '      depth: 1000\nstart_type_description_service: true'))
+    with NodeProcess(ros_domain_id, ['--params-file', str(path),
+                                     '-p', 'use_sim_time:=false']) as process:
+        deadline = time.monotonic() + 30.0
+        while 'shaping arm' not in process.output() and time.monotonic() < deadline:
+            if not process.running():
+                break
+            time.sleep(0.1)
+        assert process.running(), process.output()
+        assert 'shaping arm' in process.output(), process.output()
 
 
 def test_unparsable_parameter_file_refuses_start_up(tmp_path, ros_domain_id):

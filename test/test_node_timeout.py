@@ -3,9 +3,9 @@ input_timeout_s: a velocity source that goes quiet is brought to a shaped stop; 
 
 One node process in timer mode at 100 Hz shapes a Twist channel and a two-value position
 channel with a 10 Hz mode's PEI-IS2 (15 samples), input_timeout_s 0.3 s. After one message
-on each, the velocity output must rise to the command, hold it until the timeout, then fall
-to zero exactly as the core shapes a step from the command to zero, and the position output
-must stay where it was; a new command moves the velocity again; 0 turns the timeout off.
+on each, the velocity output must rise from zero to the command exactly as the core shapes
+that step, hold it until the timeout, then fall to zero shaped the same way, and the position
+output must stay where it was; a new command moves the velocity again; 0 turns the timeout off.
 """
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -79,17 +79,21 @@ def test_quiet_velocity_source_is_stopped_shaped_and_positions_hold(node):
     graph.spin_until(lambda: len(node['vel']) > 0 and len(node['pos']) > 0, 10.0, 'outputs')
     graph.spin(TIMEOUT_S + 0.5)
     outputs = np.array([_twist_values(m) for m in node['vel']])
-    # The first message is the rest value: the output starts there, holds, then stops.
-    np.testing.assert_array_equal(outputs[0], command)
-    held = int(np.argmax(np.any(outputs != command, axis=1)))
-    assert held > 0, 'the velocity never left the command'
+    # A velocity channel rests at zero: the command is shaped from 0 (the first output is
+    # the first impulse's share of it, not a jump to it), held, then stopped shaped.
+    zeros = np.zeros(6)
+    rise = oracle(node['parameters'], np.repeat([command], len(outputs), axis=0),
+                  initial=zeros)
+    moving = command != 0
+    assert np.all(np.abs(outputs[0][moving]) < 0.9 * np.abs(command[moving])), outputs[0]
+    held = int(np.argmax(np.any(np.abs(outputs - rise) > 1e-12, axis=1)))
+    assert held > 0, 'the velocity never left the shaped command'
     # Held for the timeout, give or take a few ticks of scheduling.
     assert 0.7 * TIMEOUT_S * RATE_HZ <= held <= 1.6 * TIMEOUT_S * RATE_HZ, held
-    stop = outputs[held - 1:]
-    signal = np.vstack([command, np.zeros((len(stop) - 1, 6))])
-    expected = oracle(node['parameters'], signal, initial=command)
-    np.testing.assert_allclose(stop, expected, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(stop[-1], np.zeros(6))
+    signal = np.vstack([np.repeat([command], held, axis=0), np.zeros((len(outputs) - held, 6))])
+    expected = oracle(node['parameters'], signal, initial=zeros)
+    np.testing.assert_allclose(outputs, expected, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(outputs[-1], zeros)
     for msg in node['pos']:
         np.testing.assert_array_equal(msg.data, position)
     status = _channel_status(node, 'vel')

@@ -1,0 +1,62 @@
+"""
+The ``peis_shaper`` executable: the node's main, with a quiet exit on any number of signals.
+
+A terminal's Ctrl-C under ``ros2 launch`` reaches the node twice (directly, and again as the
+SIGINT launch forwards), and a supervisor may add a SIGTERM; any of them can come while the
+node is still importing its modules, starting, spinning or already shutting down. Python's
+default handler raises KeyboardInterrupt wherever the main thread happens to be (inside an
+import, inside ``destroy_node`` joining the design worker), which prints a traceback and
+makes the process die of the signal (launch: ``process has died [exit code -2]``).
+
+So this module, which imports only the standard library, takes SIGINT and SIGTERM first:
+
+- before ROS is initialized there is nothing to close: a signal ends the process with exit
+  code 0 at once (``os._exit``: no half-done import is unwound into a traceback);
+- once ``rclpy.init`` has run, rclpy's own handler (installed on top of this one, which it
+  calls afterwards) shuts the context down, which ends the spin; the node then closes its
+  design worker and parameter thread and ``main`` returns 0. This handler does nothing more
+  then, so a second or third signal during that shutdown is absorbed instead of raising in
+  the middle of it.
+
+``ros2 run peis_ros peis_shaper`` and ``python -m peis_ros.shaper_main`` start here.
+"""
+
+import os
+import signal
+import sys
+
+__all__ = ['main', 'take_signals', 'ros_started']
+
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_state = {'ros_started': False, 'installed': False}
+
+
+def _on_signal(signum, frame) -> None:
+    if not _state['ros_started']:
+        os._exit(0)
+    # rclpy's handler has already shut the context down; the node ends from there.
+
+
+def take_signals() -> None:
+    """Handle SIGINT and SIGTERM as the module docstring says (idempotent, main thread)."""
+    if _state['installed']:
+        return
+    for signum in _STOP_SIGNALS:
+        signal.signal(signum, _on_signal)
+    _state['installed'] = True
+
+
+def ros_started() -> None:
+    """Say that rclpy.init has run: from now on a signal is rclpy's to act on."""
+    _state['ros_started'] = True
+
+
+def main(args=None) -> int:
+    """Run the peis_shaper node (:func:`peis_ros.shaper_node.main`) with quiet signals."""
+    take_signals()
+    from peis_ros import shaper_node
+    return shaper_node.main(args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
