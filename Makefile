@@ -14,7 +14,16 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_PYTHON_CHECK_FIELDS := 1
 export MPLBACKEND := Agg
 
-.PHONY: test demo bench bench-node soak figures venv clean
+.PHONY: test test-noble noble-venv noble-python demo bench bench-node soak figures venv clean
+
+# Ubuntu 24.04 (Noble) leg: the suite on Python 3.12 with apt's numpy 1.26.4 / scipy 1.11.4
+# (requirements-noble.txt), in a venv of its own. Python 3.12: pyenv's 3.12.1, else python3.12
+# on PATH; without either, `make test-noble` says so and skips.
+NOBLE_VENV ?= .venv-noble
+NOBLE_PY := $(NOBLE_VENV)/bin/python
+NOBLE_STAMP := $(NOBLE_VENV)/.peis_ros-installed
+NOBLE_PYTHON ?= $(firstword $(wildcard $(shell pyenv root 2>/dev/null)/versions/3.12.1/bin/python3.12) \
+	$(shell p=$$(command -v python3.12 2>/dev/null) && "$$p" -c '' 2>/dev/null && echo "$$p"))
 
 venv: $(STAMP)
 
@@ -26,6 +35,27 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 
 test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)
+
+$(NOBLE_STAMP): requirements.txt requirements-noble.txt setup.py setup.cfg package.xml
+	test -x $(NOBLE_PY) || $(NOBLE_PYTHON) -m venv $(NOBLE_VENV)
+	$(NOBLE_PY) -m pip install --disable-pip-version-check -q -r requirements-noble.txt
+	$(NOBLE_PY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
+	touch $(NOBLE_STAMP)
+
+# The Python 3.12 the Noble leg uses (empty output: none here).
+noble-python:
+	@echo $(NOBLE_PYTHON)
+
+ifeq ($(strip $(NOBLE_PYTHON)),)
+noble-venv test-noble:
+	@echo "$@: skipped: no Python 3.12 here (pyenv's 3.12.1 or python3.12 on PATH)"
+else
+noble-venv: $(NOBLE_STAMP)
+
+test-noble: $(NOBLE_STAMP)
+	$(NOBLE_PY) -c 'import sys, numpy, scipy; print("test-noble: Python", sys.version.split()[0], "numpy", numpy.__version__, "scipy", scipy.__version__)'
+	$(NOBLE_PY) -m pytest $(PYTEST_ARGS)
+endif
 
 demo: $(STAMP)
 	$(PY) -m peis_ros.demo $(ARGS)
@@ -47,4 +77,4 @@ figures: $(STAMP)
 	$(PY) -m peis_ros.design figures docs/figures
 
 clean:
-	rm -rf $(VENV) build install log *.egg-info .pytest_cache .hypothesis
+	rm -rf $(VENV) $(NOBLE_VENV) build install log *.egg-info .pytest_cache .hypothesis

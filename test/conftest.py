@@ -23,3 +23,10 @@ def ros_domain_id(monkeypatch):
             yield domain_id
     except NoFreeDomainId as error:
         pytest.fail(str(error))
+
+
+@pytest.fixture(scope='session')
+def colcon_install(tmp_path_factory):
+    """Build the package with colcon once per run in a scratch workspace; return install/."""
+    from ros_helpers import colcon_build
+    return colcon_build(tmp_path_factory.mktemp('colcon_ws'))

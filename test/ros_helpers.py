@@ -367,3 +367,93 @@ class ChannelDriver:
         outputs = self.drive(full)
         self.rest = full[-1].copy()
         return full, outputs, before
+
+
+# ----------------------------------------------------------------------------------------------
+# The real ros2 command line and launch, after colcon build (../shared/ros2cli/install.sh puts
+# them into the venv; a user's ROS install has them anyway). Tests skip where they are absent.
+
+PACKAGE_FILES = ['package.xml', 'setup.py', 'setup.cfg', 'resource', 'peis_ros', 'config',
+                 'launch']
+VENV_BIN = os.path.dirname(sys.executable)
+
+
+def ros2cli_missing():
+    """Return why the real ros2 CLI and launch cannot be used here, or None."""
+    if not os.access(os.path.join(VENV_BIN, 'ros2'), os.X_OK):
+        return ('the ros2 command is not installed in this venv (../shared/ros2cli/install.sh '
+                '.venv installs it; .ci/run does)')
+    for module in ('ros2param', 'ros2launch', 'launch_ros'):
+        try:
+            __import__(module)
+        except ImportError:
+            return f'{module} is not importable (../shared/ros2cli/install.sh installs it)'
+    return None
+
+
+def colcon_build(workspace):
+    """Copy the package into ``workspace``/src and colcon build it; return the install dir."""
+    import shutil
+    colcon = os.path.join(VENV_BIN, 'colcon')
+    if not os.access(colcon, os.X_OK):
+        colcon = shutil.which('colcon')
+    assert colcon, 'colcon is not installed (requirements.txt: colcon-common-extensions)'
+    source = workspace / 'src' / 'peis_ros'
+    source.mkdir(parents=True)
+    for name in PACKAGE_FILES:
+        path = os.path.join(REPO, name)
+        if os.path.isdir(path):
+            shutil.copytree(path, source / name,
+                            ignore=shutil.ignore_patterns('__pycache__', '*.pyc'))
+        else:
+            shutil.copy2(path, source / name)
+    build = subprocess.run(
+        [colcon, '--log-base', str(workspace / 'log'), 'build',
+         '--base-paths', str(workspace / 'src'), '--build-base', str(workspace / 'build'),
+         '--install-base', str(workspace / 'install')],
+        cwd=workspace, capture_output=True, text=True, timeout=600)
+    assert build.returncode == 0, f'colcon build failed:\n{build.stdout}\n{build.stderr}'
+    return workspace / 'install'
+
+
+def workspace_env(install, domain_id, **extra):
+    """
+    Return what sourcing the venv's ros2-env.sh and ``install``/setup.bash would give.
+
+    The installed package comes first on PYTHONPATH and AMENT_PREFIX_PATH, the venv (the
+    underlay: rclpy, the messages, ros2) after it; discovery on loopback, ``domain_id``.
+    """
+    prefix = install / 'peis_ros'
+    site_packages = next((prefix / 'lib').glob('python3*/site-packages'))
+    venv = os.path.dirname(VENV_BIN)
+    env = ros_env(domain_id, **extra)
+    env.update(
+        PATH=os.pathsep.join([VENV_BIN, env.get('PATH', '')]),
+        PYTHONPATH=os.pathsep.join(
+            [str(site_packages)] + [p for p in [os.environ.get('PYTHONPATH')] if p]),
+        AMENT_PREFIX_PATH=os.pathsep.join([str(prefix), venv]),
+        ROS_DISTRO='jazzy', ROS_VERSION='2', ROS_PYTHON_VERSION='3')
+    env.pop('PYTEST_CURRENT_TEST', None)
+    return env
+
+
+def ros2(args, env, timeout=60.0, check=True):
+    """Run ``ros2 args`` (the venv's); return the CompletedProcess (text output)."""
+    command = [os.path.join(VENV_BIN, 'ros2')] + list(args)
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=timeout,
+                          stdin=subprocess.DEVNULL)
+    if check:
+        assert done.returncode == 0, (f'{" ".join(args)}: exit {done.returncode}\n'
+                                      f'{done.stdout}\n{done.stderr}')
+    return done
+
+
+def wait_for_output(process, text, timeout=30.0):
+    """Wait until a NodeProcess has printed ``text``; fail with its output otherwise."""
+    deadline = time.monotonic() + timeout
+    while text not in process.output():
+        if not process.running():
+            raise AssertionError(f'exited before printing {text!r}:\n{process.output()}')
+        if time.monotonic() > deadline:
+            raise AssertionError(f'no {text!r} after {timeout} s:\n{process.output()}')
+        time.sleep(0.1)

@@ -8,44 +8,20 @@ a setpoint and is stopped with SIGINT.
 """
 
 import os
-import shutil
 import subprocess
 import sys
 
 import pytest
-from ros_helpers import Graph, NodeProcess, REPO, ros_env
+from ros_helpers import Graph, NodeProcess, ros_env
 from std_msgs.msg import Float64MultiArray
 
 pytestmark = pytest.mark.ros
 
-PACKAGE_FILES = ['package.xml', 'setup.py', 'setup.cfg', 'resource', 'peis_ros', 'config',
-                 'launch']
-
 
 @pytest.fixture(scope='module')
-def install(tmp_path_factory):
-    """Build the package with colcon; return the install directory of the workspace."""
-    colcon = os.path.join(os.path.dirname(sys.executable), 'colcon')
-    if not os.access(colcon, os.X_OK):
-        colcon = shutil.which('colcon')
-    assert colcon, 'colcon is not installed (requirements.txt: colcon-common-extensions)'
-    workspace = tmp_path_factory.mktemp('colcon_ws')
-    source = workspace / 'src' / 'peis_ros'
-    source.mkdir(parents=True)
-    for name in PACKAGE_FILES:
-        path = os.path.join(REPO, name)
-        if os.path.isdir(path):
-            shutil.copytree(path, source / name,
-                            ignore=shutil.ignore_patterns('__pycache__', '*.pyc'))
-        else:
-            shutil.copy2(path, source / name)
-    build = subprocess.run(
-        [colcon, '--log-base', str(workspace / 'log'), 'build',
-         '--base-paths', str(workspace / 'src'), '--build-base', str(workspace / 'build'),
-         '--install-base', str(workspace / 'install')],
-        cwd=workspace, capture_output=True, text=True, timeout=300)
-    assert build.returncode == 0, f'colcon build failed:\n{build.stdout}\n{build.stderr}'
-    return workspace / 'install'
+def install(colcon_install):
+    """The install directory of the scratch workspace (conftest.py's colcon_install)."""
+    return colcon_install
 
 
 def test_colcon_installs_executable_configs_and_launch_file(install):

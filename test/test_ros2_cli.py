@@ -1,0 +1,147 @@
+"""
+The node driven with the real ``ros2`` command, after ``colcon build``, as a user drives it.
+
+``ros2 run peis_ros peis_shaper`` on each shipped config; ``ros2 param get/set/describe/list/
+dump/load`` against it (``--no-daemon``: no ros2 daemon is left behind); the dumped file
+restarts the node with the same tuning (``--params-file``) and ``ros2 param load`` applies
+its live values to a running node (the read-only ones are refused by name, as rclpy refuses
+them); Ctrl-C through the process group ends ``ros2 run`` and the node with exit code 0.
+Skipped, with the reason, where the ros2 CLI is not installed (../shared/ros2cli/install.sh).
+"""
+
+import os
+
+import pytest
+from ros_helpers import NodeProcess, ros2, ros2cli_missing, wait_for_output, workspace_env
+
+pytestmark = [pytest.mark.ros,
+              pytest.mark.skipif(ros2cli_missing() is not None,
+                                 reason=str(ros2cli_missing()))]
+
+CONFIGS = ('peis_shaper.yaml', 'arm_joint_state.yaml', 'crane_twist_stamped.yaml')
+NO_DAEMON = ['--no-daemon', '--spin-time', '5']
+
+
+def _config(install, name):
+    return str(install / 'peis_ros' / 'share' / 'peis_ros' / 'config' / name)
+
+
+def _run(install, domain_id, ros_args):
+    """Return ``ros2 run peis_ros peis_shaper --ros-args ros_args`` as a NodeProcess."""
+    env = workspace_env(install, domain_id)
+    return NodeProcess(domain_id, ros_args, command=[os.path.join(
+        os.path.dirname(env['PATH'].split(os.pathsep)[0]), 'bin', 'ros2'),
+        'run', 'peis_ros', 'peis_shaper'], env=env)
+
+
+def _dump(env, node='/peis_shaper'):
+    """Return ``ros2 param dump node`` parsed: {name: value} of ros__parameters."""
+    import yaml  # PyYAML comes with the ros2 CLI (ros2param needs it)
+    done = ros2(['param', 'dump', node] + NO_DAEMON, env)
+    document = yaml.safe_load(done.stdout)
+    [(key, body)] = document.items()
+    assert key == node, done.stdout
+    return _flatten(body['ros__parameters'])
+
+
+def _flatten(tree, prefix=''):
+    flat = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f'{prefix}{key}.'))
+        else:
+            flat[f'{prefix}{key}'] = value
+    return flat
+
+
+def _listed(env, node='/peis_shaper'):
+    done = ros2(['param', 'list', node] + NO_DAEMON, env)
+    return {line.strip() for line in done.stdout.splitlines() if line.strip()}
+
+
+def _stop(process):
+    code = process.stop()
+    output = process.output()
+    assert code == 0, f'exit {code}:\n{output}'
+    assert 'Traceback' not in output, output
+    return output
+
+
+@pytest.mark.parametrize('config', CONFIGS)
+def test_param_dump_gives_every_parameter_and_restarts_the_same(colcon_install, config,
+                                                                ros_domain_id, tmp_path):
+    env = workspace_env(colcon_install, ros_domain_id)
+    with _run(colcon_install, ros_domain_id, ['--params-file',
+                                              _config(colcon_install, config)]) as node:
+        wait_for_output(node, 'shaping ')
+        listed = _listed(env)
+        # A live retune first, so that the dump holds more than the file.
+        done = ros2(['param', 'set', '/peis_shaper', 'vtol', '0.04'] + NO_DAEMON, env)
+        assert 'Set parameter successful' in done.stdout, done.stdout
+        dumped = _dump(env)
+        assert set(dumped) == listed, (sorted(set(dumped) ^ listed), dumped)
+        assert dumped['vtol'] == 0.04
+        for name in ('shaper', 'humps', 'zeta', 'omega_n', 'rate_hz', 'channels'):
+            assert name in dumped
+        text = ros2(['param', 'dump', '/peis_shaper'] + NO_DAEMON, env).stdout
+        _stop(node)
+    path = tmp_path / 'dumped.yaml'
+    path.write_text(text)
+    with _run(colcon_install, ros_domain_id, ['--params-file', str(path)]) as node:
+        wait_for_output(node, 'shaping ')
+        assert _dump(env) == dumped
+        _stop(node)
+
+
+def test_param_get_set_describe_and_load(colcon_install, ros_domain_id, tmp_path):
+    env = workspace_env(colcon_install, ros_domain_id)
+    default = _config(colcon_install, 'peis_shaper.yaml')
+    with _run(colcon_install, ros_domain_id, ['--params-file', default]) as node:
+        wait_for_output(node, 'shaping ')
+        get = ros2(['param', 'get', '/peis_shaper', 'zeta'] + NO_DAEMON, env)
+        assert get.stdout.strip() == 'Double value is: 0.05', get.stdout
+        done = ros2(['param', 'set', '/peis_shaper', 'zeta', '0.1'] + NO_DAEMON, env)
+        assert done.stdout.strip() == 'Set parameter successful', done.stdout
+        get = ros2(['param', 'get', '/peis_shaper', 'zeta'] + NO_DAEMON, env)
+        assert get.stdout.strip() == 'Double value is: 0.1', get.stdout
+        # A refusal carries the reason and changes nothing (ros2 param set still exits 0).
+        done = ros2(['param', 'set', '/peis_shaper', 'vtol', '0.45'] + NO_DAEMON, env)
+        assert done.stdout.startswith('Setting parameter failed: vtol=0.45'), done.stdout
+        assert 'the node keeps running' in done.stdout, done.stdout
+        get = ros2(['param', 'get', '/peis_shaper', 'vtol'] + NO_DAEMON, env)
+        assert get.stdout.strip() == 'Double value is: 0.05', get.stdout
+        done = ros2(['param', 'set', '/peis_shaper', 'rate_hz', '50.0'] + NO_DAEMON, env)
+        assert done.stdout.startswith('Setting parameter failed'), done.stdout
+        assert 'read-only' in done.stdout, done.stdout
+
+        describe = ros2(['param', 'describe', '/peis_shaper', 'omega_n', 'setpoint.interface']
+                        + NO_DAEMON, env).stdout
+        assert 'Parameter name: omega_n' in describe and 'Type: double' in describe
+        assert 'Natural frequency of the mode to cancel, rad/s' in describe, describe
+        assert 'Min value: 0.001' in describe and 'Max value: 100000.0' in describe, describe
+        assert 'Parameter name: setpoint.interface' in describe, describe
+        assert 'Read only: true' in describe.split('setpoint.interface')[1], describe
+        assert 'one of: position, velocity' in describe, describe
+
+        # A file of another tuning (e.g. a dump of a tuned node) loaded live: its live values
+        # are applied, read-only ones refused by name (rclpy refuses any change to those).
+        tuned = tmp_path / 'tuned.yaml'
+        tuned.write_text('/peis_shaper:\n  ros__parameters:\n    zeta: 0.02\n'
+                         '    omega_n: 20.0\n    humps: 3\n    enabled: false\n'
+                         '    rate_hz: 100.0\n')
+        load = ros2(['param', 'load', '/peis_shaper', str(tuned)] + NO_DAEMON, env).stdout
+        for name in ('zeta', 'omega_n', 'humps', 'enabled'):
+            assert f'Set parameter {name} successful' in load, load
+        assert 'Set parameter rate_hz failed' in load, load
+        dumped = _dump(env)
+        assert (dumped['zeta'], dumped['omega_n'], dumped['humps'], dumped['enabled']) == \
+            (0.02, 20.0, 3, False), dumped
+        output = _stop(node)
+    assert 'now shaping with' in output, output
+
+
+def test_ctrl_c_of_ros2_run_exits_cleanly(colcon_install, ros_domain_id):
+    with _run(colcon_install, ros_domain_id, []) as node:
+        wait_for_output(node, 'shaping ')
+        # NodeProcess.stop: SIGINT to the process group (ros2 run and the node), as Ctrl-C.
+        _stop(node)
