@@ -19,7 +19,10 @@ pytestmark = [pytest.mark.ros,
                                  reason=str(ros2cli_missing()))]
 
 CONFIGS = ('peis_shaper.yaml', 'arm_joint_state.yaml', 'crane_twist_stamped.yaml')
-NO_DAEMON = ['--no-daemon', '--spin-time', '5']
+# --spin-time: how long ros2 discovers the graph (always waited in full); --timeout: how long
+# it then waits for the node.
+NO_DAEMON = ['--no-daemon', '--spin-time', '1', '--timeout', '20']
+LIST = ['--no-daemon', '--spin-time', '3']
 
 
 def _config(install, name):
@@ -55,7 +58,7 @@ def _flatten(tree, prefix=''):
 
 
 def _listed(env, node='/peis_shaper'):
-    done = ros2(['param', 'list', node] + NO_DAEMON, env)
+    done = ros2(['param', 'list', node] + LIST, env)
     return {line.strip() for line in done.stdout.splitlines() if line.strip()}
 
 
@@ -106,13 +109,15 @@ def test_param_get_set_describe_and_load(colcon_install, ros_domain_id, tmp_path
         assert get.stdout.strip() == 'Double value is: 0.1', get.stdout
         # A refusal carries the reason and changes nothing (ros2 param set still exits 0).
         done = ros2(['param', 'set', '/peis_shaper', 'vtol', '0.45'] + NO_DAEMON, env)
-        assert done.stdout.startswith('Setting parameter failed: vtol=0.45'), done.stdout
-        assert 'the node keeps running' in done.stdout, done.stdout
+        refusal = done.stdout + done.stderr
+        assert refusal.startswith('Setting parameter failed: vtol=0.45'), refusal
+        assert 'the node keeps running' in refusal, refusal
         get = ros2(['param', 'get', '/peis_shaper', 'vtol'] + NO_DAEMON, env)
         assert get.stdout.strip() == 'Double value is: 0.05', get.stdout
         done = ros2(['param', 'set', '/peis_shaper', 'rate_hz', '50.0'] + NO_DAEMON, env)
-        assert done.stdout.startswith('Setting parameter failed'), done.stdout
-        assert 'read-only' in done.stdout, done.stdout
+        refusal = done.stdout + done.stderr
+        assert refusal.startswith('Setting parameter failed'), refusal
+        assert 'read-only' in refusal, refusal
 
         describe = ros2(['param', 'describe', '/peis_shaper', 'omega_n', 'setpoint.interface']
                         + NO_DAEMON, env).stdout
@@ -129,7 +134,8 @@ def test_param_get_set_describe_and_load(colcon_install, ros_domain_id, tmp_path
         tuned.write_text('/peis_shaper:\n  ros__parameters:\n    zeta: 0.02\n'
                          '    omega_n: 20.0\n    humps: 3\n    enabled: false\n'
                          '    rate_hz: 100.0\n')
-        load = ros2(['param', 'load', '/peis_shaper', str(tuned)] + NO_DAEMON, env).stdout
+        done = ros2(['param', 'load', '/peis_shaper', str(tuned)] + NO_DAEMON, env)
+        load = done.stdout + done.stderr
         for name in ('zeta', 'omega_n', 'humps', 'enabled'):
             assert f'Set parameter {name} successful' in load, load
         assert 'Set parameter rate_hz failed' in load, load
