@@ -20,7 +20,7 @@ pytestmark = pytest.mark.ros
 
 @pytest.fixture(scope='module')
 def install(colcon_install):
-    """The install directory of the scratch workspace (conftest.py's colcon_install)."""
+    """Return the install directory of the scratch workspace (conftest.py's colcon_install)."""
     return colcon_install
 
 

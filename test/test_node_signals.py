@@ -22,7 +22,7 @@ import sys
 import time
 
 import pytest
-from ros_helpers import NodeProcess, reserved_domain_id, ros_env
+from ros_helpers import NodeProcess, reserved_domain_id, workspace_env
 
 pytestmark = pytest.mark.ros
 
@@ -81,7 +81,8 @@ def signalled(colcon_install):
         for name in CASES:
             domain_id = stack.enter_context(reserved_domain_id())
             processes[name] = stack.enter_context(NodeProcess(
-                domain_id, [], command=_executable(colcon_install), env=ros_env(domain_id)))
+                domain_id, [], command=_executable(colcon_install),
+                env=workspace_env(colcon_install, domain_id)))
         started = {}
         pending = dict(CASES)
         deadline = time.monotonic() + 120.0

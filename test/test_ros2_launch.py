@@ -46,8 +46,8 @@ def _config_values(name):
 
 
 @pytest.mark.parametrize('config', list(CONFIGS))
-def test_launch_each_config_with_namespace_and_name_then_ctrl_c(colcon_install, config,
-                                                               ros_domain_id):
+def test_launch_each_config_with_namespace_and_name_then_ctrl_c(
+        colcon_install, config, ros_domain_id):
     channel_type, input_topic, output_topic, setpoint = CONFIGS[config]
     installed = colcon_install / 'peis_ros' / 'share' / 'peis_ros' / 'config' / config
     env = workspace_env(colcon_install, ros_domain_id)
