@@ -11,7 +11,9 @@ from geometry_msgs.msg import Twist, TwistStamped
 import numpy as np
 from peis_ros.channels import InputRejected, make_codec
 from peis_ros.params import build_shaper, channel_parameters, check_channel_name
+from peis_ros.params import CHANNEL_TYPES, interface_parameter, known_parameter_names
 from peis_ros.params import ConfigError, NODE_PARAMETERS, ShaperConfig
+from peis_ros.params import unknown_parameters_error
 import pytest
 from rcl_interfaces.msg import ParameterType
 from sensor_msgs.msg import JointState
@@ -177,6 +179,27 @@ def test_descriptors_are_static_with_ranges():
             assert len(ranges) == 1
     joints = [s for s in channel_parameters('arm', 256) if s.name == 'arm.joints'][0]
     assert joints.parameter_type == ParameterType.PARAMETER_STRING_ARRAY
+
+
+def test_interface_defaults_by_type():
+    for channel_type in CHANNEL_TYPES:
+        spec = interface_parameter('arm', channel_type)
+        assert spec.name == 'arm.interface' and spec.read_only
+        assert spec.choices == ('position', 'velocity')
+        expected = 'velocity' if channel_type in ('twist', 'twist_stamped') else 'position'
+        assert spec.default == expected, channel_type
+
+
+def test_unknown_parameters_are_named_with_the_closest_known_one():
+    known = known_parameter_names(['trolley'])
+    assert 'trolley.interface' in known and 'trolley.joints' in known
+    assert unknown_parameters_error(['omega_n', 'trolley.type'], known) is None
+    assert unknown_parameters_error(['use_sim_time', 'start_type_description_service',
+                                     'qos_overrides./setpoint.publisher.depth'], known) is None
+    assert unknown_parameters_error(['omegan_n'], known) == \
+        "unknown parameter 'omegan_n' (did you mean 'omega_n'?)"
+    assert unknown_parameters_error(['trolly.type', 'xyzzy'], known) == \
+        "unknown parameters 'trolly.type' (did you mean 'trolley.type'?), 'xyzzy'"
 
 
 def test_channel_names():

@@ -90,7 +90,7 @@ def test_parameters_are_described_with_ranges(node):
              'enabled', 'publish_when_settled', 'input_timeout_s', 'rate_hz', 'mode',
              'channels', 'qos_depth',
              'qos_reliability', 'max_axes', 'setpoint.type', 'setpoint.input_topic',
-             'setpoint.output_topic', 'setpoint.axes', 'setpoint.joints']
+             'setpoint.output_topic', 'setpoint.axes', 'setpoint.interface']
     client = node.graph.parameters()
     descriptors = {d.name: d for d in node.graph.call(
         client.describe_parameters(names)).descriptors}
@@ -101,7 +101,7 @@ def test_parameters_are_described_with_ranges(node):
     read_only = {n for n, d in descriptors.items() if d.read_only}
     assert read_only == {'rate_hz', 'mode', 'channels', 'qos_depth', 'qos_reliability',
                          'max_axes', 'setpoint.type', 'setpoint.input_topic',
-                         'setpoint.output_topic', 'setpoint.axes', 'setpoint.joints'}
+                         'setpoint.output_topic', 'setpoint.axes', 'setpoint.interface'}
     assert descriptors['zeta'].type == ParameterType.PARAMETER_DOUBLE
     [zeta_range] = descriptors['zeta'].floating_point_range
     assert (zeta_range.from_value, zeta_range.to_value) == (0.0, 0.99)
@@ -111,6 +111,13 @@ def test_parameters_are_described_with_ranges(node):
     assert descriptors['omega_n'].floating_point_range[0].from_value > 0.0
     [timeout_range] = descriptors['input_timeout_s'].floating_point_range
     assert (timeout_range.from_value, timeout_range.to_value) == (0.0, 3600.0)
+    assert 'one of: position, velocity' in descriptors['setpoint.interface'].additional_constraints
+    # Not given, <channel>.joints is not declared: an unset one made get_parameters (ros2
+    # param dump) answer nothing at all.
+    listed = node.graph.call(client.list_parameters([], 0)).result.names
+    assert 'setpoint.joints' not in listed and set(names) <= set(listed)
+    values = node.graph.get_parameter_values(listed)
+    assert all(v.type != ParameterType.PARAMETER_NOT_SET for v in values.values()), values
 
 
 def test_read_only_parameter_is_refused(node):
