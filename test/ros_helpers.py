@@ -313,12 +313,14 @@ class ChannelDriver:
     """
     One channel of a peis_shaper node in message mode: publish samples, collect shaped ones.
 
-    ``rest`` is the value the node's stream rests at (None before the first sample); drive
-    signals that end held for longer than the shaper's span, so the next one starts at rest.
+    ``rest`` is the value the node's stream rests at (None before the first sample of a
+    position channel, which rests at it; zero on a velocity channel, by default twist and
+    twist_stamped); drive signals that end held for longer than the shaper's span, so the
+    next one starts at rest.
     """
 
     def __init__(self, graph, channel_type, input_topic, output_topic, n_axes, joints=None,
-                 rng=None):
+                 rng=None, velocity=None):
         self.graph = graph
         self.channel_type = channel_type
         self.n_axes = n_axes
@@ -328,7 +330,9 @@ class ChannelDriver:
         self.received = graph.subscribe(msg_type, output_topic)
         graph.wait_for_publisher(output_topic)
         self.publisher = graph.publisher(msg_type, input_topic)
-        self.rest = None
+        if velocity is None:
+            velocity = channel_type in ('twist', 'twist_stamped')
+        self.rest = np.zeros(n_axes) if velocity else None
 
     def message(self, values):
         """Return the input message of ``values`` (joint_state: joints in a random order)."""

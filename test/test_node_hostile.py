@@ -45,7 +45,8 @@ peis_shaper:
     channels: [array, joints, stamped]
     array: {{type: float64_multi_array, axes: 3}}
     joints: {{type: joint_state, joints: [{', '.join(JOINTS)}]}}
-    stamped: {{type: twist_stamped}}
+    # Position: at rest at its first value at once (as velocity it would first rise from 0).
+    stamped: {{type: twist_stamped, interface: position}}
 """
 BURST_QOS = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE)
