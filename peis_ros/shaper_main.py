@@ -54,8 +54,15 @@ def ros_started() -> None:
 def main(args=None) -> int:
     """Run the peis_shaper node (:func:`peis_ros.shaper_node.main`) with quiet signals."""
     take_signals()
-    from peis_ros import shaper_node
-    return shaper_node.main(args)
+    try:
+        from peis_ros import shaper_node
+        return shaper_node.main(args)
+    finally:
+        # The interpreter's finalization (3.12) puts the default disposition back for every
+        # signal with a Python handler: a SIGTERM then would end the process with -15. An
+        # ignored signal is left ignored.
+        for signum in _STOP_SIGNALS:
+            signal.signal(signum, signal.SIG_IGN)
 
 
 if __name__ == '__main__':
