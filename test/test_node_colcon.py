@@ -8,52 +8,31 @@ a setpoint and is stopped with SIGINT.
 """
 
 import os
-import shutil
 import subprocess
 import sys
 
 import pytest
-from ros_helpers import Graph, NodeProcess, REPO, ros_env
+from ros_helpers import Graph, NodeProcess, ros_env
 from std_msgs.msg import Float64MultiArray
 
 pytestmark = pytest.mark.ros
 
-PACKAGE_FILES = ['package.xml', 'setup.py', 'setup.cfg', 'resource', 'peis_ros', 'config',
-                 'launch']
-
 
 @pytest.fixture(scope='module')
-def install(tmp_path_factory):
-    """Build the package with colcon; return the install directory of the workspace."""
-    colcon = os.path.join(os.path.dirname(sys.executable), 'colcon')
-    if not os.access(colcon, os.X_OK):
-        colcon = shutil.which('colcon')
-    assert colcon, 'colcon is not installed (requirements.txt: colcon-common-extensions)'
-    workspace = tmp_path_factory.mktemp('colcon_ws')
-    source = workspace / 'src' / 'peis_ros'
-    source.mkdir(parents=True)
-    for name in PACKAGE_FILES:
-        path = os.path.join(REPO, name)
-        if os.path.isdir(path):
-            shutil.copytree(path, source / name,
-                            ignore=shutil.ignore_patterns('__pycache__', '*.pyc'))
-        else:
-            shutil.copy2(path, source / name)
-    build = subprocess.run(
-        [colcon, '--log-base', str(workspace / 'log'), 'build',
-         '--base-paths', str(workspace / 'src'), '--build-base', str(workspace / 'build'),
-         '--install-base', str(workspace / 'install')],
-        cwd=workspace, capture_output=True, text=True, timeout=300)
-    assert build.returncode == 0, f'colcon build failed:\n{build.stdout}\n{build.stderr}'
-    return workspace / 'install'
+def install(colcon_install):
+    """Return the install directory of the scratch workspace (conftest.py's colcon_install)."""
+    return colcon_install
 
 
 def test_colcon_installs_executable_configs_and_launch_file(install):
     share = install / 'peis_ros' / 'share' / 'peis_ros'
-    assert (install / 'peis_ros' / 'lib' / 'peis_ros' / 'peis_shaper').is_file()
-    for config in ('peis_shaper.yaml', 'arm_joint_state.yaml', 'crane_twist_stamped.yaml'):
+    for executable in ('peis_shaper', 'peis_identify', 'peis_identifier'):
+        assert (install / 'peis_ros' / 'lib' / 'peis_ros' / executable).is_file(), executable
+    for config in ('peis_shaper.yaml', 'arm_joint_state.yaml', 'crane_twist_stamped.yaml',
+                   'peis_identifier.yaml'):
         assert (share / 'config' / config).is_file()
-    assert (share / 'launch' / 'peis_shaper.launch.py').is_file()
+    for launch in ('peis_shaper.launch.py', 'peis_adaptive.launch.py'):
+        assert (share / 'launch' / launch).is_file()
     assert (share / 'package.xml').is_file()
     assert (install / 'share' / 'ament_index' / 'resource_index' / 'packages' /
             'peis_ros').is_file() or \
