@@ -29,8 +29,8 @@ import numpy as np
 from scipy import optimize
 from threadpoolctl import ThreadpoolController
 
-__all__ = ['SIDesign', 'design_si', 'single_threaded_blas', 'SI_MAX_PERIODS', 'SI_MAX_BAND_RATIO', 'SI_MIN_RATIO',
-           'SI_MAX_RATIO', 'DIRECTIONS', 'SI_DESCRIPTION']
+__all__ = ['SIDesign', 'design_si', 'single_threaded_blas', 'SI_MAX_PERIODS',
+           'SI_MAX_BAND_RATIO', 'SI_MIN_RATIO', 'SI_MAX_RATIO', 'DIRECTIONS', 'SI_DESCRIPTION']
 
 # Data-like description (a registry row): name, label, the parameters it uses, humps (varies).
 SI_DESCRIPTION = {'name': 'si', 'label': 'SI',
