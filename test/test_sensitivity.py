@@ -2,7 +2,7 @@
 
 import math
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, reject, settings, strategies as st
 import numpy as np
 from peis_ros import sensitivity, shapers
 from peis_ros.shapers import ImpulseTrain
@@ -94,7 +94,9 @@ def test_hump_above_vtol_is_not_counted():
     (a, b), (c, d) = bands
     r = np.linspace(b, c, 1001)[1:-1]
     assert np.all(sensitivity.sensitivity_curve(wide, zeta, WN, r) > vtol)
-    assert sensitivity.insensitivity(wide, zeta, WN, vtol) == pytest.approx((b - a) + (d - c))
+    measured, resolution = _measured_width(wide, zeta, vtol, a - 0.05, d + 0.05)
+    assert sensitivity.insensitivity(wide, zeta, WN, vtol) == pytest.approx(measured,
+                                                                            abs=resolution)
     # A hump far above vtol ends the band instead.
     far = shapers.pei_from_perturbations(1, design.eps * 2.0, zeta=zeta, omega_n=WN)
     assert len(sensitivity.tolerable_bands(far, zeta, WN, vtol)) == 1
@@ -188,23 +190,69 @@ def test_robustness_function_ranks_pei_below_zvd():
     for humps in (1, 2, 3):
         pei = shapers.pei(humps, 0.05, zeta=zeta, omega_n=WN)
         zvd = shapers.zvd(humps, zeta=zeta, omega_n=WN)
-        r_pei = sensitivity.robustness_function(pei, zeta, WN, 1.0)
-        r_zvd = sensitivity.robustness_function(zvd, zeta, WN, 1.0)
-        assert 0.0 < r_pei < 1.0 and 0.0 < r_zvd < 1.0
+        for ratio in (0.8, 1.0, 1.2):
+            r_pei = sensitivity.robustness_function(pei, zeta, WN, ratio)
+            r_zvd = sensitivity.robustness_function(zvd, zeta, WN, ratio)
+            # The paper's Fig. 6 ranking: PEI's transient deflection below ZVD^k's (measured
+            # here: 0.05-0.1 of ZVD's ratio at humps 1, 3-6 times smaller at humps 2 and 3).
+            assert 0.0 < r_pei < r_zvd < 1.0, (humps, ratio, r_pei, r_zvd)
     with pytest.raises(ValueError, match='longer than 0 s'):
         sensitivity.robustness_function(ImpulseTrain.identity(), zeta, WN)
 
 
+@pytest.mark.parametrize('shaper', ['pei2', 'zvd'])
+def test_robustness_function_matches_a_simulation(shaper):
+    # R from an independent ODE simulation (solve_ivp) of the shaped and the unshaped step,
+    # integrated by trapezoids over [0, t_N]: deflection = response - command.
+    zeta, ratio = 0.05, 1.15
+    train = shapers.pei(2, 0.05, zeta=zeta, omega_n=WN) if shaper == 'pei2' else \
+        shapers.zvd(1, zeta=zeta, omega_n=WN)
+    t = np.linspace(0.0, train.duration, 20001)
+    y, _ = simulated_step_response(train, zeta, WN * ratio, t)
+    y0, _ = simulated_step_response(ImpulseTrain.identity(), zeta, WN * ratio, t)
+    command = np.array([train.amplitudes[train.times <= x].sum() for x in t])
+    expected = np.trapezoid((y - command) ** 2, t) / np.trapezoid((y0 - 1.0) ** 2, t) \
+        if hasattr(np, 'trapezoid') else \
+        np.trapz((y - command) ** 2, t) / np.trapz((y0 - 1.0) ** 2, t)
+    assert sensitivity.robustness_function(train, zeta, WN, ratio) == \
+        pytest.approx(expected, rel=1e-3)
+
+
+def _measured_width(train, zeta, vtol, lo, hi, points=50000):
+    """
+    Return the width of {r in [lo, hi]: V(r) <= vtol} and its resolution.
+
+    V from its definition, on a grid of ``points``; the resolution is two grid steps.
+    """
+    step = (hi - lo) / points
+    r = lo + step * (np.arange(points) + 0.5)
+    w = WN * r
+    t = train.times
+    terms = train.amplitudes * np.exp(zeta * w[:, None] * t) * \
+        np.exp(1j * w[:, None] * math.sqrt(1 - zeta ** 2) * t)
+    v = np.exp(-zeta * w * t[-1]) * np.abs(terms.sum(axis=1))
+    return step * np.count_nonzero(v <= vtol), 2 * step
+
+
 @settings(max_examples=30, deadline=None)
 @given(zeta=st.floats(0.0, 0.3), vtol=st.floats(0.005, 0.1), humps=st.sampled_from([1, 2]))
+@example(zeta=0.3, vtol=0.0996094, humps=2)  # above the two-hump limit (0.0994) there
 def test_exact_design_band_contains_every_notch(zeta, vtol, humps):
-    train = shapers.pei(humps, vtol, zeta=zeta, omega_n=WN)
+    try:
+        train = shapers.pei(humps, vtol, zeta=zeta, omega_n=WN)
+    except ValueError as error:
+        # Near zeta = 0.3 the tolerance can be above what the design reaches: named, no band.
+        assert 'has no solution above vtol=' in str(error), str(error)
+        reject()
     eps = train.design['eps']
     bands = sensitivity.tolerable_bands(train, zeta, WN, vtol)
     lo, hi = bands[0][0], bands[-1][1]
     assert lo < 1 / (1 + eps) and 1 / (1 - eps) < hi
     width = sensitivity.insensitivity(train, zeta, WN, vtol)
-    assert width == pytest.approx(sum(b - a for a, b in bands))
+    # Against a direct measurement of the band (not the sum of the bands: its definition).
+    # (insensitivity looks no further than 100 x omega_n, its max_ratio.)
+    measured, resolution = _measured_width(train, zeta, vtol, lo - 0.05, min(hi + 0.05, 100.0))
+    assert width == pytest.approx(measured, abs=resolution)
     assert width > 1 / (1 - eps) - 1 / (1 + eps)
 
 

@@ -399,9 +399,13 @@ def test_multi_mode_convolution_cancels_both_modes():
     assert math.fsum(both.amplitudes) == pytest.approx(1.0, abs=1e-15)
     assert prv(both, z1, 1.0, w1)[0] < 1e-12
     assert prv(both, z2, 1.0, w2)[0] < 1e-12
-    # and the product keeps the robustness of each: V at +-10 % of w1 is a's.
-    for r in (0.9, 1.1):
-        assert prv(both, z1, r, w1)[0] <= prv(a, z1, r, w1)[0] * 1.0 + 1e-12
+    # The product's residual vibration is the product of both factors' at every frequency
+    # (a convolution's transform factorizes): robust around both modes. (V(a*b) <= V(a) alone
+    # would hold for any positive b.)
+    for z, w in ((z1, w1), (z2, w2)):
+        r = np.linspace(0.5, 1.5, 41)
+        np.testing.assert_allclose(prv(both, z, r, w), prv(a, z, r, w) * prv(b, z, r, w),
+                                   rtol=1e-9, atol=1e-15)
     assert both.factors == a.factors + b.factors
     assert a.convolve(shapers.ei(zeta=0.1, omega_n=w2)).factors is None
 
