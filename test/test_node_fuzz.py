@@ -8,9 +8,10 @@ type (which make the node design shapers, many of them impossible), values of wr
 (an integer for a double included), NaN, infinities, huge numbers, random strings and lists,
 read-only and undeclared names. Every case checks that the node still runs, that every answer
 is a success or carries a reason, that the parameters read back are the ones accepted, and
-that they describe a shaper the core can build (the node never runs an invalid one). Every
-200 cases the node's latched ~/impulse_train must be that shaper; at the end the default
-shaper is set again and a step is shaped exactly as the core shapes it.
+that they describe a shaper the core can build (the node never runs an invalid one), and that
+the node's latched ~/impulse_train and ~/discrete_taps are the core's shaper and discrete taps
+for them (every case: a retune the node accepted but did not apply is caught where it happens).
+At the end the default shaper is set again and a step is shaped exactly as the core shapes it.
 """
 
 import functools
@@ -21,7 +22,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 from peis_ros.params import build_shaper, ConfigError, ShaperConfig
-from peis_ros.shapers import SHAPER_NAMES
+from peis_ros.discrete import discretize
+from peis_ros.shapers import make_shaper, SHAPER_NAMES
 import pytest
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -34,7 +36,6 @@ pytestmark = pytest.mark.ros
 RATE_HZ = 100.0
 N_AXES = 2
 EXAMPLES = int(os.environ.get('PEIS_FUZZ_EXAMPLES', '2000'))
-CHECK_TRAIN_EVERY = 200
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
 READ_ONLY = ('rate_hz', 'mode', 'channels', 'qos_depth', 'qos_reliability', 'max_axes',
@@ -118,7 +119,8 @@ class FuzzedNode:
         self.channel = ChannelDriver(graph, 'float64_multi_array', '/setpoint',
                                      '/setpoint_shaped', N_AXES)
         self.trains = graph.subscribe(Float64MultiArray, '/peis_shaper/impulse_train', LATCHED)
-        graph.spin_until(lambda: self.trains, 10.0, 'the latched impulse train')
+        self.taps = graph.subscribe(Float64MultiArray, '/peis_shaper/discrete_taps', LATCHED)
+        graph.spin_until(lambda: self.trains and self.taps, 10.0, 'the latched shaper topics')
         self.initial = graph.get_parameters(WRITABLE)
         self.expected = dict(self.initial)
         # Start the stream at rest; it stays there (nothing is driven while fuzzing), so no
@@ -155,19 +157,47 @@ def _coerced(name, value):
     return value
 
 
-def _check_train(node, parameters):
-    """Check that the latched ~/impulse_train is the shaper ``parameters`` describe."""
-    node.graph.spin(0.1)
-    msg = node.trains[-1]
-    rows, columns = msg.layout.dim
-    table = np.array(msg.data).reshape(rows.size, columns.size)
+@functools.lru_cache(maxsize=4096)
+def _core_tables(key):
+    """
+    Return the core's impulse train and discrete taps for the shaper parameters ``key``.
+
+    Built with the core's make_shaper and discretize directly (not the node's config layer):
+    (times, amplitudes, delays in samples, weights).
+    """
+    parameters = dict(key)
     if not parameters['enabled'] or parameters['shaper'] == 'none':
-        np.testing.assert_array_equal(table[0], [0.0])
-        return
-    expected = build_shaper(ShaperConfig(**{k: parameters[k] for k in ShaperConfig._fields}),
-                            1.0 / RATE_HZ).train
-    np.testing.assert_allclose(table[0], expected.times, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(table[1], expected.amplitudes, rtol=0, atol=1e-12)
+        return (np.zeros(1), np.ones(1), np.zeros(1), np.ones(1))
+    train = make_shaper(parameters['shaper'], zeta=parameters['zeta'],
+                        omega_n=parameters['omega_n'], vtol=parameters['vtol'],
+                        humps=parameters['humps'], method=parameters['design'])
+    taps = discretize(train, 1.0 / RATE_HZ, parameters['discretization'])
+    return (train.times, train.amplitudes, np.asarray(taps.delays, dtype=float),
+            np.asarray(taps.weights))
+
+
+def _table(msg):
+    rows, columns = msg.layout.dim
+    return np.array(msg.data).reshape(rows.size, columns.size)
+
+
+def _tables_match(node, expected):
+    times, amplitudes, delays, weights = expected
+    train, taps = _table(node.trains[-1]), _table(node.taps[-1])
+    return (train.shape[1] == times.size and taps.shape[1] == delays.size
+            and np.allclose(train[0], times, rtol=0, atol=1e-12)
+            and np.allclose(train[1], amplitudes, rtol=0, atol=1e-12)
+            and np.array_equal(taps[0], delays)
+            and np.allclose(taps[2], weights, rtol=0, atol=1e-12))
+
+
+def _check_train(node, parameters):
+    """Check that the latched ~/impulse_train and ~/discrete_taps are the core's."""
+    key = tuple(sorted((k, parameters[k]) for k in SHAPER_PARAMETER_NAMES))
+    expected = _core_tables(key)
+    # An applied change is published at once; wait only for its delivery.
+    node.graph.spin_until(lambda: _tables_match(node, expected), 5.0,
+                          f'the core shaper and taps of {parameters} on the latched topics')
 
 
 @settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None,
@@ -204,8 +234,7 @@ def test_random_parameter_sets(node, case):
     config = ShaperConfig(**{k: reported[k] for k in ShaperConfig._fields})
     assert _buildable(config), (config, pairs)
     node.cases += 1
-    if node.cases % CHECK_TRAIN_EVERY == 0:
-        _check_train(node, reported)
+    _check_train(node, reported)
 
 
 def test_shaping_works_after_the_fuzzing(node):
