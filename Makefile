@@ -14,7 +14,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_PYTHON_CHECK_FIELDS := 1
 export MPLBACKEND := Agg
 
-.PHONY: test demo bench bench-node soak figures venv clean
+.PHONY: test demo bench bench-node soak figures venv clean mutation
 
 venv: $(STAMP)
 
@@ -46,5 +46,17 @@ soak: $(STAMP)
 figures: $(STAMP)
 	$(PY) -m peis_ros.design figures docs/figures
 
+# Mutation testing of the pure core and the codecs (mutmut, configured in setup.cfg), one
+# module at a time; results are cached in mutants/ (a rerun only runs what changed). Long: see
+# docs/mutation.md. MUTATION_MODULES=streaming narrows it.
+MUTATION_MODULES ?= streaming channels discrete plant sensitivity shapers
+mutation: $(STAMP)
+	$(PY) -m pip install --disable-pip-version-check -q -r requirements-mutation.txt
+	for module in $(MUTATION_MODULES); do \
+		HYPOTHESIS_PROFILE=ci $(VENV)/bin/mutmut run --max-children 2 "peis_ros.$$module.*" \
+			> /dev/null || exit 1; \
+	done
+	$(PY) bench/mutation_summary.py --mutmut $(VENV)/bin/mutmut
+
 clean:
-	rm -rf $(VENV) build install log *.egg-info .pytest_cache .hypothesis
+	rm -rf $(VENV) build install log *.egg-info .pytest_cache .hypothesis mutants
