@@ -14,7 +14,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_PYTHON_CHECK_FIELDS := 1
 export MPLBACKEND := Agg
 
-.PHONY: test test-noble noble-venv noble-python demo bench bench-node soak figures venv clean
+.PHONY: test test-noble noble-venv noble-python demo bench bench-node soak figures venv clean mutation
 
 # Ubuntu 24.04 (Noble) leg: the suite on Python 3.12 with apt's numpy 1.26.4 / scipy 1.11.4
 # (requirements-noble.txt), in a venv of its own. Python 3.12: pyenv's 3.12.1, else python3.12
@@ -77,5 +77,17 @@ soak: $(STAMP)
 figures: $(STAMP)
 	$(PY) -m peis_ros.design figures docs/figures
 
+# Mutation testing of the pure core and the codecs (mutmut, configured in setup.cfg), one
+# module at a time; results are cached in mutants/ (a rerun only runs what changed). Long: see
+# docs/mutation.md. MUTATION_MODULES=streaming narrows it.
+MUTATION_MODULES ?= streaming channels discrete plant sensitivity shapers
+mutation: $(STAMP)
+	$(PY) -m pip install --disable-pip-version-check -q -r requirements-mutation.txt
+	for module in $(MUTATION_MODULES); do \
+		HYPOTHESIS_PROFILE=ci $(VENV)/bin/mutmut run --max-children 2 "peis_ros.$$module.*" \
+			> /dev/null || exit 1; \
+	done
+	$(PY) bench/mutation_summary.py --mutmut $(VENV)/bin/mutmut
+
 clean:
-	rm -rf $(VENV) $(NOBLE_VENV) build install log *.egg-info .pytest_cache .hypothesis
+	rm -rf $(VENV) $(NOBLE_VENV) build install log *.egg-info .pytest_cache .hypothesis mutants
