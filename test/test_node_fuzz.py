@@ -21,8 +21,8 @@ import os
 from diagnostic_msgs.msg import DiagnosticArray
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
-from peis_ros.params import build_shaper, ConfigError, ShaperConfig
 from peis_ros.discrete import discretize
+from peis_ros.params import build_shaper, ConfigError, ShaperConfig
 from peis_ros.shapers import make_shaper, SHAPER_NAMES
 import pytest
 from rclpy.parameter import Parameter, parameter_value_to_python
