@@ -19,7 +19,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 __all__ = [
-    'DROP_REASONS', 'MAX_NAME_CHARS', 'MAX_LAYOUT_DIMS', 'STAMP_RESYNC_AFTER', 'StampOrder',
+    'CHANNEL_TYPES', 'DROP_REASONS', 'MAX_NAME_CHARS', 'MAX_LAYOUT_DIMS', 'STAMP_RESYNC_AFTER',
+    'StampOrder',
     'InputRejected', 'Codec', 'Float64Codec', 'Float64MultiArrayCodec',
     'JointStateCodec', 'TwistCodec', 'TwistStampedCodec', 'make_codec',
 ]
@@ -466,6 +467,8 @@ class JointStateCodec(Codec):
 
 _CODECS = {codec.type_name: codec for codec in (
     Float64Codec, Float64MultiArrayCodec, JointStateCodec, TwistCodec, TwistStampedCodec)}
+# The channel types, as the node's <channel>.type parameter names them.
+CHANNEL_TYPES = tuple(_CODECS)
 
 
 def make_codec(type_name: str, *, axes: int = 0, max_axes: int = 256,

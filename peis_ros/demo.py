@@ -1,9 +1,12 @@
 """
 Live demo (``make demo``): the peis_shaper node shaping a move sequence for a flexible plant.
 
-One ROS graph on localhost: the ``peis_shaper`` node runs as a subprocess with
-``config/peis_shaper.yaml`` (plus the shaper chosen on the command line, as a parameter file
-made by :func:`peis_ros.design.format_yaml`); this process is the setpoint source, publishing a
+One ROS graph on localhost: the ``peis_shaper`` node runs as a subprocess with the installed
+``config/peis_shaper.yaml`` (the package's share directory, or the source tree's when run
+from a checkout; ``--config`` names another), plus the shaper chosen on the command line, as a
+parameter file made by :func:`peis_ros.design.format_yaml`; the demo designs the same shaper
+through the node's configuration layer (:mod:`peis_ros.config`); this process is the
+setpoint source, publishing a
 sequence of moves on the node's input topic, and the simulated plant: second-order modes at the
 design frequency and off it by the chosen frequency errors, exactly discretized
 (:mod:`peis_ros.plant`), driven once by the raw and once by the shaped setpoints the node
@@ -34,26 +37,27 @@ import time
 from typing import Dict, List, NamedTuple, Optional, Sequence
 
 import numpy as np
+from peis_ros import cli, config as node_config
+from peis_ros.config import ConfigError
 from peis_ros.design import format_yaml, report, shaper_label
-from peis_ros.discrete import DiscreteShaper, discretize
+from peis_ros.discrete import DiscreteShaper
 from peis_ros.domain_ids import NoFreeDomainId, reserved_domain_id
 from peis_ros.plant import ModalPlant, Mode, vibration_amplitude
 from peis_ros.sensitivity import residual_vibration
-from peis_ros.shapers import make_shaper
+from peis_ros.shapers import HUMP_COUNTS, SHAPER_NAMES
 from peis_ros.streaming import shape_signal
 
-# Before rclpy is imported (lazily, in _run_graph) and before the node subprocess inherits the
-# environment: DDS discovery stays on loopback.
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-
-__all__ = ['main', 'DemoError', 'Lockstep', 'build_schedule', 'load_config', 'residual_table']
+__all__ = ['main', 'DemoError', 'Lockstep', 'build_schedule', 'load_config', 'residual_table',
+           'default_config']
 
 PROG = 'peis_demo'
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DEFAULT_CONFIG = os.path.join(REPO, 'config', 'peis_shaper.yaml')
+PACKAGE = 'peis_ros'
+CONFIG_NAME = os.path.join('config', 'peis_shaper.yaml')
+# The source tree this module is in, when it is a checkout (package.xml beside the package).
+_TREE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CHECKOUT = _TREE if os.path.isfile(os.path.join(_TREE, 'package.xml')) else None
 DEFAULT_OUTPUT = os.path.join('out', 'demo.png')
 DEFAULT_FREQ_ERRORS = (-30.0, -20.0, 0.0, 20.0, 30.0)
-DEMO_SHAPERS = ('pei', 'zv', 'zvd', 'zvdd', 'zvddd', 'ei', 'ei2', 'ei3', 'none')
 # Run lengths (s of simulated time = s of wall time at the node's rate).
 DEFAULT_DURATION_S = 12.0
 SHORT_DURATION_S = 4.0
@@ -72,42 +76,58 @@ REST_TOLERANCE = 1e-9
 LOCKSTEP_TOLERANCE = 1e-9
 
 
-class DemoError(Exception):
+class DemoError(cli.CommandLineError):
     """
     A failure the demo reports on one line, with its exit status.
 
     Status 2: bad arguments, config or design (nothing was started); 1: the run failed.
     """
 
-    def __init__(self, message: str, status: int = 2):
-        super().__init__(message)
-        self.status = status
-
 
 # --------------------------------------------------------------------------------------------
 # Configuration.
 
-class DemoConfig(NamedTuple):
-    """What the demo needs from the node's parameter file plus the command-line overrides."""
+def default_config() -> str:
+    """
+    Return the node's parameter file the demo runs with: the installed package's.
 
-    shaper: str
-    humps: int
-    zeta: float
-    omega_n: float
-    vtol: float
-    design: str
-    discretization: str
+    The share directory of ``peis_ros`` in the ament index (a colcon or apt install); run from
+    a source checkout without one, the checkout's ``config/peis_shaper.yaml``.
+    """
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        installed = os.path.join(get_package_share_directory(PACKAGE), CONFIG_NAME)
+    except (ImportError, LookupError, ValueError, OSError):  # OSError: no AMENT_PREFIX_PATH
+        installed = None
+    if installed is not None and os.path.isfile(installed):
+        return installed
+    if CHECKOUT is not None:
+        return os.path.join(CHECKOUT, CONFIG_NAME)
+    raise DemoError(f'{PACKAGE} is not installed in the ament index (source your workspace) '
+                    'and this is no source checkout: name the node config with --config')
+
+
+class DemoConfig(NamedTuple):
+    """The node's shaper configuration, rate and the topics of the channel the demo drives."""
+
+    shaper_config: node_config.ShaperConfig
     rate_hz: float
     input_topic: str
     output_topic: str
+
+    def __getattr__(self, name):
+        """Read the shaper parameters (``config.zeta``...) through to the ShaperConfig."""
+        if name in node_config.ShaperConfig._fields:
+            return getattr(self.shaper_config, name)
+        raise AttributeError(name)
 
 
 def load_config(path: str, overrides: Dict) -> DemoConfig:
     """
     Read the node's parameter file (``/**`` or ``peis_shaper`` section) and apply overrides.
 
-    Values the file does not set take the node's defaults for the demo's purposes: the
-    shaper parameters must be present (the default config has them all).
+    Values the file does not set take the node's defaults (:mod:`peis_ros.config`); the
+    shaper, zeta, omega_n and rate_hz must be set (the default config sets them all).
     """
     import yaml
     try:
@@ -127,22 +147,23 @@ def load_config(path: str, overrides: Dict) -> DemoConfig:
     missing = [k for k in ('shaper', 'zeta', 'omega_n', 'rate_hz') if k not in parameters]
     if missing:
         raise DemoError(f'{path} does not set {", ".join(missing)}')
-    if parameters.get('mode', 'timer') != 'timer':
+    values = {**node_config.defaults(), **parameters}
+    if values['mode'] != 'timer':
         raise DemoError(f'{path}: the demo needs mode timer (the node clocks the source)')
-    channels = parameters.get('channels', ['setpoint'])
-    name = channels[0]
-    channel = parameters.get(name, {}) or {}
-    if channel.get('type', 'float64_multi_array') != 'float64_multi_array':
+    name = values['channels'][0]
+    channel = {spec.name.split('.', 1)[1]: spec.default
+               for spec in node_config.channel_parameters(name, int(values['max_axes']))}
+    channel.update(parameters.get(name) or {})
+    if channel['type'] != 'float64_multi_array':
         raise DemoError(f'{path}: the demo drives a float64_multi_array channel; channel '
-                        f'{name!r} is {channel.get("type")}')
-    return DemoConfig(
-        shaper=str(parameters['shaper']), humps=int(parameters.get('humps', 2)),
-        zeta=float(parameters['zeta']), omega_n=float(parameters['omega_n']),
-        vtol=float(parameters.get('vtol', 0.05)), design=str(parameters.get('design', 'exact')),
-        discretization=str(parameters.get('discretization', 'exact')),
-        rate_hz=float(parameters['rate_hz']),
-        input_topic=str(channel.get('input_topic', name)),
-        output_topic=str(channel.get('output_topic', f'{name}_shaped')))
+                        f'{name!r} is {channel["type"]}')
+    try:
+        shaper = node_config.ShaperConfig.from_mapping(values).check()
+    except (ConfigError, TypeError) as error:
+        raise DemoError(f'{path}: {error}') from None
+    return DemoConfig(shaper_config=shaper, rate_hz=float(values['rate_hz']),
+                      input_topic=str(channel['input_topic']),
+                      output_topic=str(channel['output_topic']))
 
 
 def build_schedule(duration_s: float, rate_hz: float, span_s: float, short: bool) -> Dict:
@@ -248,7 +269,7 @@ class _NodeProcess:
         self.log = tempfile.NamedTemporaryFile(prefix='peis_demo_node_', suffix='.log')
         self.process = subprocess.Popen(
             list(args), stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT,
-            env=env, cwd=REPO, start_new_session=True)
+            env=env, cwd=CHECKOUT, start_new_session=True)
 
     def running(self) -> bool:
         return self.process.poll() is None
@@ -479,11 +500,6 @@ def _run_graph(config: DemoConfig, schedule: Dict, modes: Sequence[Mode],
 # --------------------------------------------------------------------------------------------
 # Command line.
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise DemoError(f'{message} (see {self.prog} --help)')
-
-
 def _errors(text: str) -> List[float]:
     try:
         values = [float(part) for part in text.split(',') if part.strip()]
@@ -495,15 +511,15 @@ def _errors(text: str) -> List[float]:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(
+    parser = cli.ArgumentParser(
         prog=PROG,
         description='Run the peis_shaper node on a simulated flexible plant: a move sequence, '
                     'raw vs shaped, on modes at the design frequency and off it. Prints the '
                     'residual vibration per mode and writes a plot.',
         epilog='example: make demo ARGS="--shaper zvd --freq-errors -20 0 20"')
-    parser.add_argument('--shaper', choices=DEMO_SHAPERS,
+    parser.add_argument('--shaper', choices=SHAPER_NAMES,
                         help="shaper (default: the config's, pei)")
-    parser.add_argument('--humps', type=int, choices=(1, 2, 3),
+    parser.add_argument('--humps', type=int, choices=HUMP_COUNTS,
                         help="humps of a pei shaper (default: the config's, 2)")
     parser.add_argument('--vtol', type=float,
                         help="tolerable residual vibration, fraction (default: the config's)")
@@ -519,8 +535,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--output', default=DEFAULT_OUTPUT, metavar='FILE.png',
                         help=f'plot of commands and plant responses (default {DEFAULT_OUTPUT})')
     parser.add_argument('--no-plot', action='store_true', help='do not write the plot')
-    parser.add_argument('--config', default=DEFAULT_CONFIG,
-                        help="the node's parameter file (default config/peis_shaper.yaml)")
+    parser.add_argument('--config',
+                        help="the node's parameter file (default: the installed package's "
+                             "config/peis_shaper.yaml, or the checkout's)")
     return parser
 
 
@@ -547,18 +564,15 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise DemoError(f'--duration {args.duration:g}: must be > 0 s')
     errors = [e for group in (args.freq_errors or [DEFAULT_FREQ_ERRORS]) for e in group]
-    config = load_config(args.config, {'shaper': args.shaper, 'humps': args.humps,
+    config_path = os.path.abspath(args.config or default_config())
+    config = load_config(config_path, {'shaper': args.shaper, 'humps': args.humps,
                                        'vtol': args.vtol})
     try:
-        train = make_shaper(config.shaper, zeta=config.zeta, omega_n=config.omega_n,
-                            vtol=config.vtol, humps=config.humps, method=config.design)
-        if config.shaper == 'none':
-            discrete = DiscreteShaper.identity(1.0 / config.rate_hz)
-        else:
-            discrete = discretize(train, 1.0 / config.rate_hz, config.discretization)
-    except ValueError as error:
+        design = node_config.build_shaper(config.shaper_config, 1.0 / config.rate_hz)
+    except ConfigError as error:
         raise DemoError(str(error)) from None
-    label = shaper_label(train) if config.shaper != 'none' else 'no shaping'
+    train, discrete = design.train, design.active_discrete
+    label = shaper_label(train)
     duration = SHORT_DURATION_S if args.short else (args.duration or DEFAULT_DURATION_S)
     schedule = build_schedule(duration, config.rate_hz, discrete.duration, args.short)
     modes = [Mode(config.omega_n * (1.0 + e / 100.0), config.zeta) for e in errors]
@@ -570,22 +584,22 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
           f'{config.omega_n / (2 * math.pi):.4g} Hz mode (zeta = {config.zeta:g}); plant modes '
           f'at {", ".join(f"{e:+g} %" for e in errors)}; {len(schedule["moves"])} moves over '
           f'{schedule["duration_s"]:.1f} s', file=sys.stderr)
+    # Before rclpy is imported (in _run_graph) and for the node's process: DDS discovery
+    # stays on loopback.
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     with _domain_id() as domain_id, tempfile.TemporaryDirectory(prefix='peis_demo_') as tmp:
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                    ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
+        # The chosen shaper as peis_design writes it for the node: the later file wins.
+        overrides = os.path.join(tmp, 'design.yaml')
+        with open(overrides, 'w') as stream:
+            stream.write(format_yaml(report(
+                train, shaper=config.shaper, zeta=config.zeta, omega_n=config.omega_n,
+                vtol=config.vtol, humps=config.humps, method=config.design,
+                discretization=config.discretization)))
         node_args = [sys.executable, '-m', 'peis_ros.shaper_node', '--ros-args',
-                     '--params-file', os.path.abspath(args.config)]
-        if config.shaper != 'none':
-            # The chosen shaper as peis_design writes it for the node: the later file wins.
-            overrides = os.path.join(tmp, 'design.yaml')
-            with open(overrides, 'w') as stream:
-                stream.write(format_yaml(report(
-                    train, shaper=config.shaper, zeta=config.zeta, omega_n=config.omega_n,
-                    vtol=config.vtol, humps=config.humps, method=config.design)))
-            node_args += ['--params-file', overrides]
-        else:
-            node_args += ['-p', 'shaper:=none']
-        node_args += ['-p', 'publish_when_settled:=true']
+                     '--params-file', config_path, '--params-file', overrides,
+                     '-p', 'publish_when_settled:=true']
         record = _run_graph(config, schedule, modes, discrete, node_args, env)
 
     # The raw setpoints as the node's ticks sampled them (see Lockstep) and its outputs.
@@ -619,14 +633,7 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the demo on ``argv``; errors on one line: 2 for bad arguments/config, 1 else."""
-    try:
-        return run(argv)
-    except DemoError as error:
-        print(f'{PROG}: error: {error}', file=sys.stderr)
-        return error.status
-    except KeyboardInterrupt:
-        print(f'\n{PROG}: interrupted', file=sys.stderr)
-        return 130
+    return cli.run_main(PROG, run, argv)
 
 
 if __name__ == '__main__':

@@ -6,12 +6,13 @@ table, the perturbations, the duration and the insensitivity; ``--rate-hz`` adds
 taps the node would run and their residual vibration at the design notches; ``--json`` and
 ``--yaml`` (a parameter file for the ``peis_shaper`` node) are for machines; ``--plot`` and
 ``--step-plot`` draw the sensitivity curve and step responses. ``peis_design figures OUTDIR``
-regenerates the comparison figures in the style of Rew, Ha and Kim (Automatica 2013).
+regenerates the comparison figures in the style of Rew, Ha and Kim (Automatica 2013);
+``peis_design shapers`` lists the registered shapers (:data:`peis_ros.shapers.SHAPERS`).
+``peis_design design ...`` is the same as ``peis_design ...``.
 
 Also runnable as ``python -m peis_ros.design``. Pure numpy/scipy/matplotlib: no ROS needed.
 """
 
-import argparse
 import json
 import math
 import os
@@ -19,42 +20,43 @@ import sys
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
+from peis_ros import cli
 from peis_ros.discrete import DISCRETIZATION_METHODS, discretize, min_sample_rate
 from peis_ros.sensitivity import residual_vibration, tolerable_bands
-from peis_ros.shapers import ei, ei2, ei3, ImpulseTrain, make_shaper, pei, pei_parameters
-from peis_ros.shapers import pei_from_perturbations, zvd
+from peis_ros.shapers import DESIGN_METHODS, HUMP_COUNTS, ImpulseTrain, make_shaper, pei
+from peis_ros.shapers import pei_from_perturbations, pei_parameters, shaper_family, shaper_kind
+from peis_ros.shapers import shaper_label as _label_of_name
+from peis_ros.shapers import SHAPERS
 from scipy import optimize
 
-__all__ = ['DESIGN_SHAPERS', 'shaper_label', 'hump_count', 'comparison_shapers',
-           'design_notches', 'hump_peaks_between', 'report', 'format_text', 'format_yaml',
-           'write_sensitivity_plot', 'write_step_plot', 'make_figures', 'FIGURES', 'main']
+__all__ = ['DESIGN_SHAPERS', 'COMPARED_FAMILIES', 'shaper_label', 'hump_count',
+           'comparison_shapers', 'design_notches', 'hump_peaks_between', 'report', 'format_text',
+           'format_yaml', 'write_sensitivity_plot', 'write_step_plot', 'make_figures', 'FIGURES',
+           'shaper_table', 'main']
 
 PROG = 'peis_design'
-DESIGN_SHAPERS = ('pei', 'zv', 'zvd', 'zvdd', 'zvddd', 'ei', 'ei2', 'ei3')
+# The registered shapers there is something to design (all but the identity).
+DESIGN_SHAPERS = tuple(kind.name for kind in SHAPERS if kind.humps != 0)
+# The shaper families the paper compares at one hump count, in its order: ZVD^k, EI, PEI-IS.
+COMPARED_FAMILIES = ('zvd', 'ei', 'pei')
 # Frequency errors of --step-plot: actual / modeled natural frequency.
 STEP_PLOT_RATIOS = (0.7, 1.0, 1.3)
 # A local minimum of a non-product shaper's V below this counts as a design notch.
 NOTCH_THRESHOLD = 1e-2
 
-_LABELS = {'zv': 'ZV', 'zvd': 'ZVD', 'zvdd': 'ZVDD', 'zvddd': 'ZVDDD', 'ei': 'EI',
-           'ei2': '2H-EI', 'ei3': '3H-EI'}
-_HUMPS = {'zv': 1, 'zvd': 1, 'zvdd': 2, 'zvddd': 3, 'ei': 1, 'ei2': 2, 'ei3': 3}
 
-
-class DesignError(Exception):
+class DesignError(cli.CommandLineError):
     """A user error: bad arguments or a design the core refuses. Reported on one line."""
 
 
 def shaper_label(train: ImpulseTrain) -> str:
     """Return the display name of a designed shaper: 'PEI-IS2', 'ZVDD', '2H-EI'..."""
-    if train.name.startswith('pei'):
-        return f'PEI-IS{train.name[3:]}'
-    return _LABELS.get(train.name, train.name)
+    return _label_of_name(train.name)
 
 
 def hump_count(shaper: str, humps: int) -> int:
     """Return the hump count a shaper is compared at: ``humps`` for pei, fixed for the others."""
-    return humps if shaper == 'pei' else _HUMPS[shaper]
+    return shaper_kind(shaper).hump_count(humps)
 
 
 def comparison_shapers(humps: int, zeta: float, omega_n: float, vtol: float,
@@ -62,21 +64,19 @@ def comparison_shapers(humps: int, zeta: float, omega_n: float, vtol: float,
     """
     Return the shapers of one hump count the paper compares: ZVD^k, EI and PEI-IS.
 
-    Each entry is ``(label, train, reason)``; ``train`` is None (and ``reason`` says why) when
-    the shaper is not defined at these values (the EI fits have damping limits, for example).
+    One of each of ``COMPARED_FAMILIES`` that has ``humps`` humps. Each entry is
+    ``(label, train, reason)``; ``train`` is None (and ``reason`` says why) when the shaper is
+    not defined at these values (the EI fits have damping limits, for example).
     """
-    makers = [
-        (_LABELS[('zvd', 'zvdd', 'zvddd')[humps - 1]], lambda: zvd(humps, zeta=zeta,
-                                                                   omega_n=omega_n)),
-        (_LABELS[('ei', 'ei2', 'ei3')[humps - 1]],
-         lambda: (ei(vtol, zeta=zeta, omega_n=omega_n) if humps == 1 else
-                  (ei2 if humps == 2 else ei3)(zeta=zeta, omega_n=omega_n))),
-        (f'PEI-IS{humps}', lambda: pei(humps, vtol, method, zeta=zeta, omega_n=omega_n)),
-    ]
     out = []
-    for label, make in makers:
+    for family in COMPARED_FAMILIES:
+        kind = shaper_family(family, humps)
+        if kind is None:
+            continue
+        label = kind.label_for(humps)
         try:
-            out.append((label, make(), ''))
+            out.append((label, make_shaper(kind.name, zeta=zeta, omega_n=omega_n, vtol=vtol,
+                                           humps=humps, method=method), ''))
         except ValueError as error:
             out.append((label, None, str(error)))
     return out
@@ -189,12 +189,17 @@ def _bands_text(bands) -> str:
     return ', '.join(f'[{lo:.4f}, {hi:.4f}]' for lo, hi in bands)
 
 
+def _uses(shaper: str, argument: str) -> bool:
+    """Return True if the design of ``shaper`` reads ``argument`` (registry row)."""
+    return argument in shaper_kind(shaper).uses
+
+
 def format_text(data: Dict) -> str:
     """Return the human-readable design report the CLI prints."""
     lines = [
         f"{data['label']} ({data['shaper']}, {data['humps']} hump"
         f"{'s' if data['humps'] > 1 else ''}"
-        f"{', design ' + data['design'] if data['shaper'] == 'pei' else ''})",
+        f"{', design ' + data['design'] if _uses(data['shaper'], 'method') else ''})",
         f"mode: zeta = {data['zeta']:g}, omega_n = {data['omega_n']:.6g} rad/s "
         f"({data['frequency_hz']:.6g} Hz), tau_d = {data['tau_d_s']:.9f} s",
     ]
@@ -367,8 +372,9 @@ def _several_eps(humps: int, zeta: float, omega_n: float):
     shapers, styles = [], []
     for vtol in FIGURE_TOLERANCES[::-1]:
         if vtol == 0.0:
-            label = f"ε = 0 ({_LABELS[('zvd', 'zvdd', 'zvddd')[humps - 1]]})"
-            train = zvd(humps, zeta=zeta, omega_n=omega_n)
+            kind = shaper_family('zvd', humps)
+            label = f'ε = 0 ({kind.label_for(humps)})'
+            train = make_shaper(kind.name, zeta=zeta, omega_n=omega_n)
         else:
             params = pei_parameters(zeta, vtol, humps)
             train = pei_from_perturbations(humps, params.eps, params.delta, zeta=zeta,
@@ -476,66 +482,35 @@ def _discrete_figure(samples: int):
 # --------------------------------------------------------------------------------------------
 # Command line.
 
-class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser that reports errors on one line (exit 2) instead of usage + error."""
-
-    def error(self, message):
-        """Raise DesignError: main() prints it on one line and exits 2."""
-        raise DesignError(f'{message} (see {self.prog} --help)')
+SUBCOMMANDS = ('design', 'figures', 'shapers')
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f'{text!r} must be a finite number > 0')
-    return value
-
-
-def _number(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f'{text!r} must be finite')
-    return value
-
-
-def _design_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
-        prog=PROG,
-        description='Design an input shaper for a second-order mode and show it: impulse '
-                    'table, perturbations, duration, insensitivity, discrete taps, plots. '
-                    f'"{PROG} figures OUTDIR" writes the paper-style comparison figures '
-                    f'(see "{PROG} figures --help").',
-        epilog=f'example: {PROG} --zeta 0.1 --omega-n 62.83 --vtol 0.05 --shaper pei '
-               '--humps 2 --rate-hz 200 --plot pei2.png')
+def _add_design_arguments(parser) -> None:
     mode = parser.add_argument_group('mode (required)')
-    mode.add_argument('--zeta', type=_number, required=True,
+    mode.add_argument('--zeta', type=cli.finite_float, required=True,
                       help='damping ratio of the mode, 0 <= zeta < 1')
     frequency = mode.add_mutually_exclusive_group(required=True)
-    frequency.add_argument('--omega-n', type=_positive, metavar='RAD_S',
+    frequency.add_argument('--omega-n', type=cli.positive_float, metavar='RAD_S',
                            help='natural frequency of the mode in rad/s')
-    frequency.add_argument('--freq-hz', type=_positive, metavar='HZ',
+    frequency.add_argument('--freq-hz', type=cli.positive_float, metavar='HZ',
                            help='natural frequency of the mode in Hz (instead of --omega-n)')
     shaping = parser.add_argument_group('shaper')
     shaping.add_argument('--shaper', choices=DESIGN_SHAPERS, default='pei',
-                         help='shaper family (default: pei)')
-    shaping.add_argument('--humps', type=int, choices=(1, 2, 3), default=2,
-                         help='humps of a pei shaper (default: 2); the other shapers have '
-                              'theirs fixed and are compared at their own count')
-    shaping.add_argument('--vtol', type=_number, default=0.05,
+                         help='shaper (default: pei): ' + '; '.join(
+                             f'{kind.name} {kind.summary}' for kind in SHAPERS
+                             if kind.name in DESIGN_SHAPERS).replace('%', '%%'))
+    shaping.add_argument('--humps', type=int, choices=HUMP_COUNTS, default=2,
+                         help=f'humps of a {_users("humps")} shaper (default: 2); the other '
+                              'shapers have theirs fixed and are compared at their own count')
+    shaping.add_argument('--vtol', type=cli.finite_float, default=0.05,
                          help='tolerable residual vibration as a fraction (default 0.05 = 5 %%):'
-                              ' the hump height of pei and ei, and the level insensitivity is '
-                              'measured at for all')
-    shaping.add_argument('--design', choices=('exact', 'fit'), default='exact',
-                         help='pei design: exact (hump peaks solved to vtol, default) or fit '
-                              "(the paper's formulas, on their region only)")
+                              f' the hump height of {_users("vtol")}, and the level '
+                              'insensitivity is measured at for all')
+    shaping.add_argument('--design', choices=DESIGN_METHODS, default='exact',
+                         help=f'{_users("method")} design: exact (hump peaks solved to vtol, '
+                              "default) or fit (the paper's formulas, on their region only)")
     digital = parser.add_argument_group('digital implementation')
-    digital.add_argument('--rate-hz', type=_positive, metavar='HZ',
+    digital.add_argument('--rate-hz', type=cli.positive_float, metavar='HZ',
                          help='sample rate: print the discrete taps and their residual '
                               'vibration at the design notches')
     digital.add_argument('--discretization', choices=DISCRETIZATION_METHODS, default='exact',
@@ -552,25 +527,86 @@ def _design_parser() -> argparse.ArgumentParser:
                         help='log-scale residual vibration axis for --plot')
     output.add_argument('--step-plot', metavar='FILE.png',
                         help='write step responses at nominal and +-30 %% frequency error')
-    return parser
 
 
-def _figures_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
-        prog=f'{PROG} figures',
+def _users(argument: str) -> str:
+    """Return the names of the designable shapers that read ``argument``, e.g. 'pei, ei'."""
+    return ', '.join(k.name for k in SHAPERS if argument in k.uses and k.name in DESIGN_SHAPERS)
+
+
+def _parser() -> cli.ArgumentParser:
+    parser = cli.ArgumentParser(
+        prog=PROG,
+        description='Design an input shaper for a second-order mode and show it: impulse '
+                    'table, perturbations, duration, insensitivity, discrete taps, plots. '
+                    f'Without a subcommand, "{PROG} ARGS" is "{PROG} design ARGS".',
+        epilog=f'example: {PROG} --zeta 0.1 --omega-n 62.83 --vtol 0.05 --shaper pei '
+               '--humps 2 --rate-hz 200 --plot pei2.png')
+    commands = parser.add_subparsers(dest='command', metavar='{design,figures,shapers}')
+    design = commands.add_parser(
+        'design', help='design one shaper and show it (the default)',
+        description='Design an input shaper for a second-order mode and show it: impulse '
+                    'table, perturbations, duration, insensitivity, discrete taps, plots.',
+        epilog=f'example: {PROG} --zeta 0.1 --omega-n 62.83 --vtol 0.05 --shaper pei '
+               '--humps 2 --rate-hz 200 --plot pei2.png')
+    _add_design_arguments(design)
+    design.set_defaults(run=_run_design)
+    figures = commands.add_parser(
+        'figures', help='write the paper-style comparison figures',
         description='Write the paper-style figures (sensitivity curves for several '
                     'perturbations, insensitivity vs damping, step responses under frequency '
                     'error, discretization methods) as PNG files.')
-    parser.add_argument('outdir', help='directory to write the PNG files to')
-    parser.add_argument('--quick', action='store_true',
-                        help='lower resolution (for tests): same figures, fewer points')
+    figures.add_argument('outdir', help='directory to write the PNG files to')
+    figures.add_argument('--quick', action='store_true',
+                         help='lower resolution (for tests): same figures, fewer points')
+    figures.set_defaults(run=_run_figures)
+    shapers = commands.add_parser(
+        'shapers', help='list the registered shapers',
+        description='List the registered shapers: name, label, hump count, the design values '
+                    'each reads, the region its curve fits were made for.')
+    shapers.add_argument('--markdown', action='store_true', help='as a Markdown table')
+    shapers.set_defaults(run=_run_shapers)
     return parser
+
+
+def shaper_table(markdown: bool = False) -> str:
+    """Return the shaper registry as a text (or Markdown) table, one row per shaper."""
+    header = ('shaper', 'label', 'humps', 'uses', 'fit region (zeta; vtol)', 'what it is')
+    rows = []
+    for kind in SHAPERS:
+        humps = '1-3 (humps)' if kind.humps is None else str(kind.humps)
+        label = kind.label if kind.humps is not None else kind.label.replace('{humps}', 'k')
+        region = '; '.join(
+            f'{h}: [{z[0]:g}, {z[1]:g}]; [{v[0]:g}, {v[1]:g}]'
+            for h, (z, v) in sorted((kind.fit_region or {}).items())) or '-'
+        rows.append((kind.name, label, humps, ', '.join(kind.uses) or '-', region,
+                     kind.summary))
+    if markdown:
+        lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+        lines += ['| ' + ' | '.join(f'`{r[0]}`' if i == 0 else r[i] for i in range(len(r)))
+                  + ' |' for r in rows]
+        return '\n'.join(lines) + '\n'
+    widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
+    return '\n'.join('  '.join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
+                     for r in [header] + rows) + '\n'
+
+
+def _run_shapers(args) -> int:
+    sys.stdout.write(shaper_table(markdown=args.markdown))
+    return 0
+
+
+def _run_figures(args) -> int:
+    for path in make_figures(args.outdir, quick=args.quick):
+        print(f'wrote {path}')
+    return 0
 
 
 def _run_design(args) -> int:
     omega_n = args.omega_n if args.omega_n is not None else 2.0 * math.pi * args.freq_hz
-    if args.shaper != 'pei' and args.design != 'exact':
-        raise DesignError(f'--design applies to --shaper pei only (got --shaper {args.shaper})')
+    if not _uses(args.shaper, 'method') and args.design != 'exact':
+        raise DesignError(f'--design applies to --shaper {_users("method")} only (got '
+                          f'--shaper {args.shaper})')
     train = make_shaper(args.shaper, zeta=args.zeta, omega_n=omega_n, vtol=args.vtol,
                         humps=args.humps, method=args.design)
     data = report(train, shaper=args.shaper, zeta=args.zeta, omega_n=omega_n, vtol=args.vtol,
@@ -590,22 +626,20 @@ def _run_design(args) -> int:
     return 0
 
 
+def _run(argv: Optional[Sequence[str]]) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] not in SUBCOMMANDS and argv[0] not in ('-h', '--help'):
+        argv.insert(0, 'design')  # the default subcommand
+    args = _parser().parse_args(argv)
+    if args.command is None:
+        raise DesignError(f'name a subcommand ({", ".join(SUBCOMMANDS)}) or the design '
+                          'arguments')
+    return args.run(args)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the CLI on ``argv`` (default: sys.argv[1:]); return the exit status (2: error)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        if argv and argv[0] == 'figures':
-            args = _figures_parser().parse_args(argv[1:])
-            for path in make_figures(args.outdir, quick=args.quick):
-                print(f'wrote {path}')
-            return 0
-        return _run_design(_design_parser().parse_args(argv))
-    except (DesignError, ValueError, OSError) as error:
-        # The core names its options as Python arguments; say them as this CLI's flags.
-        message = str(error).replace("method='exact'", '--design exact')
-        message = message.replace("method='fit'", '--design fit')
-        print(f'{PROG}: error: {message}', file=sys.stderr)
-        return 2
+    return cli.run_main(PROG, _run, argv, errors=(ValueError, OSError))
 
 
 if __name__ == '__main__':

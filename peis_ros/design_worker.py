@@ -1,14 +1,15 @@
 """
 Shaper designs in a separate process, so that the node's samples never wait for one.
 
-A live retune is checked by designing the new shaper: milliseconds of Python and numpy (tens
-for a refused three-hump PEI). In a thread of the node's process that work would still hold
-the GIL the samples need (measured in docs/benchmarks.md: hundreds of missed ticks at 1 kHz);
-in a process of its own it holds nothing of theirs. :class:`DesignWorker` keeps one worker
-process, started with the node in the background by multiprocessing's ``spawn`` (the node's
+A live retune is checked by designing the new shaper (its cost: docs/benchmarks.md). In a
+thread of the node's process that work would still hold the GIL the samples need (missed
+ticks at 1 kHz, docs/benchmarks.md); in a process of its own it holds nothing of theirs.
+:class:`DesignWorker` keeps one worker process, started by :meth:`DesignWorker.start` (the
+node calls it at start-up) in the background by multiprocessing's ``spawn`` (the node's
 process has DDS threads, which ``fork`` would not carry over). It is sent a ShaperConfig and
 sends back the designed ImpulseTrain, or the ConfigError saying why there is none.
-Discretizing is cheap (well under a millisecond) and stays with the caller.
+Discretizing is cheap and stays with the caller. The worker imports the configuration layer
+(:mod:`peis_ros.config`) and the core only: no ROS module.
 
 The worker runs at the lowest CPU priority (SCHED_IDLE, else nice 19) with one BLAS thread,
 ignores SIGINT and SIGTERM (a signal to the node's process group is the node's to handle; the
@@ -17,6 +18,7 @@ worker cannot be used (it died, it cannot start), :meth:`DesignWorker.design` re
 and the caller designs in its own process.
 """
 
+from collections import OrderedDict
 import concurrent.futures
 import contextlib
 import ctypes
@@ -24,15 +26,19 @@ import multiprocessing
 import os
 import signal
 import threading
-from typing import Optional
+from typing import Optional, Union
 
-from peis_ros.params import ConfigError, design_train, ShaperConfig
+from peis_ros.compat import pool_processes
+from peis_ros.config import build_shaper, ConfigError, design_train, realize, ShaperConfig
+from peis_ros.config import ShaperDesign
 from peis_ros.shapers import ImpulseTrain
 
-__all__ = ['DesignWorker', 'DESIGN_TIMEOUT_S']
+__all__ = ['DesignWorker', 'DesignCache', 'DESIGN_TIMEOUT_S', 'DESIGN_CACHE_SIZE']
 
 # Longest a design may take in the worker before the change is refused.
 DESIGN_TIMEOUT_S = 30.0
+# Shaper designs (and refusals) a DesignCache keeps, for retunes back to earlier values.
+DESIGN_CACHE_SIZE = 32
 # Niceness of the worker process (19 is the lowest priority).
 WORKER_NICE = 19
 _SINGLE_THREADED = dict.fromkeys(('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'),
@@ -75,7 +81,12 @@ def _design(config: ShaperConfig):
 
 
 class DesignWorker:
-    """One worker process designing shapers on request, started at the first request."""
+    """
+    One worker process designing shapers on request.
+
+    :meth:`start` starts it in the background; without that call the first :meth:`design`
+    starts it. A worker lost (it died, a design timed out) is replaced at the next request.
+    """
 
     def __init__(self, timeout_s: float = DESIGN_TIMEOUT_S):
         self._timeout_s = timeout_s
@@ -179,7 +190,7 @@ class DesignWorker:
 
     def close(self) -> None:
         """
-        End the worker at once, a design in progress with it; later requests return None.
+        End the worker at once, a design in progress with it; later requests raise ConfigError.
 
         The worker is killed (it ignores SIGINT and SIGTERM): waiting for a design to finish
         could hold the node's shutdown for seconds.
@@ -189,7 +200,7 @@ class DesignWorker:
             pool, self._pool = self._pool, None
         if pool is None:
             return
-        processes = list((getattr(pool, '_processes', None) or {}).values())
+        processes = pool_processes(pool)
         # Killed before the pool shuts down: a worker still starting (reading its start-up
         # data) would otherwise find the pool's semaphores gone and print a traceback.
         for process in processes:
@@ -199,3 +210,49 @@ class DesignWorker:
         for process in processes:
             with contextlib.suppress(OSError, ValueError, AttributeError):
                 process.join(1.0)
+
+
+class DesignCache:
+    """
+    The designs of the configurations asked for, the most recent ``size`` kept.
+
+    Refusals are cached too (a design that fails takes the longest). ``enabled`` does not
+    change the design, so switching the bypass never designs anything. Designs run in
+    ``worker`` when there is one (and it can), else in the caller's process.
+    """
+
+    def __init__(self, sample_period: float, worker: Optional[DesignWorker] = None,
+                 size: int = DESIGN_CACHE_SIZE):
+        self.sample_period = sample_period
+        self.worker = worker
+        self.size = size
+        self._designs: 'OrderedDict[ShaperConfig, Union[ShaperDesign, str]]' = OrderedDict()
+
+    def __len__(self) -> int:
+        """Return the number of designs (and refusals) kept."""
+        return len(self._designs)
+
+    def design(self, config: ShaperConfig) -> ShaperDesign:
+        """Return the design of ``config`` at the sample period; raise ConfigError why not."""
+        key = config._replace(enabled=True)
+        cached = self._designs.get(key)
+        if cached is None:
+            try:
+                cached = self._build(key)
+            except ConfigError as error:
+                cached = str(error)
+            self._designs[key] = cached
+            while len(self._designs) > self.size:
+                self._designs.popitem(last=False)
+        else:
+            self._designs.move_to_end(key)
+        if isinstance(cached, str):
+            raise ConfigError(cached)
+        return cached._replace(config=config)
+
+    def _build(self, config: ShaperConfig) -> ShaperDesign:
+        if self.worker is not None:
+            train = self.worker.design(config)
+            if train is not None:
+                return realize(config, train, self.sample_period)
+        return build_shaper(config, self.sample_period)

@@ -1,84 +1,62 @@
 """
-Parameters of the peis_shaper node: declarations, checks and the shaper they describe.
+The peis_shaper node's parameters as ROS sees them: descriptors built from the config layer.
 
-No node here, only data and pure functions, so the checks can be tested without ROS: the node
-declares every :class:`ParameterSpec` with its descriptor, checks the values with
-:func:`check_value` and builds its shaper with :func:`build_shaper`.
+The parameters themselves (names, defaults, ranges, choices, descriptions) and the shaper they
+describe are data in :mod:`peis_ros.config`, which imports no ROS; this module adds what
+``declare_parameter`` needs (ParameterType, ParameterDescriptor), the per-channel parameters
+(their type choices are the codec table of :mod:`peis_ros.channels`), and the declaration of
+a parameter with an error that names the bad value. The names of the config layer are
+re-exported here for the node and its tests.
 """
 
 import re
-from typing import Any, Dict, NamedTuple, Optional, Tuple
+from typing import List, Tuple
 
-from peis_ros.discrete import DiscreteShaper, DISCRETIZATION_METHODS, discretize
-from peis_ros.shapers import DESIGN_METHODS, ImpulseTrain, make_shaper, SHAPER_NAMES
+from peis_ros import config
+from peis_ros.channels import CHANNEL_TYPES
+# Re-exported: the node and its tests import the configuration through this module.
+from peis_ros.config import build_shaper, check_value, ConfigError, design_train  # noqa: F401
+from peis_ros.config import DISCRETIZATIONS, EXECUTORS, MAX_SPAN_SAMPLES, MODES  # noqa: F401
+from peis_ros.config import realize, RELIABILITIES, ShaperConfig, ShaperDesign  # noqa: F401
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.parameter import Parameter
 
 __all__ = [
     'ConfigError', 'ParameterSpec', 'NODE_PARAMETERS', 'SHAPER_PARAMETERS', 'CHANNEL_TYPES',
-    'MODES', 'EXECUTORS', 'RELIABILITIES', 'channel_parameters', 'check_value',
-    'check_channel_name', 'ShaperConfig', 'ShaperDesign', 'build_shaper', 'design_train',
-    'realize',
+    'OUTPUT_PARAMETERS', 'STARTUP_PARAMETERS', 'MODES', 'EXECUTORS', 'RELIABILITIES',
+    'channel_parameters', 'check_value', 'check_channel_name', 'ShaperConfig', 'ShaperDesign',
+    'build_shaper', 'design_train', 'realize', 'PARAMETER_TYPES', 'type_word_of', 'declare',
+    'integers_as_doubles', 'format_value',
 ]
 
-CHANNEL_TYPES = ('float64', 'float64_multi_array', 'joint_state', 'twist', 'twist_stamped')
-MODES = ('timer', 'message')
-EXECUTORS = ('single_threaded', 'events')
-RELIABILITIES = ('reliable', 'best_effort')
-# The names the core accepts (one source of truth).
-DISCRETIZATIONS = DISCRETIZATION_METHODS
-
-# ParameterType names used in messages to users, as they would write them in YAML.
-_TYPE_WORDS = {
-    ParameterType.PARAMETER_BOOL: 'a bool (true or false)',
-    ParameterType.PARAMETER_INTEGER: 'an integer',
-    ParameterType.PARAMETER_DOUBLE: 'a double',
-    ParameterType.PARAMETER_STRING: 'a string',
-    ParameterType.PARAMETER_STRING_ARRAY: 'a list of strings',
+# The ParameterType of each config-layer parameter type.
+PARAMETER_TYPES = {
+    'bool': ParameterType.PARAMETER_BOOL, 'integer': ParameterType.PARAMETER_INTEGER,
+    'double': ParameterType.PARAMETER_DOUBLE, 'string': ParameterType.PARAMETER_STRING,
+    'string_array': ParameterType.PARAMETER_STRING_ARRAY,
 }
+_KINDS = {value: kind for kind, value in PARAMETER_TYPES.items()}
 
 
-# Longest shaper (samples) the node accepts: 200 s at 1 kHz, a PEI-IS3 of a 0.01 Hz mode. The
-# streaming buffer is 2 (span + 1) x axes floats, 3.2 MB per axis at this bound.
-MAX_SPAN_SAMPLES = 200_000
+def type_word_of(parameter_type: int) -> str:
+    """Return a ParameterType as a user writes it: 'a double', 'unset', 'an array'..."""
+    if parameter_type == ParameterType.PARAMETER_NOT_SET:
+        return 'unset'
+    kind = _KINDS.get(parameter_type)
+    return config.TYPE_WORDS[kind] if kind is not None else 'an array'
 
 
-class ConfigError(ValueError):
-    """A parameter value the node cannot run with; the message says which and why."""
+class ParameterSpec(config.ParameterSpec):
+    """A config-layer parameter with its ROS type and descriptor."""
 
-
-class ParameterSpec(NamedTuple):
-    """
-    One declared parameter: name, default, descriptor content and allowed string values.
-
-    ``default`` None means "no default": the parameter is declared with its type only and is
-    unset unless given (``type_`` says which type).
-    """
-
-    name: str
-    default: Any
-    description: str
-    read_only: bool = False
-    minimum: Optional[float] = None
-    maximum: Optional[float] = None
-    choices: Tuple[str, ...] = ()
-    type_: Optional[int] = None
-    constraints: str = ''
+    __slots__ = ()
 
     @property
     def parameter_type(self) -> int:
         """Return the rcl_interfaces ParameterType of the parameter."""
-        if self.type_ is not None:
-            return self.type_
-        if isinstance(self.default, bool):
-            return ParameterType.PARAMETER_BOOL
-        if isinstance(self.default, int):
-            return ParameterType.PARAMETER_INTEGER
-        if isinstance(self.default, float):
-            return ParameterType.PARAMETER_DOUBLE
-        if isinstance(self.default, str):
-            return ParameterType.PARAMETER_STRING
-        return ParameterType.PARAMETER_STRING_ARRAY
+        return PARAMETER_TYPES[self.kind]
 
     def descriptor(self) -> ParameterDescriptor:
         """Return the descriptor ``ros2 param describe`` shows: statically typed, with range."""
@@ -98,104 +76,14 @@ class ParameterSpec(NamedTuple):
                     from_value=float(self.minimum), to_value=float(self.maximum), step=0.0)]
         return descriptor
 
-    def type_word(self) -> str:
-        """Return the type as a user writes it: 'a double', 'a list of strings'..."""
-        return _TYPE_WORDS[self.parameter_type]
+
+def _ros(specs) -> Tuple[ParameterSpec, ...]:
+    return tuple(ParameterSpec(*spec) for spec in specs)
 
 
-# The parameters that define the shaper; all writable at run time.
-SHAPER_PARAMETERS = (
-    ParameterSpec(
-        'shaper', 'pei',
-        'Input shaper: pei (PEI-IS, robust, see humps and vtol), zv, zvd, zvdd, zvddd, '
-        'ei (vtol), ei2, ei3 (5 % humps) or none (no shaping).',
-        choices=SHAPER_NAMES),
-    ParameterSpec(
-        'humps', 2,
-        'Humps of the PEI sensitivity curve (shaper pei only): 1, 2 or 3. More humps: wider '
-        'insensitivity, 2, 3 or 4 half damped periods of delay.',
-        minimum=1, maximum=3),
-    ParameterSpec(
-        'zeta', 0.05,
-        'Damping ratio of the mode to cancel (0 <= zeta < 1; 0.0 undamped).',
-        minimum=0.0, maximum=0.99),
-    ParameterSpec(
-        'omega_n', 12.566370614359172,
-        'Natural frequency of the mode to cancel, rad/s (2*pi*f for f in Hz; default 2 Hz).',
-        minimum=1e-3, maximum=1e5),
-    ParameterSpec(
-        'vtol', 0.05,
-        'Tolerable residual vibration, a fraction (0.05 = 5 %): the hump height of pei and '
-        'ei (ignored by the other shapers).',
-        minimum=1e-3, maximum=0.5),
-    ParameterSpec(
-        'design', 'exact',
-        "PEI design: exact (hump peaks solved to equal vtol) or fit (the paper's formulas, "
-        'only on their validity region).',
-        choices=DESIGN_METHODS),
-    ParameterSpec(
-        'discretization', 'exact',
-        'How impulses between samples are realized: exact (discrete ZV factors: unit DC gain '
-        'and exact notches), linear (split between neighbouring samples) or round.',
-        choices=DISCRETIZATIONS),
-    ParameterSpec(
-        'enabled', True,
-        'false: pass the input through unshaped (bumpless); true: shape it.'),
-)
-
-# Writable parameters that do not change the shaper.
-OUTPUT_PARAMETERS = (
-    ParameterSpec(
-        'publish_when_settled', True,
-        'Timer mode: keep publishing at rate_hz when the output has settled (controllers '
-        'expect a steady stream); false: publish only while the output moves.'),
-    ParameterSpec(
-        'input_timeout_s', 0.5,
-        'Timer mode, twist and twist_stamped channels: seconds (steady clock, or simulated time '
-        'with use_sim_time) without an '
-        'accepted input after which the velocity command is brought to zero, shaped (a source '
-        'that died must not leave its last velocity streaming); 0: never. Position channels '
-        'hold their last setpoint.',
-        minimum=0.0, maximum=3600.0),
-)
-
-# Read-only parameters fixed at start-up.
-STARTUP_PARAMETERS = (
-    ParameterSpec(
-        'rate_hz', 100.0,
-        'Sample rate, Hz: the timer rate (mode timer) or the expected message rate (mode '
-        'message). The shaper is discretized at 1/rate_hz.',
-        read_only=True, minimum=1.0, maximum=10000.0),
-    ParameterSpec(
-        'mode', 'timer',
-        'timer: sample the latest input at rate_hz (zero-order hold) and publish every tick; '
-        'message: every input message is one sample at 1/rate_hz, published at once.',
-        read_only=True, choices=MODES),
-    ParameterSpec(
-        'channels', ['setpoint'],
-        'Names of the setpoint streams to shape; each has <name>.type, .input_topic, '
-        '.output_topic, .axes and .joints parameters.',
-        read_only=True, constraints='names of letters, digits and _, starting with a letter'),
-    ParameterSpec(
-        'qos_depth', 10,
-        'History depth of the input subscriptions and output publishers.',
-        read_only=True, minimum=1, maximum=10000),
-    ParameterSpec(
-        'qos_reliability', 'reliable',
-        'Reliability of the input subscriptions and output publishers.',
-        read_only=True, choices=RELIABILITIES),
-    ParameterSpec(
-        'max_axes', 256,
-        'Largest number of values per message; larger messages are dropped (too_large).',
-        read_only=True, minimum=1, maximum=65536),
-    ParameterSpec(
-        'executor', 'single_threaded',
-        'rclpy executor of the samples (the parameter services have a thread of their own): '
-        'single_threaded (rclpy.executors.SingleThreadedExecutor) or events '
-        '(rclpy.experimental.EventsExecutor: a fraction of the CPU per callback).',
-        read_only=True, choices=EXECUTORS),
-)
-
+SHAPER_PARAMETERS = _ros(config.SHAPER_PARAMETERS)
+OUTPUT_PARAMETERS = _ros(config.OUTPUT_PARAMETERS)
+STARTUP_PARAMETERS = _ros(config.STARTUP_PARAMETERS)
 NODE_PARAMETERS = SHAPER_PARAMETERS + OUTPUT_PARAMETERS + STARTUP_PARAMETERS
 
 _CHANNEL_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
@@ -216,139 +104,79 @@ def check_channel_name(name: str) -> str:
 
 def channel_parameters(channel: str, max_axes: int) -> Tuple[ParameterSpec, ...]:
     """Return the read-only per-channel parameters ``<channel>.type`` etc."""
-    return (
-        ParameterSpec(
-            f'{channel}.type', 'float64_multi_array',
-            'Message type of the channel: float64, float64_multi_array (ros2_control '
-            'forward_command_controller), joint_state (position and velocity shaped), twist '
-            'or twist_stamped.',
-            read_only=True, choices=CHANNEL_TYPES),
-        ParameterSpec(
-            f'{channel}.input_topic', channel,
-            'Topic the setpoints come in on (relative names resolve in the node namespace).',
-            read_only=True),
-        ParameterSpec(
-            f'{channel}.output_topic', f'{channel}_shaped',
-            'Topic the shaped setpoints go out on.', read_only=True),
-        ParameterSpec(
-            f'{channel}.axes', 0,
-            'Number of values (joints for joint_state) per message; 0: fixed by the first '
-            'message.', read_only=True, minimum=0, maximum=max_axes),
-        ParameterSpec(
-            f'{channel}.joints', None,
-            'joint_state only: joint names in output order; inputs are mapped by name and must '
-            'name exactly these joints. Unset: the names of the first message.',
-            read_only=True, type_=ParameterType.PARAMETER_STRING_ARRAY),
-    )
+    return _ros(config.channel_parameters(channel, max_axes, CHANNEL_TYPES))
 
 
-def check_value(spec: ParameterSpec, value: Any) -> Any:
-    """Check a value the descriptor cannot check (string choices); return it or raise."""
-    if spec.choices and value not in spec.choices:
-        raise ConfigError(f'{spec.name}={value!r} is not one of: {", ".join(spec.choices)}')
+def format_value(value) -> str:
+    """Return a parameter value as a user would write it in YAML."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(format_value(v) for v in value) + ']'
+    return str(value)
+
+
+def declare(node, spec: ParameterSpec):
+    """Declare ``spec`` on ``node``; return its value, or raise ConfigError naming a bad one."""
+    default = spec.default if spec.default is not None else Parameter.Type(spec.parameter_type)
+    try:
+        value = node.declare_parameter(spec.name, default, spec.descriptor()).value
+    except (InvalidParameterTypeException, InvalidParameterValueException):
+        value = _declare_given_value(node, spec)
+    if value is not None:
+        try:
+            check_value(spec, value)
+        except ConfigError as error:
+            raise ConfigError(f'{error} ({spec.description})') from None
     return value
 
 
-class ShaperConfig(NamedTuple):
-    """The shaper parameters, as the node holds them."""
-
-    shaper: str
-    humps: int
-    zeta: float
-    omega_n: float
-    vtol: float
-    design: str
-    discretization: str
-    enabled: bool
-
-    @classmethod
-    def from_mapping(cls, values: Dict[str, Any]) -> 'ShaperConfig':
-        """Build from a name -> value mapping holding at least the shaper parameters."""
-        return cls(**{name: values[name] for name in cls._fields})
-
-    def summary(self) -> str:
-        """Return the values that define the shaper, e.g. for error messages."""
-        return (f'shaper={self.shaper}, humps={self.humps}, zeta={self.zeta:g}, '
-                f'omega_n={self.omega_n:g} rad/s, vtol={self.vtol:g}, design={self.design}, '
-                f'discretization={self.discretization}')
-
-
-class ShaperDesign(NamedTuple):
-    """A designed shaper: the continuous train and its realization at the node's rate."""
-
-    config: ShaperConfig
-    train: ImpulseTrain
-    discrete: DiscreteShaper
-
-    @property
-    def active_train(self) -> ImpulseTrain:
-        """Return the train the node applies: the identity when shaping is disabled."""
-        return self.train if self.config.enabled else ImpulseTrain.identity()
-
-    @property
-    def active_discrete(self) -> DiscreteShaper:
-        """Return the discrete shaper the node applies: the identity when shaping is disabled."""
-        if self.config.enabled:
-            return self.discrete
-        return DiscreteShaper.identity(self.discrete.sample_period)
-
-
-def design_train(config: ShaperConfig) -> ImpulseTrain:
+def _declare_given_value(node, spec: ParameterSpec):
     """
-    Design the continuous shaper ``config`` describes (the costly part of build_shaper).
+    Declare ``spec`` whose given value failed the descriptor; convert it or explain.
 
-    Raises
-    ------
-    ConfigError
-        With the core's reason when the design is impossible.
-
+    The given value is read through a dynamically typed declaration (the only public way
+    to see an override rclpy refused). An integer for a double parameter, the commonest
+    slip (``zeta: 0``), is taken as that double.
     """
-    for spec in SHAPER_PARAMETERS:
-        if spec.choices:
-            check_value(spec, getattr(config, spec.name))
-    try:
-        return make_shaper(config.shaper, zeta=config.zeta, omega_n=config.omega_n,
-                           vtol=config.vtol, humps=config.humps, method=config.design)
-    except ValueError as error:
-        raise ConfigError(str(error)) from None
-
-
-def realize(config: ShaperConfig, train: ImpulseTrain, sample_period: float) -> ShaperDesign:
-    """
-    Discretize ``train`` (designed from ``config``) at ``sample_period`` (s).
-
-    Raises
-    ------
-    ConfigError
-        With the core's reason when the discretization is impossible (rate too low).
-
-    """
-    try:
-        if config.shaper == 'none':
-            discrete = DiscreteShaper.identity(sample_period)
-        else:
-            discrete = discretize(train, sample_period, method=config.discretization)
-    except ValueError as error:
-        raise ConfigError(str(error)) from None
-    if discrete.span > MAX_SPAN_SAMPLES:
-        # The streaming buffer holds 2 (span + 1) samples per axis: refuse before allocating.
-        lowest = config.omega_n * discrete.span / MAX_SPAN_SAMPLES
+    probe = node.declare_parameter(spec.name, None, ParameterDescriptor(dynamic_typing=True))
+    given, given_type = probe.value, probe.type_.value
+    node.undeclare_parameter(spec.name)
+    expected = spec.parameter_type
+    if given_type == ParameterType.PARAMETER_INTEGER and \
+            expected == ParameterType.PARAMETER_DOUBLE:
+        value = float(given)
+        node.get_logger().info(f'{spec.name}: integer {given} read as {value!r}')
+    elif given_type != expected:
+        hint = ''
+        if given_type == ParameterType.PARAMETER_DOUBLE and \
+                expected == ParameterType.PARAMETER_INTEGER and float(given).is_integer():
+            hint = f' (write {int(given)})'
         raise ConfigError(
-            f'omega_n={config.omega_n:g} rad/s at {1.0 / sample_period:g} Hz: the shaper spans '
-            f'{discrete.span} samples ({discrete.duration:g} s), more than the '
-            f'{MAX_SPAN_SAMPLES} the node buffers; use omega_n >= {lowest:.4g} rad/s or a '
-            'lower rate_hz')
-    return ShaperDesign(config, train, discrete)
+            f'{spec.name}={format_value(given)} is {type_word_of(given_type)}; it must be '
+            f'{spec.type_word()}{hint}: {spec.description}')
+    else:
+        value = given
+    try:
+        return node.declare_parameter(spec.name, value, spec.descriptor(),
+                                      ignore_override=True).value
+    except InvalidParameterValueException:
+        raise ConfigError(
+            f'{spec.name}={format_value(value)} is outside [{spec.minimum:g}, '
+            f'{spec.maximum:g}]: {spec.description}') from None
 
 
-def build_shaper(config: ShaperConfig, sample_period: float) -> ShaperDesign:
-    """
-    Design and discretize the shaper ``config`` describes at ``sample_period`` (s).
-
-    Raises
-    ------
-    ConfigError
-        With the core's reason when the design or its discretization is impossible.
-
-    """
-    return realize(config, design_train(config), sample_period)
+def integers_as_doubles(node, parameters: List[Parameter]) -> List[Parameter]:
+    """Return ``parameters`` with an integer sent to a double parameter made a double."""
+    converted = []
+    for parameter in parameters:
+        if parameter.type_ == Parameter.Type.INTEGER and node.has_parameter(parameter.name) \
+                and node.describe_parameter(parameter.name).type == \
+                ParameterType.PARAMETER_DOUBLE:
+            parameter = Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
+        converted.append(parameter)
+    return converted

@@ -22,11 +22,13 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from peis_ros.channels import Codec, DROP_REASONS, InputRejected, make_codec
+from peis_ros.compat import guard_clock_subscription
+from peis_ros.compat import new_single_threaded_executor, ServiceNode, spin_events_once
 from peis_ros.design_worker import DesignWorker
 from peis_ros.discrete import min_sample_rate
 from peis_ros.params import build_shaper, channel_parameters, check_channel_name, check_value
 from peis_ros.params import ConfigError, EXECUTORS, NODE_PARAMETERS, OUTPUT_PARAMETERS
-from peis_ros.params import ParameterSpec
+from peis_ros.params import ParameterSpec, type_word_of
 from peis_ros.params import realize, SHAPER_PARAMETERS, ShaperConfig, ShaperDesign
 from peis_ros.streaming import StreamingShaper
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
@@ -35,7 +37,7 @@ from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
 from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_service import ParameterService
@@ -73,22 +75,11 @@ MAX_HISTORY_BYTES = 256 * 2 ** 20
 SWITCH_INTERVAL_S = 2e-4
 # Seconds destroy_node waits for the parameter thread to end.
 PARAMETER_THREAD_JOIN_S = 2.0
-# executor events: spin_once timeout (s); rclpy's EventsExecutor only runs callbacks this way.
-EVENTS_SPIN_TIMEOUT_S = 0.1
 # use_sim_time: a forward jump of the node clock by more than this (s) is counted as a jump.
 CLOCK_JUMP_FORWARD_S = 1.0
 
 _SHAPER_NAMES = frozenset(spec.name for spec in SHAPER_PARAMETERS)
 _WRITABLE = {spec.name: spec for spec in SHAPER_PARAMETERS + OUTPUT_PARAMETERS}
-_TYPE_NAMES = {
-    ParameterType.PARAMETER_NOT_SET: 'unset', ParameterType.PARAMETER_BOOL: 'a bool',
-    ParameterType.PARAMETER_INTEGER: 'an integer', ParameterType.PARAMETER_DOUBLE: 'a double',
-    ParameterType.PARAMETER_STRING: 'a string',
-}
-
-
-def _type_name(parameter_type: int) -> str:
-    return _TYPE_NAMES.get(parameter_type, 'an array')
 
 
 def _format(value) -> str:
@@ -347,7 +338,7 @@ class ShaperNode(Node):
                     expected == ParameterType.PARAMETER_INTEGER and float(given).is_integer():
                 hint = f' (write {int(given)})'
             raise ConfigError(
-                f'{spec.name}={_format(given)} is {_type_name(given_type)}; it must be '
+                f'{spec.name}={_format(given)} is {type_word_of(given_type)}; it must be '
                 f'{spec.type_word()}{hint}: {spec.description}')
         else:
             value = given
@@ -439,11 +430,6 @@ class ShaperNode(Node):
         changes = {p.name: p.value for p in parameters if p.name in _WRITABLE}
         if not changes:
             return SetParametersResult(successful=True)
-        for name, value in changes.items():
-            try:
-                check_value(_WRITABLE[name], value)
-            except ConfigError as error:
-                return SetParametersResult(successful=False, reason=str(error))
         shaper_changes = {n: v for n, v in changes.items() if n in _SHAPER_NAMES}
         if shaper_changes:
             current = self._design.config
@@ -510,7 +496,7 @@ class ShaperNode(Node):
 
     def _build(self, config: ShaperConfig) -> ShaperDesign:
         """Design ``config`` in the worker process if there is one, else here."""
-        if self._worker is not None and config.shaper != 'none':
+        if self._worker is not None:
             train = self._worker.design(config)
             if train is not None:
                 return realize(config, train, self._sample_period)
@@ -671,20 +657,15 @@ class ShaperNode(Node):
         negative one, out of the executor, ending the node; the subscription's callback is
         wrapped so such a message is counted (``clock_rejected``) and ignored.
         """
-        subscription = getattr(getattr(self, '_time_source', None), '_clock_sub', None)
-        if subscription is None or not callable(getattr(subscription, 'callback', None)):
-            return
-        take = subscription.callback
-
-        def guarded(msg) -> None:
-            if msg.clock.sec < 0:
-                self._clock_rejected += 1
-                self._warn(('clock_rejected',), lambda: (
-                    f'ignored /clock at {msg.clock.sec} s {msg.clock.nanosec} ns: a negative '
-                    f'time ({self._clock_rejected} so far)'))
-                return
-            take(msg)
-        subscription.callback = guarded
+        def reject(msg) -> bool:
+            if msg.clock.sec >= 0:
+                return False
+            self._clock_rejected += 1
+            self._warn(('clock_rejected',), lambda: (
+                f'ignored /clock at {msg.clock.sec} s {msg.clock.nanosec} ns: a negative '
+                f'time ({self._clock_rejected} so far)'))
+            return True
+        guard_clock_subscription(self, reject)
 
     def _on_clock_jump(self, jump: TimeJump) -> None:
         """
@@ -792,8 +773,7 @@ class ShaperNode(Node):
             'impulses': str(len(design.active_train)),
             'taps': str(len(discrete)),
             'rate_hz': repr(self._rate_hz),
-            'min_rate_hz': repr(float(min_sample_rate(train))) if config.shaper != 'none'
-            else '0.0',
+            'min_rate_hz': repr(float(min_sample_rate(train))),
             'mode': self._mode,
             'executor': self.executor_name,
             'timer_overruns': str(self._timer_overruns),
@@ -879,7 +859,7 @@ class _ParameterHost:
                            enable_rosout=False, start_parameter_services=False)
         # rclpy's ParameterService, its services on the helper, its calls to the node (it
         # holds a weak reference to the proxy: keep the proxy).
-        self.proxy = _ServiceNode(node, self.helper)
+        self.proxy = ServiceNode(node, self.helper)
         self.service = ParameterService(self.proxy)
         if sys.getswitchinterval() > SWITCH_INTERVAL_S:
             sys.setswitchinterval(SWITCH_INTERVAL_S)
@@ -898,7 +878,7 @@ class _ParameterHost:
         while True:
             try:
                 while self.node.context.ok() and not self._closing:
-                    self.executor.spin_once(timeout_sec=EVENTS_SPIN_TIMEOUT_S)
+                    spin_events_once(self.executor)
                 return
             except Exception as error:
                 # See spin(): after shutdown the context goes away under the executor. Before
@@ -916,26 +896,6 @@ class _ParameterHost:
         self.helper.destroy_node()
 
 
-class _ServiceNode:
-    """The node as rclpy's ParameterService sees it, creating its services on ``helper``."""
-
-    def __init__(self, node: Node, helper: Node):
-        self._node = node
-        self._helper = helper
-
-    def get_name(self) -> str:
-        """Return the node's name (the services are ``<name>/set_parameters`` etc.)."""
-        return self._node.get_name()
-
-    def create_service(self, *args, **kwargs):
-        """Create a service on the helper node."""
-        return self._helper.create_service(*args, **kwargs)
-
-    def __getattr__(self, name):
-        """Forward everything else (the parameter methods) to the node."""
-        return getattr(self._node, name)
-
-
 def spin(node: Node, executor_name: str = 'single_threaded') -> None:
     """
     Spin ``node`` with the executor ``executor_name`` (one of EXECUTORS) until shutdown.
@@ -951,11 +911,7 @@ def spin(node: Node, executor_name: str = 'single_threaded') -> None:
             from rclpy.experimental import EventsExecutor
             executor = EventsExecutor(context=context)
         else:
-            # A signal in __init__ (the context shut down under it) leaves an executor whose
-            # __del__ fails on a missing attribute, with a traceback: give it the attribute.
-            executor = SingleThreadedExecutor.__new__(SingleThreadedExecutor)
-            executor._sigint_gc = None
-            executor.__init__(context=context)
+            executor = new_single_threaded_executor(context)
     except Exception:
         if context.ok():
             raise
@@ -964,7 +920,7 @@ def spin(node: Node, executor_name: str = 'single_threaded') -> None:
         executor.add_node(node)
         if executor_name == 'events':
             while context.ok():
-                executor.spin_once(timeout_sec=EVENTS_SPIN_TIMEOUT_S)
+                spin_events_once(executor)
         else:
             executor.spin()
     except Exception:

@@ -18,7 +18,7 @@ import functools
 import math
 import numbers
 import types
-from typing import Dict, NamedTuple, Optional, Sequence, Tuple
+from typing import Callable, Dict, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 from scipy import optimize
@@ -26,7 +26,8 @@ from scipy import optimize
 __all__ = [
     'ImpulseTrain', 'ZVFactor', 'PEIParameters', 'SHAPER_NAMES', 'DESIGN_METHODS',
     'zv', 'zvd', 'ei', 'ei2', 'ei3', 'pei', 'pei_parameters', 'pei_from_perturbations',
-    'hump_peaks', 'make_shaper',
+    'hump_peaks', 'make_shaper', 'ShaperKind', 'SHAPERS', 'shaper_kind', 'shaper_family',
+    'shaper_label', 'DESIGN_ARGUMENTS', 'HUMP_COUNTS',
 ]
 
 # Times closer than this (relative to the train's duration) are one impulse.
@@ -827,14 +828,16 @@ def pei_parameters(zeta: float, vtol: float = 0.05, humps: int = 1,
             raise ValueError(
                 f"the paper's {humps}-hump PEI fit is only valid for zeta in [{zlo:g}, "
                 f'{zhi:g}] and vtol in [{vlo:g}, {vhi:g}] (got zeta={zeta:g}, vtol={vtol:g}); '
-                "use method='exact'")
+                "use the exact design (method='exact': the node's design parameter exact, "
+                "the tools' --design exact)")
         return _fit(humps, zeta, vtol)
     params = _solve_exact(humps, zeta, vtol)
     if params is None:
         limit = _pei_limit(humps, zeta)
         if limit is None or limit >= vtol:
             raise ValueError(f'the exact {humps}-hump PEI design did not converge at '
-                             f"zeta={zeta:g}, vtol={vtol:g}; try method='fit' or another vtol")
+                             f'zeta={zeta:g}, vtol={vtol:g}; try another vtol, or the '
+                             "paper's fit (method='fit', --design fit)")
         raise ValueError(
             f'vtol={vtol:g}: {humps}-hump PEI has no solution above vtol={limit:.3g} at '
             f'zeta={zeta:g} (its perturbation would pass {PERTURBATION_MAX:g}); lower vtol '
@@ -889,29 +892,130 @@ def pei_from_perturbations(humps: int, eps: float, delta: Optional[float] = None
 
 
 # --------------------------------------------------------------------------------------------
-# One entry point for tools and the node.
+# The registry: one row per shaper, read by make_shaper, the node's parameters, the CLI, the
+# demo and the docs. A new shaper is a design function (above) and a row (below).
 
-SHAPER_NAMES = ('pei', 'zv', 'zvd', 'zvdd', 'zvddd', 'ei', 'ei2', 'ei3', 'none')
+# Keyword arguments a design function may take; a row's ``uses`` names those it takes.
+DESIGN_ARGUMENTS = ('zeta', 'omega_n', 'vtol', 'humps', 'method')
+# Hump counts a shaper with a ``humps`` argument can be designed for.
+HUMP_COUNTS = (1, 2, 3)
+
+FitRegion = Tuple[Tuple[float, float], Tuple[float, float]]
+
+
+class ShaperKind(NamedTuple):
+    """
+    One registered shaper: its name, how it is designed, which design values it reads.
+
+    Attributes
+    ----------
+    name : str
+        The value of the ``shaper`` parameter (``--shaper`` of the CLIs).
+    label : str
+        Display name; ``{humps}`` is replaced by the hump count (``'PEI-IS{humps}'``).
+    design : callable
+        The design function, called with the keyword arguments named by ``uses``; returns
+        an :class:`ImpulseTrain` or raises ValueError saying why it cannot.
+    uses : tuple of str
+        The design arguments (of ``DESIGN_ARGUMENTS``) the shaper reads; the others are ignored.
+    humps : int or None
+        Humps of its sensitivity curve (0: no shaping); None when set by the ``humps`` argument.
+    family : str
+        Shapers of one family differ by their hump count (``'zvd'``: ZVD, ZVDD, ZVDDD); the
+        comparisons set one shaper of each family side by side.
+    summary : str
+        One line for parameter descriptions, ``--help`` and the docs.
+    fit_region : mapping or None
+        For shapers made of curve fits: hump count -> ((zeta min, max), (vtol min, max)), the
+        region the fits were made for; None for closed-form designs.
+
+    """
+
+    name: str
+    label: str
+    design: Callable[..., ImpulseTrain]
+    uses: Tuple[str, ...]
+    humps: Optional[int]
+    family: str
+    summary: str
+    fit_region: Optional[Mapping[int, FitRegion]] = None
+
+    def hump_count(self, humps: int = 1) -> int:
+        """Return the humps of the shaper designed with the ``humps`` argument."""
+        return int(humps) if self.humps is None else self.humps
+
+    def label_for(self, humps: int = 1) -> str:
+        """Return the display name of the shaper designed with the ``humps`` argument."""
+        return self.label.format(humps=self.hump_count(humps))
+
+    def train_name(self, humps: int = 1) -> str:
+        """Return the ``ImpulseTrain.name`` of its designs (``'pei2'``, ``'zvd'``...)."""
+        return self.name if self.humps is not None else f'{self.name}{int(humps)}'
+
+
+def _identity(**_) -> ImpulseTrain:
+    return ImpulseTrain.identity()
+
+
+SHAPERS = (
+    ShaperKind('pei', 'PEI-IS{humps}', pei, ('zeta', 'omega_n', 'vtol', 'humps', 'method'),
+               None, 'pei', 'PEI-IS, robust: humps of height vtol, designed exact or fit',
+               PEI_FIT_REGION),
+    ShaperKind('zv', 'ZV', zv, ('zeta', 'omega_n'), 1, 'zv', 'zero vibration, shortest'),
+    ShaperKind('zvd', 'ZVD', functools.partial(zvd, 1), ('zeta', 'omega_n'), 1, 'zvd',
+               'zero vibration and derivative'),
+    ShaperKind('zvdd', 'ZVDD', functools.partial(zvd, 2), ('zeta', 'omega_n'), 2, 'zvd',
+               'ZV cubed'),
+    ShaperKind('zvddd', 'ZVDDD', functools.partial(zvd, 3), ('zeta', 'omega_n'), 3, 'zvd',
+               'ZV to the fourth'),
+    ShaperKind('ei', 'EI', ei, ('zeta', 'omega_n', 'vtol'), 1, 'ei',
+               'extra insensitive, one hump of height vtol',
+               {1: ((0.0, EI_MAX_ZETA[1]), (0.0, EI_MAX_VTOL))}),
+    ShaperKind('ei2', '2H-EI', ei2, ('zeta', 'omega_n'), 2, 'ei',
+               'two-hump EI, humps of 5 %', {2: ((0.0, EI_MAX_ZETA[2]), (0.05, 0.05))}),
+    ShaperKind('ei3', '3H-EI', ei3, ('zeta', 'omega_n'), 3, 'ei',
+               'three-hump EI, humps of 5 %', {3: ((0.0, EI_MAX_ZETA[3]), (0.05, 0.05))}),
+    ShaperKind('none', 'no shaping', _identity, (), 0, 'none', 'the identity: no shaping'),
+)
+
+SHAPER_NAMES = tuple(kind.name for kind in SHAPERS)
+_KINDS = {kind.name: kind for kind in SHAPERS}
+
+
+def shaper_kind(shaper: str) -> ShaperKind:
+    """Return the registry row of ``shaper``; raise ValueError naming the choices."""
+    kind = _KINDS.get(shaper) if isinstance(shaper, str) else None
+    if kind is None:
+        raise ValueError(f'shaper={shaper!r} is not one of: {", ".join(SHAPER_NAMES)}')
+    return kind
+
+
+def shaper_family(family: str, humps: int) -> Optional[ShaperKind]:
+    """Return the shaper of ``family`` with ``humps`` humps (a ``humps``-argument one fits any)."""
+    for kind in SHAPERS:
+        if kind.family == family and kind.humps in (None, humps):
+            return kind
+    return None
+
+
+def shaper_label(train_name: str) -> str:
+    """Return the display name of a train by its name: 'PEI-IS2', 'ZVDD', '2H-EI'..."""
+    for kind in SHAPERS:
+        counts = HUMP_COUNTS if kind.humps is None else (kind.humps,)
+        for humps in counts:
+            if kind.train_name(humps) == train_name:
+                return kind.label_for(humps)
+    return train_name
 
 
 def make_shaper(shaper: str, *, zeta: float, omega_n: float, vtol: float = 0.05,
                 humps: int = 1, method: str = 'exact') -> ImpulseTrain:
     """
-    Build a shaper by name (one of ``SHAPER_NAMES``); arguments a shaper ignores are unused.
+    Build a shaper by name (a row of ``SHAPERS``); arguments it does not use are ignored.
 
     ``'none'`` is the identity (no shaping); ``humps`` and ``method`` are for ``'pei'``,
     ``vtol`` for ``'pei'`` and ``'ei'`` (``'ei2'`` and ``'ei3'`` are fixed at 5 %).
     """
-    if shaper == 'none':
-        return ImpulseTrain.identity()
-    if shaper == 'pei':
-        return pei(humps, vtol, method, zeta=zeta, omega_n=omega_n)
-    if shaper in ('zv', 'zvd', 'zvdd', 'zvddd'):
-        return zvd(len(shaper) - 2, zeta=zeta, omega_n=omega_n)
-    if shaper == 'ei':
-        return ei(vtol, zeta=zeta, omega_n=omega_n)
-    if shaper == 'ei2':
-        return ei2(zeta=zeta, omega_n=omega_n)
-    if shaper == 'ei3':
-        return ei3(zeta=zeta, omega_n=omega_n)
-    raise ValueError(f'shaper={shaper!r} is not one of {", ".join(SHAPER_NAMES)}')
+    kind = shaper_kind(shaper)
+    given = {'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol, 'humps': humps, 'method': method}
+    return kind.design(**{name: given[name] for name in kind.uses})

@@ -13,7 +13,7 @@ import subprocess
 import sys
 
 import numpy as np
-from peis_ros import design
+from peis_ros import design, shapers
 from peis_ros.discrete import discretize
 from peis_ros.params import build_shaper, NODE_PARAMETERS, SHAPER_PARAMETERS, ShaperConfig
 from peis_ros.sensitivity import insensitivity, residual_vibration
@@ -250,3 +250,21 @@ def test_design_notches_of_products_and_ei():
     (peak, ratio), = design.hump_peaks_between(ei, 0.05, 3.0, notches)
     assert peak == pytest.approx(0.05, rel=0.1)
     assert math.isclose(residual_vibration(ei, 0.05, 3.0 * ratio), peak, rel_tol=1e-9)
+
+
+def test_shapers_subcommand_lists_the_registry_and_docs_hold_it(capsys):
+    """``peis_design shapers`` lists every registered shaper; docs/node.md holds its table."""
+    status, out, _ = run_cli(capsys, 'shapers')
+    assert status == 0
+    for kind in shapers.SHAPERS:
+        assert re.search(rf'^{kind.name}\s', out, re.M), kind.name
+    status, table, _ = run_cli(capsys, 'shapers', '--markdown')
+    docs = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'docs',
+                        'node.md')
+    with open(docs) as stream:
+        text = stream.read()
+    current = text.split('<!-- shapers -->\n')[1].split('<!-- end shapers -->')[0]
+    assert current == table, 'docs/node.md: regenerate with peis_design shapers --markdown'
+    # The CLI's choices and the node's parameter are the registry's.
+    assert set(design.DESIGN_SHAPERS) | {'none'} == set(shapers.SHAPER_NAMES)
+    assert SHAPER_PARAMETERS[0].choices == shapers.SHAPER_NAMES

@@ -1,0 +1,107 @@
+"""
+Every place peis_ros reaches into rclpy's or the standard library's internals, in one module.
+
+Each workaround names the behaviour it works around; test/test_compat.py checks that
+behaviour and fails loudly when an rclpy (or Python) upgrade changes it, so an upgrade shows
+which workaround can go or must change. rclpy is imported inside the functions only: the
+design worker imports this module (for :func:`pool_processes`) and must not import ROS.
+"""
+
+import concurrent.futures
+from typing import Callable, List
+
+__all__ = ['pool_processes', 'guard_clock_subscription', 'new_single_threaded_executor',
+           'ServiceNode', 'spin_events_once', 'EVENTS_SPIN_TIMEOUT_S']
+
+# rclpy.experimental.EventsExecutor: spin_once timeout (s) of the loops that spin it.
+EVENTS_SPIN_TIMEOUT_S = 0.1
+
+
+def pool_processes(pool: concurrent.futures.ProcessPoolExecutor) -> List:
+    """
+    Return the worker processes (multiprocessing.Process) of ``pool``; [] if unknown.
+
+    Works around: ProcessPoolExecutor has no public way to reach its workers, and its
+    ``shutdown`` waits for a running task (it cannot end a design in progress). The pool keeps
+    them in the private ``_processes`` dict (pid -> Process).
+    """
+    return list((getattr(pool, '_processes', None) or {}).values())
+
+
+def guard_clock_subscription(node, reject: Callable[[object], bool]) -> bool:
+    """
+    Wrap the callback of ``node``'s /clock subscription to drop the messages ``reject`` picks.
+
+    A message ``reject`` returns True for is not passed on. Return False when the
+    subscription cannot be found (no use_sim_time).
+
+    Works around: rclpy's TimeSource turns every /clock message into an rclpy Time, which
+    raises ValueError for a negative time, out of the executor, ending the node. The
+    subscription is the private ``node._time_source._clock_sub``, its callback attribute
+    ``callback``.
+    """
+    subscription = getattr(getattr(node, '_time_source', None), '_clock_sub', None)
+    if subscription is None or not callable(getattr(subscription, 'callback', None)):
+        return False
+    take = subscription.callback
+
+    def guarded(msg) -> None:
+        if not reject(msg):
+            take(msg)
+    subscription.callback = guarded
+    return True
+
+
+def new_single_threaded_executor(context):
+    """
+    Return ``rclpy.executors.SingleThreadedExecutor(context=context)``.
+
+    Works around: a signal during the executor's ``__init__`` (the context shut down under
+    it) leaves an object whose ``__del__`` reads ``_sigint_gc``, which ``__init__`` had not
+    set yet: an AttributeError traceback at exit. The attribute is set before ``__init__``.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+    executor = SingleThreadedExecutor.__new__(SingleThreadedExecutor)
+    executor._sigint_gc = None
+    executor.__init__(context=context)
+    return executor
+
+
+def spin_events_once(executor, timeout_sec: float = EVENTS_SPIN_TIMEOUT_S) -> None:
+    """
+    Run one pass of an rclpy.experimental.EventsExecutor.
+
+    Works around: in this rclpy, ``EventsExecutor.spin()`` runs no callbacks; only
+    ``spin_once`` loops do. Callers loop on this while their context is ok.
+    """
+    executor.spin_once(timeout_sec=timeout_sec)
+
+
+class ServiceNode:
+    """
+    ``node`` as rclpy's ParameterService sees it: services created on ``helper``.
+
+    Works around: ParameterService can only serve the parameters of the node it creates its
+    services on, and a node's services are served by whatever executor spins it. To serve a
+    node's parameters from another thread, ParameterService is given this proxy: it creates
+    the services on the helper node (spun in that thread) and forwards everything else, the
+    parameter methods its callbacks call, to the node. It relies on ParameterService using
+    only ``get_name`` and ``create_service`` at construction (and holding a weak reference:
+    the caller keeps the proxy).
+    """
+
+    def __init__(self, node, helper):
+        self._node = node
+        self._helper = helper
+
+    def get_name(self) -> str:
+        """Return the node's name (the services are ``<name>/set_parameters`` etc.)."""
+        return self._node.get_name()
+
+    def create_service(self, *args, **kwargs):
+        """Create a service on the helper node."""
+        return self._helper.create_service(*args, **kwargs)
+
+    def __getattr__(self, name):
+        """Forward everything else (the parameter methods) to the node."""
+        return getattr(self._node, name)

@@ -1,0 +1,156 @@
+"""
+The rclpy and standard-library behaviours peis_ros.compat works around, checked.
+
+Each test fails when the behaviour it names changes (an rclpy or Python upgrade): its message
+says which workaround can go or must change.
+"""
+
+import concurrent.futures
+import multiprocessing
+import os
+import subprocess
+import sys
+import textwrap
+
+from builtin_interfaces.msg import Time as TimeMsg
+from peis_ros import compat
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_service import ParameterService
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+
+
+@pytest.fixture
+def context(ros_domain_id):
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+def _pid():
+    return os.getpid()
+
+
+def test_pool_processes_are_the_pools_workers():
+    """The pool keeps its workers in ``_processes`` (pool_processes reads it)."""
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=1, mp_context=multiprocessing.get_context('spawn'))
+    try:
+        pid = pool.submit(_pid).result(60)
+        assert isinstance(getattr(pool, '_processes', None), dict), \
+            'ProcessPoolExecutor._processes is gone: compat.pool_processes must change'
+        processes = compat.pool_processes(pool)
+        assert [p.pid for p in processes] == [pid]
+        assert all(isinstance(p, multiprocessing.process.BaseProcess) for p in processes)
+    finally:
+        pool.shutdown()
+
+
+def test_rclpy_time_still_refuses_a_negative_clock():
+    """The time source makes a Time of every /clock message: a negative one raises (the guard)."""
+    with pytest.raises(ValueError, match='negative'):
+        Time.from_msg(TimeMsg(sec=-1, nanosec=0))
+
+
+def test_clock_subscription_is_reachable_and_guarded(context):
+    """The private ``_time_source._clock_sub.callback``: found, wrapped, rejecting."""
+    node = rclpy.create_node('compat_clock', context=context,
+                             parameter_overrides=[Parameter('use_sim_time', value=True)])
+    try:
+        subscription = getattr(getattr(node, '_time_source', None), '_clock_sub', None)
+        assert subscription is not None and callable(subscription.callback), \
+            'rclpy moved the /clock subscription: compat.guard_clock_subscription must change'
+        rejected = []
+        assert compat.guard_clock_subscription(
+            node, lambda msg: rejected.append(msg) or msg.clock.sec < 0)
+        node._time_source._clock_sub.callback(Clock(clock=TimeMsg(sec=-5)))  # no exception
+        node._time_source._clock_sub.callback(Clock(clock=TimeMsg(sec=7)))
+        assert len(rejected) == 2
+        assert node.get_clock().now().nanoseconds == 7_000_000_000
+    finally:
+        node.destroy_node()
+
+
+def test_executor_del_still_needs_sigint_gc():
+    """The executor's __del__ reads ``_sigint_gc``, set late in __init__."""
+    executor = SingleThreadedExecutor.__new__(SingleThreadedExecutor)
+    with pytest.raises(AttributeError, match='_sigint_gc'):
+        executor.__del__()
+    executor._sigint_gc = None  # collected quietly
+
+
+def test_new_single_threaded_executor_works(context):
+    executor = compat.new_single_threaded_executor(context)
+    assert isinstance(executor, SingleThreadedExecutor)
+    executor.shutdown()
+
+
+def test_parameter_service_uses_only_get_name_and_create_service():
+    """The parameter service builds on ``get_name`` and ``create_service`` only."""
+    class Minimal:
+        def __init__(self):
+            self.services = []
+
+        def get_name(self):
+            return 'minimal'
+
+        def create_service(self, _type, name, _callback, **_):
+            self.services.append(name)
+
+        def __getattr__(self, name):
+            raise AssertionError(f'ParameterService now uses node.{name}: compat.ServiceNode '
+                                 'must forward it to the right node')
+
+    node = Minimal()
+    ParameterService(node)
+    assert 'minimal/set_parameters' in node.services
+
+
+def test_events_executor_spin_still_runs_no_callbacks(ros_domain_id):
+    """The events executor's spin() runs no callbacks (compat.spin_events_once loops instead)."""
+    code = textwrap.dedent(f"""
+        import os, threading, time
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id={ros_domain_id})
+        node = rclpy.create_node('compat_events', context=context)
+        ticks = []
+        node.create_timer(0.01, lambda: ticks.append(1))
+        executor = EventsExecutor(context=context)
+        executor.add_node(node)
+        threading.Thread(target=executor.spin, daemon=True).start()
+        time.sleep(1.0)
+        spun = len(ticks)
+        ticks.clear()
+        print('spin', spun, flush=True)
+        os._exit(0)
+    """)
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=60)
+    assert 'spin ' in done.stdout, done.stderr
+    spun = int(done.stdout.split('spin ')[1].split()[0])
+    assert spun == 0, ('EventsExecutor.spin() runs callbacks now: compat.spin_events_once '
+                       'loops can become spin()')
+
+
+def test_spin_events_once_runs_callbacks(context):
+    from rclpy.experimental import EventsExecutor
+    node = rclpy.create_node('compat_events_once', context=context)
+    ticks = []
+    node.create_timer(0.01, lambda: ticks.append(1))
+    executor = EventsExecutor(context=context)
+    executor.add_node(node)
+    try:
+        for _ in range(50):
+            compat.spin_events_once(executor, 0.05)
+            if ticks:
+                break
+        assert ticks
+    finally:
+        executor.shutdown()
+        node.destroy_node()
