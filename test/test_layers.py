@@ -7,10 +7,11 @@ import sys
 # Modules of ROS (rclpy and the message packages); none may be imported by the pure layers.
 ROS_PREFIXES = ('rclpy', 'rcl_interfaces', 'rpyutils', 'builtin_interfaces', 'std_msgs',
                 'sensor_msgs', 'geometry_msgs', 'diagnostic_msgs', 'rosgraph_msgs')
-PURE_MODULES = ('peis_ros.shapers', 'peis_ros.discrete', 'peis_ros.sensitivity',
-                'peis_ros.streaming', 'peis_ros.plant', 'peis_ros.config',
-                'peis_ros.design_worker', 'peis_ros.compat',
-                'peis_ros.cli', 'peis_ros.design')
+PURE_MODULES = ('peis_ros.impulse_train', 'peis_ros.pei', 'peis_ros.shapers',
+                'peis_ros.discrete', 'peis_ros.sensitivity', 'peis_ros.streaming',
+                'peis_ros.plant', 'peis_ros.config', 'peis_ros.design_worker',
+                'peis_ros.runtime', 'peis_ros.compat', 'peis_ros.cli', 'peis_ros.design',
+                'peis_ros.figures')
 
 
 def _ros_modules_after(code):
