@@ -78,7 +78,14 @@ class MemoryBudget:
 
 
 class Throttle:
-    """Remembers when each key was last let through: one message per key per period."""
+    """
+    Remembers when each key was last let through: one message per key per period.
+
+    The node throttles its log here, not through rclpy: rclpy's logger inspects the caller's
+    frame and source file on every call, throttled or not (its cost: bench/bench_callbacks.py,
+    docs/benchmarks.md), which a stream of bad messages would pay per message, and retunes in
+    the parameter thread while the samples wait for the GIL.
+    """
 
     def __init__(self):
         self._last: Dict[tuple, float] = {}

@@ -37,7 +37,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 
 __all__ = ['ShaperNode', 'main', 'spin', 'ConfigError']
 
@@ -87,10 +87,11 @@ class ShaperNode(Node):
         except BaseException:  # e.g. a signal shut the context down meanwhile
             self.destroy_node()
             raise
+        channels = ', '.join(f'{c.name} ({c.codec.type_name}: {c.input_topic} -> '
+                             f'{c.output_topic})' for c in self._channels)
         self.get_logger().info(
-            f'shaping {", ".join(self._describe_channel(c) for c in self._channels)} with '
-            f'{diagnostics.describe_design(self._design)} at {self._rate_hz:g} Hz, mode '
-            f'{self._mode}')
+            f'shaping {channels} with {diagnostics.describe_design(self._design)} at '
+            f'{self._rate_hz:g} Hz, mode {self._mode}')
 
     def destroy_node(self) -> None:
         """Stop the design worker and the parameter thread, then destroy the node."""
@@ -219,11 +220,6 @@ class ShaperNode(Node):
         channel.output_topic = channel.publisher.topic_name
         return channel
 
-    @staticmethod
-    def _describe_channel(channel: Channel) -> str:
-        return (f'{channel.name} ({channel.codec.type_name}: {channel.input_topic} -> '
-                f'{channel.output_topic})')
-
     def _check_history(self, design: ShaperDesign) -> None:
         """Raise ConfigError if the streams' histories at ``design``'s span are too large."""
         self._budget.check_span(design.active_discrete.span,
@@ -346,14 +342,7 @@ class ShaperNode(Node):
         self._log('warn', key, message, WARN_THROTTLE_S)
 
     def _log(self, level: str, key, message, period_s: float) -> None:
-        """
-        Log ``message()`` at ``level`` unless the same ``key`` was logged in ``period_s``.
-
-        Throttled here, not by rclpy: rclpy's logger inspects the caller's frame and source
-        file on every call, throttled or not (its cost: bench/bench_callbacks.py,
-        docs/benchmarks.md), which a stream of bad messages would pay per message, and
-        retunes in the parameter thread while the samples wait for the GIL.
-        """
+        """Log ``message()`` at ``level`` unless ``key`` was logged in ``period_s`` (Throttle)."""
         if not self._throttle.due(key, time.monotonic(), period_s):
             return
         # One call site per severity: rclpy refuses a call site whose severity changes.
@@ -379,12 +368,10 @@ class ShaperNode(Node):
             'designs_in_worker': str(self._worker.designs if self._worker else 0),
             'clock_jumps': str(self._clock_jumps), 'clock_rejected': str(self._clock_rejected),
         }
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [diagnostics.shaper_status(name, hardware_id, self._design, counters)]
-        array.status += [diagnostics.channel_status(name, hardware_id, c)
-                         for c in self._channels]
-        self._diagnostics_publisher.publish(array)
+        self._diagnostics_publisher.publish(DiagnosticArray(
+            header=Header(stamp=self.get_clock().now().to_msg()),
+            status=[diagnostics.shaper_status(name, hardware_id, self._design, counters)]
+            + [diagnostics.channel_status(name, hardware_id, c) for c in self._channels]))
 
 
 def main(args=None) -> int:
