@@ -12,8 +12,10 @@ checked by :meth:`ShaperConfig.check` on its way into :func:`design_train`.
 
 from typing import Any, Dict, NamedTuple, Optional, Tuple
 
+from peis_ros.auto import UNCERTAINTY_MAX, UNCERTAINTY_MIN
 from peis_ros.discrete import DiscreteShaper, DISCRETIZATION_METHODS, discretize
-from peis_ros.shapers import DESIGN_METHODS, ImpulseTrain, make_shaper, SHAPER_NAMES, SHAPERS
+from peis_ros.shapers import DEFAULT_UNCERTAINTY, DESIGN_METHODS, ImpulseTrain, make_shaper
+from peis_ros.shapers import SHAPER_NAMES, SHAPERS
 
 __all__ = [
     'ConfigError', 'ParameterSpec', 'NODE_PARAMETERS', 'SHAPER_PARAMETERS', 'OUTPUT_PARAMETERS',
@@ -117,13 +119,19 @@ SHAPER_PARAMETERS = (
         minimum=1e-3, maximum=1e5),
     ParameterSpec(
         'vtol', 0.05,
-        'Tolerable residual vibration, a fraction (0.05 = 5 %): the hump height of '
-        f'{_users("vtol")} (ignored by the other shapers).',
+        'Tolerable residual vibration, a fraction (0.05 = 5 %): the hump height, or the bound '
+        f'on the uncertainty band, of {_users("vtol")} (ignored by the other shapers).',
         minimum=1e-3, maximum=0.5),
+    ParameterSpec(
+        'uncertainty', DEFAULT_UNCERTAINTY,
+        f'Fractional uncertainty u of omega_n (used by {_users("uncertainty")}; 0.3 for '
+        '+-30 %): the band omega_n (1 - u) to omega_n (1 + u) on which V <= vtol.',
+        minimum=UNCERTAINTY_MIN, maximum=UNCERTAINTY_MAX),
     ParameterSpec(
         'design', 'exact',
         f'Design method (used by {_users("method")}): exact (hump peaks solved to equal vtol) '
-        "or fit (the paper's formulas, only on their validity region).",
+        "or fit (the published formulas: the paper's for pei, only on their region; "
+        "Singhose's EI fits, 5 % only for ei2 and ei3).",
         choices=DESIGN_METHODS),
     ParameterSpec(
         'discretization', 'exact',
@@ -237,6 +245,7 @@ class ShaperConfig(NamedTuple):
     design: str
     discretization: str
     enabled: bool
+    uncertainty: float = DEFAULT_UNCERTAINTY
 
     @classmethod
     def from_mapping(cls, values: Dict[str, Any]) -> 'ShaperConfig':
@@ -258,7 +267,9 @@ class ShaperConfig(NamedTuple):
         """Return the values that define the shaper, e.g. for error messages."""
         return (f'shaper={self.shaper}, humps={self.humps}, zeta={self.zeta:g}, '
                 f'omega_n={self.omega_n:g} rad/s, vtol={self.vtol:g}, design={self.design}, '
-                f'discretization={self.discretization}')
+                f'discretization={self.discretization}'
+                + (f', uncertainty={self.uncertainty:g}'
+                   if self.shaper in _users('uncertainty').split(', ') else ''))
 
 
 class ShaperDesign(NamedTuple):
@@ -294,7 +305,8 @@ def design_train(config: ShaperConfig) -> ImpulseTrain:
     config.check()
     try:
         return make_shaper(config.shaper, zeta=config.zeta, omega_n=config.omega_n,
-                           vtol=config.vtol, humps=config.humps, method=config.design)
+                           vtol=config.vtol, humps=config.humps, method=config.design,
+                           uncertainty=config.uncertainty)
     except ValueError as error:
         raise ConfigError(str(error)) from None
 

@@ -7,7 +7,8 @@ taps the node would run and their residual vibration at the design notches; ``--
 ``--yaml`` (a parameter file for the ``peis_shaper`` node) are for machines; ``--plot`` and
 ``--step-plot`` draw the sensitivity curve and step responses. ``peis_design figures OUTDIR``
 regenerates the comparison figures in the style of Rew, Ha and Kim (Automatica 2013);
-``peis_design shapers`` lists the registered shapers (:data:`peis_ros.shapers.SHAPERS`).
+``peis_design shapers`` lists the registered shapers (:data:`peis_ros.shapers.SHAPERS`);
+``peis_design auto-table`` prints the table of what ``shaper: auto`` picks (README).
 ``peis_design design ...`` is the same as ``peis_design ...``.
 
 Also runnable as ``python -m peis_ros.design``. Pure numpy/scipy/matplotlib: no ROS needed.
@@ -20,11 +21,13 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 from peis_ros import cli
+from peis_ros.auto import auto_table, choose_shaper, format_auto_table
 from peis_ros.discrete import DISCRETIZATION_METHODS, discretize, min_sample_rate
 # The paper-style figures and the comparisons (peis_ros.figures), re-exported.
 from peis_ros.figures import COMPARED_FAMILIES, comparison_shapers, FIGURES, make_figures
-from peis_ros.sensitivity import residual_vibration, tolerable_bands
-from peis_ros.shapers import DESIGN_METHODS, HUMP_COUNTS, ImpulseTrain, make_shaper
+from peis_ros.sensitivity import residual_vibration, tolerable_band
+from peis_ros.shapers import DEFAULT_UNCERTAINTY, DESIGN_METHODS, HUMP_COUNTS, ImpulseTrain
+from peis_ros.shapers import make_shaper
 from peis_ros.shapers import shaper_kind
 from peis_ros.shapers import shaper_label as _label_of_name
 from peis_ros.shapers import SHAPERS
@@ -53,9 +56,13 @@ def shaper_label(train: ImpulseTrain) -> str:
     return _label_of_name(train.name)
 
 
-def hump_count(shaper: str, humps: int) -> int:
-    """Return the hump count a shaper is compared at: ``humps`` for pei, fixed for the others."""
-    return shaper_kind(shaper).hump_count(humps)
+def hump_count(shaper: str, humps: int, train: Optional[ImpulseTrain] = None) -> int:
+    """
+    Return the hump count a shaper is compared at: ``humps`` for pei, fixed for the others.
+
+    ``si`` and ``auto`` take that of the designed ``train`` (SI: its hump peaks on the band).
+    """
+    return shaper_kind(shaper).hump_count(humps, train)
 
 
 def design_notches(train: ImpulseTrain, zeta: float, omega_n: float) -> np.ndarray:
@@ -101,20 +108,26 @@ def hump_peaks_between(shaper, zeta: float, omega_n: float, notches: Sequence[fl
 
 
 def _band_summary(shaper, zeta, omega_n, vtol):
-    bands = tolerable_bands(shaper, zeta, omega_n, vtol)
-    return [[float(lo), float(hi)] for lo, hi in bands], float(sum(hi - lo for lo, hi in bands))
+    """Return the contiguous band around omega_n with V <= vtol (as a list) and its width."""
+    band = tolerable_band(shaper, zeta, omega_n, vtol)
+    if band is None:
+        return [], 0.0
+    return [[float(band[0]), float(band[1])]], float(band[1] - band[0])
 
 
 def report(train: ImpulseTrain, *, shaper: str, zeta: float, omega_n: float, vtol: float,
            humps: int, method: str, rate_hz: Optional[float] = None,
-           discretization: str = 'exact') -> Dict:
+           discretization: str = 'exact', uncertainty: Optional[float] = None,
+           choice=None) -> Dict:
     """
     Return every number the CLI shows about a design, as plain JSON-ready values.
 
     Keys: the inputs, ``label``, ``eps``/``delta`` (PEI), ``duration_s``, ``tau_d_s``,
     ``bands`` and ``insensitivity`` (at ``vtol``), ``notches`` and ``humps_peaks`` of the
     continuous design, ``impulses`` and ``min_rate_hz``; with ``rate_hz``, ``discrete``: the
-    taps and the discrete design's V at every notch, its humps and insensitivity.
+    taps and the discrete design's V at every notch, its humps and insensitivity. With
+    ``choice`` (an :class:`peis_ros.auto.AutoChoice`), ``auto``: the chosen shaper, its
+    duration and worst V over the band, the runners up and the candidates refused (and why).
     """
     tau_d = math.pi / (omega_n * math.sqrt(1.0 - zeta * zeta))
     bands, width = _band_summary(train, zeta, omega_n, vtol)
@@ -123,7 +136,7 @@ def report(train: ImpulseTrain, *, shaper: str, zeta: float, omega_n: float, vto
         'shaper': shaper, 'label': shaper_label(train), 'name': train.name,
         'zeta': zeta, 'omega_n': omega_n, 'frequency_hz': omega_n / (2.0 * math.pi),
         'vtol': vtol, 'design': method, 'discretization': discretization,
-        'humps': hump_count(shaper, humps),
+        'humps': hump_count(shaper, humps, train), 'uncertainty': uncertainty,
         'eps': train.design.get('eps'), 'delta': train.design.get('delta'),
         'duration_s': train.duration, 'tau_d_s': tau_d,
         'duration_tau_d': train.duration / tau_d,
@@ -135,6 +148,16 @@ def report(train: ImpulseTrain, *, shaper: str, zeta: float, omega_n: float, vto
                      for t, a in zip(train.times, train.amplitudes)],
         'min_rate_hz': min_sample_rate(train),
     }
+    if choice is not None:
+        out['auto'] = {
+            'choice': choice.chosen.name, 'label': choice.chosen.label,
+            'band': list(choice.band), 'duration_s': choice.chosen.duration,
+            'worst_v': choice.chosen.worst,
+            'runners_up': [{'name': e.name, 'label': e.label, 'duration_s': e.duration,
+                            'worst_v': e.worst} for e in choice.runners_up],
+            'not_meeting': [{'name': e.name, 'label': e.label, 'reason': e.reason}
+                            for e in choice.evaluations if not e.meets],
+        }
     if rate_hz is not None:
         discrete = discretize(train, 1.0 / rate_hz, method=discretization)
         d_bands, d_width = _band_summary(discrete, zeta, omega_n, vtol)
@@ -179,6 +202,18 @@ def format_text(data: Dict) -> str:
         f"mode: zeta = {data['zeta']:g}, omega_n = {data['omega_n']:.6g} rad/s "
         f"({data['frequency_hz']:.6g} Hz), tau_d = {data['tau_d_s']:.9f} s",
     ]
+    auto = data.get('auto')
+    if auto is not None:
+        lo, hi = auto['band']
+        lines.append(f"auto: {auto['label']} is the shortest shaper with V <= "
+                     f"{_percent(data['vtol'])} on omega/omega_n in [{lo:.4g}, {hi:.4g}] "
+                     f"(uncertainty {data['uncertainty']:g}): {auto['duration_s']:.6g} s, "
+                     f"worst V {_percent(auto['worst_v'])}")
+        for e in auto['runners_up']:
+            lines.append(f"  runner up: {e['label']}, {e['duration_s']:.6g} s, worst V "
+                         f"{_percent(e['worst_v'])}")
+        for e in auto['not_meeting']:
+            lines.append(f"  not meeting the band: {e['label']}: {e['reason']}")
     if data['eps'] is not None:
         lines.append(f"eps = {data['eps']:.9f}")
     if data['delta'] is not None:
@@ -263,6 +298,7 @@ def format_yaml(data: Dict) -> str:
         f"    zeta: {_yaml_float(data['zeta'])}",
         f"    omega_n: {_yaml_float(data['omega_n'])}",
         f"    vtol: {_yaml_float(data['vtol'])}",
+        f"    uncertainty: {_yaml_float(data['uncertainty'] or DEFAULT_UNCERTAINTY)}",
         f"    design: {data['design']}",
     ]
     lines.append(f"    discretization: {data['discretization']}")
@@ -326,7 +362,7 @@ def write_step_plot(path: str, train: ImpulseTrain, data: Dict, samples: int = 1
 # --------------------------------------------------------------------------------------------
 # Command line.
 
-SUBCOMMANDS = ('design', 'figures', 'shapers')
+SUBCOMMANDS = ('design', 'figures', 'shapers', 'auto-table')
 
 
 def _add_design_arguments(parser) -> None:
@@ -352,7 +388,12 @@ def _add_design_arguments(parser) -> None:
                               'insensitivity is measured at for all')
     shaping.add_argument('--design', choices=DESIGN_METHODS, default='exact',
                          help=f'{_users("method")} design: exact (hump peaks solved to vtol, '
-                              "default) or fit (the paper's formulas, on their region only)")
+                              "default) or fit (the published formulas: the paper's for pei, "
+                              "on their region only; Singhose's for ei, ei2, ei3 at 5 %%)")
+    shaping.add_argument('--uncertainty', type=cli.finite_float, default=DEFAULT_UNCERTAINTY,
+                         help=f'{_users("uncertainty")}: fractional uncertainty u of omega_n '
+                              f'(default {DEFAULT_UNCERTAINTY:g} = +-{100 * DEFAULT_UNCERTAINTY:g}'
+                              ' %%): V <= vtol on omega_n (1 -+ u)')
     digital = parser.add_argument_group('digital implementation')
     digital.add_argument('--rate-hz', type=cli.positive_float, metavar='HZ',
                          help='sample rate: print the discrete taps and their residual '
@@ -386,7 +427,7 @@ def _parser() -> cli.ArgumentParser:
                     f'Without a subcommand, "{PROG} ARGS" is "{PROG} design ARGS".',
         epilog=f'example: {PROG} --zeta 0.1 --omega-n 62.83 --vtol 0.05 --shaper pei '
                '--humps 2 --rate-hz 200 --plot pei2.png')
-    commands = parser.add_subparsers(dest='command', metavar='{design,figures,shapers}')
+    commands = parser.add_subparsers(dest='command', metavar='{' + ','.join(SUBCOMMANDS) + '}')
     design = commands.add_parser(
         'design', help='design one shaper and show it (the default)',
         description='Design an input shaper for a second-order mode and show it: impulse '
@@ -410,6 +451,12 @@ def _parser() -> cli.ArgumentParser:
                     'each reads, the region its curve fits were made for.')
     shapers.add_argument('--markdown', action='store_true', help='as a Markdown table')
     shapers.set_defaults(run=_run_shapers)
+    table = commands.add_parser(
+        'auto-table', help='print the table of what shaper: auto picks (README)',
+        description='Print, as Markdown, the shaper "shaper: auto" picks over a grid of damping '
+                    'ratios and frequency uncertainties at vtol = 5 %, with and without SI '
+                    '(the table in the README, reproducible from here).')
+    table.set_defaults(run=_run_auto_table)
     return parser
 
 
@@ -419,6 +466,8 @@ def shaper_table(markdown: bool = False) -> str:
     rows = []
     for kind in SHAPERS:
         humps = '1-3 (humps)' if kind.humps is None else str(kind.humps)
+        if kind.by_design:
+            humps = 'by design'
         label = kind.label if kind.humps is not None else kind.label.replace('{humps}', 'k')
         region = '; '.join(
             f'{h}: [{z[0]:g}, {z[1]:g}]; [{v[0]:g}, {v[1]:g}]'
@@ -440,6 +489,11 @@ def _run_shapers(args) -> int:
     return 0
 
 
+def _run_auto_table(args) -> int:
+    sys.stdout.write(format_auto_table(auto_table()))
+    return 0
+
+
 def _run_figures(args) -> int:
     for path in make_figures(args.outdir, quick=args.quick):
         print(f'wrote {path}')
@@ -451,11 +505,19 @@ def _run_design(args) -> int:
     if not _uses(args.shaper, 'method') and args.design != 'exact':
         raise DesignError(f'--design applies to --shaper {_users("method")} only (got '
                           f'--shaper {args.shaper})')
-    train = make_shaper(args.shaper, zeta=args.zeta, omega_n=omega_n, vtol=args.vtol,
-                        humps=args.humps, method=args.design)
+    choice = None
+    if args.shaper == 'auto':
+        # The report shows the whole choice, not only the train make_shaper returns.
+        choice = choose_shaper(args.zeta, omega_n, args.vtol, args.uncertainty)
+        train = choice.train
+    else:
+        train = make_shaper(args.shaper, zeta=args.zeta, omega_n=omega_n, vtol=args.vtol,
+                            humps=args.humps, method=args.design, uncertainty=args.uncertainty)
     data = report(train, shaper=args.shaper, zeta=args.zeta, omega_n=omega_n, vtol=args.vtol,
                   humps=args.humps, method=args.design, rate_hz=args.rate_hz,
-                  discretization=args.discretization)
+                  discretization=args.discretization,
+                  uncertainty=args.uncertainty if _uses(args.shaper, 'uncertainty') else None,
+                  choice=choice)
     if args.json:
         sys.stdout.write(json.dumps(data, indent=2) + '\n')
     elif args.yaml:

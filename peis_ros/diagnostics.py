@@ -40,9 +40,17 @@ def table_message(rows: Dict[str, np.ndarray], column_label: str) -> Float64Mult
 
 
 def train_message(design: ShaperDesign) -> Float64MultiArray:
-    """Return the active impulse train (~/impulse_train): time_s and amplitude rows."""
+    """
+    Return the active impulse train (~/impulse_train): time_s and amplitude rows.
+
+    With shaper auto, a third dimension (size 1) whose label says why this shaper.
+    """
     train = design.active_train
-    return table_message({'time_s': train.times, 'amplitude': train.amplitudes}, 'impulse')
+    message = table_message({'time_s': train.times, 'amplitude': train.amplitudes}, 'impulse')
+    if 'auto_report' in train.design:
+        message.layout.dim.append(MultiArrayDimension(
+            label=train.design['auto_report'], size=1, stride=1))
+    return message
 
 
 def taps_message(design: ShaperDesign) -> Float64MultiArray:
@@ -60,8 +68,9 @@ def describe_design(design: ShaperDesign) -> str:
     train = design.train
     extra = ''.join(f', {key}={train.design[key]:.6g}' for key in ('eps', 'delta')
                     if key in train.design)
+    why = f"; {train.design['auto_report']}" if 'auto_report' in train.design else ''
     return (f'{train.name} ({len(train)} impulses over {train.duration:.6g} s{extra}; '
-            f'{len(design.discrete)} taps)')
+            f'{len(design.discrete)} taps{why})')
 
 
 def _status(level, name: str, message: str, hardware_id: str,
@@ -87,6 +96,12 @@ def shaper_status(node_name: str, hardware_id: str, design: ShaperDesign,
         'impulses': str(len(design.active_train)),
         'taps': str(len(design.active_discrete)),
         **counters,
+        # si and auto: the band; auto: what it chose, its worst V on the band and why.
+        'uncertainty': repr(config.uncertainty),
+        'auto_choice': str(train.design.get('auto_choice', '')),
+        'auto_worst_v': repr(float(train.design['auto_worst']))
+        if 'auto_worst' in train.design else '',
+        'auto_report': str(train.design.get('auto_report', '')),
     }
     values['min_rate_hz'] = repr(float(min_sample_rate(train)))
     return _status(DiagnosticStatus.OK, f'{node_name}: shaper', describe_design(design),

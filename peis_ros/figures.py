@@ -14,7 +14,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 from peis_ros.discrete import DISCRETIZATION_METHODS, discretize
-from peis_ros.sensitivity import tolerable_bands
+from peis_ros.sensitivity import insensitivity
 from peis_ros.shapers import ImpulseTrain, make_shaper, pei, pei_from_perturbations
 from peis_ros.shapers import pei_parameters, shaper_family
 
@@ -92,8 +92,7 @@ def _insensitivity_sweep(humps: int, zetas) -> List[Tuple[str, List[float]]]:
         for label, train, _ in comparison_shapers(humps, float(zeta), 1.0, FIGURE_VTOL):
             value = math.nan
             if train is not None:
-                value = sum(hi - lo for lo, hi in tolerable_bands(train, float(zeta), 1.0,
-                                                                  FIGURE_VTOL))
+                value = insensitivity(train, float(zeta), 1.0, FIGURE_VTOL)
             curves.setdefault(label, []).append(value)
     # PEI first: it is the subject of the figure.
     return sorted(curves.items(), key=lambda item: not item[0].startswith('PEI'))

@@ -75,7 +75,7 @@ DESIGN_METHODS = ('exact', 'fit')
 def _check_method(method):
     if method not in DESIGN_METHODS:
         raise ValueError(f"method={method!r} must be 'exact' (numerical design) or "
-                         "'fit' (the paper's formulas)")
+                         "'fit' (the published formulas)")
     return method
 
 

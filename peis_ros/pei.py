@@ -217,8 +217,15 @@ def hump_peaks(humps: int, zeta: float, params: PEIParameters) -> Tuple[float, .
     return tuple(peak for peak, _ in humps_found)
 
 
-# Upper limit on the perturbations: a factor's delay tau_d (1 - p) must stay well above 0 (the
-# factor cancels wn / (1 - p), 20 wn at this limit).
+# Upper limit on the perturbations, and why there is one. Designs exist up to p < 1 (at p = 1
+# the factor with delay tau_d (1 - p) is the identity), but past about 0.95 they stop being the
+# shaper they are named for: the factor's notch at wn / (1 - p) leaves for 20 wn and beyond, the
+# lobes between it and its neighbours become "humps" and the constrained peak stops growing
+# with p (measured, two humps: zeta 0.3 -> 0.0994 at p 0.95, 0.1012 at 0.97, 0.0817 at 0.99;
+# zeta 0.1 -> 0.414, 0.421, 0.263), so the monotone root-finding above and the limits it
+# reports hold only below the cap. It refuses, for example, the two-hump design at zeta 0.3
+# for vtol in (0.0994, 0.1012], found near p = 0.96; the error names the limit. A factor delay
+# under tau_d / 20 also needs a sample rate above 20 / tau_d to be realized exactly.
 PERTURBATION_MAX = 0.95
 
 
@@ -465,7 +472,9 @@ def pei(humps: int = 1, vtol: float = 0.05, method: str = 'exact', *,
     Return a perturbation-based extra-insensitive shaper (PEI-IS1, -IS2 or -IS3).
 
     PEI-IS1 is ``F1 F2`` (4 impulses, 2 tau_d), PEI-IS2 ``F0 F1 F2`` (8 impulses, 3 tau_d),
-    PEI-IS3 ``F1 F2 F3 F4`` (16 impulses, 4 tau_d), with ``F0`` the ZV factor of the mode and
+    PEI-IS3 ``F1 F2 F3 F4`` (15 impulses, 4 tau_d: of the 16 products two coincide, F1 F2's
+    tau_d (1 - eps) + tau_d (1 + eps) and F3 F4's tau_d (1 - delta) + tau_d (1 + delta)),
+    with ``F0`` the ZV factor of the mode and
     ``F1, F2`` (``F3, F4``) ZV factors whose delays are ``tau_d (1 -+ eps)`` (``delta``).
     See :func:`pei_parameters` for ``vtol`` and ``method``.
     """

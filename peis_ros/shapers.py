@@ -1,5 +1,5 @@
 """
-Input shaper design: ZV, ZVD^k, EI (one to three humps) and the PEI-IS family.
+Input shaper design: ZV, ZVD^k, EI (one to three humps), SI, auto and the PEI-IS family.
 
 Pure numpy/scipy, no ROS. Every shaper is an :class:`ImpulseTrain`: impulse times in seconds
 (starting at 0, strictly increasing) and amplitudes summing to 1, for a second-order mode
@@ -13,9 +13,10 @@ delays are perturbed by ``eps`` (and ``delta`` for three humps). ``method='fit'`
 paper's design formulas (eq. 14, Table 1); ``method='exact'`` solves the paper's hump conditions
 numerically so the constrained hump peaks equal ``vtol``.
 
-This is the public module: ZV, ZVD^k and the EI fits are here, the impulse train in
-:mod:`peis_ros.impulse_train`, the PEI design in :mod:`peis_ros.pei` (both re-exported), and
-the registry :data:`SHAPERS` of every shaper the node and the tools offer.
+This is the public module: ZV, ZVD^k and the EI fits are here, the exact EI designs in
+:mod:`peis_ros.ei_exact`, SI and auto in :mod:`peis_ros.si` and :mod:`peis_ros.auto`, the
+impulse train in :mod:`peis_ros.impulse_train`, the PEI design in :mod:`peis_ros.pei` (both
+re-exported), and the registry :data:`SHAPERS` of every shaper the node and the tools offer.
 """
 
 import functools
@@ -24,7 +25,8 @@ import numbers
 from typing import Callable, Mapping, NamedTuple, Optional, Tuple
 
 import numpy as np
-from peis_ros.impulse_train import _check_omega_n, _check_vtol, _check_zeta
+from peis_ros import ei_exact
+from peis_ros.impulse_train import _check_method, _check_omega_n, _check_vtol, _check_zeta
 from peis_ros.impulse_train import DESIGN_METHODS, ImpulseTrain, ZVFactor
 # The PEI design (peis_ros.pei), re-exported: peis_ros.shapers is the public module.
 from peis_ros.pei import _ProductPRV  # noqa: F401 (tests reach it here)
@@ -36,7 +38,7 @@ __all__ = [
     'zv', 'zvd', 'ei', 'ei2', 'ei3', 'pei', 'pei_parameters', 'pei_from_perturbations',
     'hump_peaks', 'make_shaper', 'ShaperKind', 'SHAPERS', 'shaper_kind', 'shaper_family',
     'shaper_label', 'DESIGN_ARGUMENTS', 'HUMP_COUNTS', 'PEI_FIT_REGION', 'PERTURBATION_MAX',
-    'EI_MAX_ZETA', 'EI_MAX_VTOL',
+    'EI_MAX_ZETA', 'EI_MAX_VTOL', 'DEFAULT_UNCERTAINTY',
 ]
 
 
@@ -116,14 +118,20 @@ def _poly(coefficients, x):
     return sum(c * x ** i for i, c in enumerate(coefficients))
 
 
-def ei(vtol: float = 0.05, *, zeta: float, omega_n: float) -> ImpulseTrain:
+def ei(vtol: float = 0.05, method: str = 'exact', *, zeta: float,
+       omega_n: float) -> ImpulseTrain:
     """
-    Return the one-hump extra-insensitive shaper (three impulses, one damped period long).
+    Return the one-hump extra-insensitive shaper (three impulses, about one period long).
 
-    Singhose, Porter, Tuttle and Singer 1997 damped curve fit; at zeta = 0 it is the exact
-    closed form ``A = [(1+V)/4, (1-V)/2, (1+V)/4]``, ``t = [0, T/2, T]``. The residual
-    vibration peaks at about ``vtol`` at the nominal frequency.
+    ``method='exact'`` (default): amplitudes and times solved so that V = 0 at both notches
+    and the hump peak, at omega_n, equals ``vtol`` (:mod:`peis_ros.ei_exact`), zeta <= 0.5.
+    ``method='fit'``: the Singhose, Porter, Tuttle and Singer 1997 damped curve fit (the
+    numbers Klipper uses), zeta <= 0.4, vtol <= 0.2; at zeta = 0 the exact closed form
+    ``A = [(1+V)/4, (1-V)/2, (1+V)/4]``, ``t = [0, T/2, T]``. The fit's hump is only close to
+    ``vtol`` (4.9 % at zeta 0.1 for 5 %, 10.3 % at zeta 0.1 for 10 %).
     """
+    if _check_method(method) == 'exact':
+        return _ei_exact(1, vtol, zeta, omega_n)
     zeta = _check_zeta(zeta, EI_MAX_ZETA[1])
     omega_n = _check_omega_n(omega_n)
     vtol = _check_vtol(vtol)
@@ -143,35 +151,67 @@ def ei(vtol: float = 0.05, *, zeta: float, omega_n: float) -> ImpulseTrain:
         raise ValueError(f'the EI fit breaks down at zeta={zeta:g}, vtol={vtol:g} (its middle '
                          'impulse leaves the shaper); lower vtol or zeta')
     return ImpulseTrain([0.0, t2 * period, period], [a1, 1.0 - a1 - a3, a3], name='ei',
-                        design={'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol})
+                        design={'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol,
+                                'method': 'fit'})
 
 
-def _multi_hump_ei(humps, time_rows, amplitude_rows, zeta, omega_n):
+def _ei_exact(humps, vtol, zeta, omega_n):
+    """Exact EI-family train: the dimensionless design scaled to omega_n (s)."""
+    zeta = _check_zeta(zeta, ei_exact.EI_MAX_ZETA_EXACT)
+    omega_n = _check_omega_n(omega_n)
+    vtol = _check_vtol(vtol)
+    if vtol < ei_exact.EI_MIN_VTOL:
+        raise ValueError(f'vtol={vtol:g} is below {ei_exact.EI_MIN_VTOL:g}, the smallest '
+                         'tolerance the exact EI designs are solved for')
+    solved = ei_exact.design_ei(humps, zeta, vtol)
+    member = ei_exact.EI_FAMILY[humps]
+    design = {'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol, 'method': 'exact'}
+    if humps > 1:
+        design['humps'] = humps
+    return ImpulseTrain(solved.times / omega_n, solved.amplitudes / solved.amplitudes.sum(),
+                        name=member.name, design=design)
+
+
+def _multi_hump_ei(humps, time_rows, amplitude_rows, vtol, method, zeta, omega_n):
+    if _check_method(method) == 'exact':
+        return _ei_exact(humps, vtol, zeta, omega_n)
+    vtol = _check_vtol(vtol)
+    if vtol != 0.05:
+        raise ValueError(f'vtol={vtol:g}: the published {humps}-hump EI fit is for 5 % only; '
+                         "use the exact design for other tolerances (method='exact': the "
+                         "node's design parameter exact, the tools' --design exact)")
     zeta = _check_zeta(zeta, EI_MAX_ZETA[humps])
     omega_n = _check_omega_n(omega_n)
     period = 2.0 * math.pi / omega_n
     times = [0.0] + [_poly(row, zeta) * period for row in time_rows]
     amplitudes = np.array([_poly(row, zeta) for row in amplitude_rows])
     return ImpulseTrain(times, amplitudes / amplitudes.sum(), name=f'ei{humps}',
-                        design={'zeta': zeta, 'omega_n': omega_n, 'vtol': 0.05})
+                        design={'zeta': zeta, 'omega_n': omega_n, 'vtol': 0.05,
+                                'humps': humps, 'method': 'fit'})
 
 
-def ei2(*, zeta: float, omega_n: float) -> ImpulseTrain:
+def ei2(vtol: float = 0.05, method: str = 'exact', *, zeta: float,
+        omega_n: float) -> ImpulseTrain:
     """
-    Return the two-hump EI shaper at V = 5 % (Singhose 1997 damped fit), zeta <= 0.3.
+    Return the two-hump EI shaper: four impulses over about 1.5 undamped periods.
 
-    Four impulses over 1.5 undamped periods.
+    ``method='exact'`` (default): V = 0 at omega_n and at both outer notches, both hump peaks
+    equal to ``vtol``, zeta <= 0.5. ``method='fit'``: the Singhose 1997 damped fit at
+    V = 5 % (Klipper's numbers), zeta <= 0.3; its humps reach 4.6 % to 5.4 %.
     """
-    return _multi_hump_ei(2, _EI2_TIMES, _EI2_AMPLITUDES, zeta, omega_n)
+    return _multi_hump_ei(2, _EI2_TIMES, _EI2_AMPLITUDES, vtol, method, zeta, omega_n)
 
 
-def ei3(*, zeta: float, omega_n: float) -> ImpulseTrain:
+def ei3(vtol: float = 0.05, method: str = 'exact', *, zeta: float,
+        omega_n: float) -> ImpulseTrain:
     """
-    Return the three-hump EI shaper at V = 5 % (Singhose 1997 damped fit), zeta <= 0.2.
+    Return the three-hump EI shaper: five impulses over about 2 undamped periods.
 
-    Five impulses over 2 undamped periods.
+    ``method='exact'`` (default): V = 0 at four notches, the three hump peaks (the middle one
+    at omega_n) equal to ``vtol``, zeta <= 0.5. ``method='fit'``: the Singhose 1997 damped fit
+    at V = 5 % (Klipper's numbers), zeta <= 0.2; its humps reach up to 5.5 %.
     """
-    return _multi_hump_ei(3, _EI3_TIMES, _EI3_AMPLITUDES, zeta, omega_n)
+    return _multi_hump_ei(3, _EI3_TIMES, _EI3_AMPLITUDES, vtol, method, zeta, omega_n)
 
 
 # --------------------------------------------------------------------------------------------
@@ -179,9 +219,11 @@ def ei3(*, zeta: float, omega_n: float) -> ImpulseTrain:
 # demo and the docs. A new shaper is a design function (above) and a row (below).
 
 # Keyword arguments a design function may take; a row's ``uses`` names those it takes.
-DESIGN_ARGUMENTS = ('zeta', 'omega_n', 'vtol', 'humps', 'method')
+DESIGN_ARGUMENTS = ('zeta', 'omega_n', 'vtol', 'humps', 'method', 'uncertainty')
 # Hump counts a shaper with a ``humps`` argument can be designed for.
 HUMP_COUNTS = (1, 2, 3)
+# Default fractional frequency uncertainty of 'si' and 'auto' (+-20 %).
+DEFAULT_UNCERTAINTY = 0.2
 
 FitRegion = Tuple[Tuple[float, float], Tuple[float, float]]
 
@@ -202,7 +244,8 @@ class ShaperKind(NamedTuple):
     uses : tuple of str
         The design arguments (of ``DESIGN_ARGUMENTS``) the shaper reads; the others are ignored.
     humps : int or None
-        Humps of its sensitivity curve (0: no shaping); None when set by the ``humps`` argument.
+        Humps of its sensitivity curve (0: no shaping); None when set by the ``humps`` argument
+        or by the design itself (``by_design``).
     family : str
         Shapers of one family differ by their hump count (``'zvd'``: ZVD, ZVDD, ZVDDD); the
         comparisons set one shaper of each family side by side.
@@ -210,7 +253,10 @@ class ShaperKind(NamedTuple):
         One line for parameter descriptions, ``--help`` and the docs.
     fit_region : mapping or None
         For shapers made of curve fits: hump count -> ((zeta min, max), (vtol min, max)), the
-        region the fits were made for; None for closed-form designs.
+        region the fits were made for (``method='fit'``); None for closed-form designs.
+    by_design : bool
+        True when the design picks its own impulse count and hump count (``'si'``, ``'auto'``):
+        :meth:`hump_count` then reads them off the designed train.
 
     """
 
@@ -222,9 +268,23 @@ class ShaperKind(NamedTuple):
     family: str
     summary: str
     fit_region: Optional[Mapping[int, FitRegion]] = None
+    by_design: bool = False
 
-    def hump_count(self, humps: int = 1) -> int:
-        """Return the humps of the shaper designed with the ``humps`` argument."""
+    def hump_count(self, humps: int = 1, train: Optional[ImpulseTrain] = None) -> int:
+        """
+        Return the humps of the shaper designed with the ``humps`` argument.
+
+        A ``by_design`` shaper takes those of its designed ``train`` when given: the humps of
+        the registered shaper it is (auto's choice), else those of the EI shaper with as many
+        impulses (an n-impulse SI compares best with the (n - 2)-hump shapers).
+        """
+        if self.by_design and train is not None:
+            for kind in SHAPERS:
+                counts = HUMP_COUNTS if kind.humps is None else (kind.humps,)
+                for count in counts:
+                    if not kind.by_design and kind.train_name(count) == train.name:
+                        return kind.hump_count(int(train.design.get('humps', count)))
+            return min(HUMP_COUNTS[-1], max(HUMP_COUNTS[0], len(train) - 2))
         return int(humps) if self.humps is None else self.humps
 
     def label_for(self, humps: int = 1) -> str:
@@ -233,11 +293,24 @@ class ShaperKind(NamedTuple):
 
     def train_name(self, humps: int = 1) -> str:
         """Return the ``ImpulseTrain.name`` of its designs (``'pei2'``, ``'zvd'``...)."""
-        return self.name if self.humps is not None else f'{self.name}{int(humps)}'
+        if self.humps is not None or self.by_design:
+            return self.name
+        return f'{self.name}{int(humps)}'
 
 
 def _identity(**_) -> ImpulseTrain:
     return ImpulseTrain.identity()
+
+
+def _si(*, zeta, omega_n, vtol, uncertainty):
+    from peis_ros import auto  # auto builds on this module
+    return auto.si_shaper(zeta, omega_n, vtol, uncertainty)
+
+
+def _auto(*, zeta, omega_n, vtol, uncertainty):
+    """Return the shortest shaper meeting the band; its ``design['auto_report']`` says why."""
+    from peis_ros import auto  # auto builds on this module
+    return auto.choose_shaper(zeta, omega_n, vtol, uncertainty).train
 
 
 SHAPERS = (
@@ -251,13 +324,21 @@ SHAPERS = (
                'ZV cubed'),
     ShaperKind('zvddd', 'ZVDDD', functools.partial(zvd, 3), ('zeta', 'omega_n'), 3, 'zvd',
                'ZV to the fourth'),
-    ShaperKind('ei', 'EI', ei, ('zeta', 'omega_n', 'vtol'), 1, 'ei',
-               'extra insensitive, one hump of height vtol',
+    ShaperKind('ei', 'EI', ei, ('zeta', 'omega_n', 'vtol', 'method'), 1, 'ei',
+               'extra insensitive, one hump of height vtol, designed exact or fit',
                {1: ((0.0, EI_MAX_ZETA[1]), (0.0, EI_MAX_VTOL))}),
-    ShaperKind('ei2', '2H-EI', ei2, ('zeta', 'omega_n'), 2, 'ei',
-               'two-hump EI, humps of 5 %', {2: ((0.0, EI_MAX_ZETA[2]), (0.05, 0.05))}),
-    ShaperKind('ei3', '3H-EI', ei3, ('zeta', 'omega_n'), 3, 'ei',
-               'three-hump EI, humps of 5 %', {3: ((0.0, EI_MAX_ZETA[3]), (0.05, 0.05))}),
+    ShaperKind('ei2', '2H-EI', ei2, ('zeta', 'omega_n', 'vtol', 'method'), 2, 'ei',
+               'two-hump EI, humps of height vtol (exact; the fit at 5 %)',
+               {2: ((0.0, EI_MAX_ZETA[2]), (0.05, 0.05))}),
+    ShaperKind('ei3', '3H-EI', ei3, ('zeta', 'omega_n', 'vtol', 'method'), 3, 'ei',
+               'three-hump EI, humps of height vtol (exact; the fit at 5 %)',
+               {3: ((0.0, EI_MAX_ZETA[3]), (0.05, 0.05))}),
+    ShaperKind('si', 'SI', _si, ('zeta', 'omega_n', 'vtol', 'uncertainty'), None, 'si',
+               'specified insensitivity: V <= vtol on omega_n (1 -+ uncertainty)',
+               by_design=True),
+    ShaperKind('auto', 'auto', _auto, ('zeta', 'omega_n', 'vtol', 'uncertainty'), None,
+               'auto', 'the shortest shaper (or SI) with V <= vtol on omega_n (1 -+ uncertainty)',
+               by_design=True),
     ShaperKind('none', 'no shaping', _identity, (), 0, 'none', 'the identity: no shaping'),
 )
 
@@ -292,13 +373,19 @@ def shaper_label(train_name: str) -> str:
 
 
 def make_shaper(shaper: str, *, zeta: float, omega_n: float, vtol: float = 0.05,
-                humps: int = 1, method: str = 'exact') -> ImpulseTrain:
+                humps: int = 1, method: str = 'exact',
+                uncertainty: float = DEFAULT_UNCERTAINTY) -> ImpulseTrain:
     """
     Build a shaper by name (a row of ``SHAPERS``); arguments it does not use are ignored.
 
-    ``'none'`` is the identity (no shaping); ``humps`` and ``method`` are for ``'pei'``,
-    ``vtol`` for ``'pei'`` and ``'ei'`` (``'ei2'`` and ``'ei3'`` are fixed at 5 %).
+    ``'none'`` is the identity (no shaping); ``humps`` is for ``'pei'``, ``vtol`` and
+    ``method`` for ``'pei'`` and the EI family (``'ei'``, ``'ei2'``, ``'ei3'``: exact designs
+    by default, the published fits with ``method='fit'``, 5 % only for ``'ei2'``/``'ei3'``).
+    ``'si'`` and ``'auto'`` use ``uncertainty`` (fraction u: the band omega_n (1 -+ u)): the
+    specified-insensitivity shaper of that band, and the shortest shaper of the registry with
+    V <= vtol on it (:mod:`peis_ros.auto`; the train's ``design['auto_report']`` says why).
     """
     kind = shaper_kind(shaper)
-    given = {'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol, 'humps': humps, 'method': method}
+    given = {'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol, 'humps': humps, 'method': method,
+             'uncertainty': uncertainty}
     return kind.design(**{name: given[name] for name in kind.uses})
