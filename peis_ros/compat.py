@@ -11,7 +11,7 @@ import concurrent.futures
 from typing import Callable, List
 
 __all__ = ['pool_processes', 'guard_clock_subscription', 'new_single_threaded_executor',
-           'ServiceNode', 'spin_events_once', 'EVENTS_SPIN_TIMEOUT_S']
+           'ServiceNode', 'spin_events_once', 'EVENTS_SPIN_TIMEOUT_S', 'parameter_overrides']
 
 # rclpy.experimental.EventsExecutor: spin_once timeout (s) of the loops that spin it.
 EVENTS_SPIN_TIMEOUT_S = 0.1
@@ -26,6 +26,20 @@ def pool_processes(pool: concurrent.futures.ProcessPoolExecutor) -> List:
     them in the private ``_processes`` dict (pid -> Process).
     """
     return list((getattr(pool, '_processes', None) or {}).values())
+
+
+def parameter_overrides(node) -> dict:
+    """
+    Return the parameters given to ``node`` (params files, -p, overrides): name -> Parameter.
+
+    Works around: rclpy has no public way to list the given parameters before they are
+    declared. Its public route, ``automatically_declare_parameters_from_overrides``, declares
+    every override statically typed from its value, and an empty list in a params file
+    (``joints: []``, which rcl reads as "not set") makes it raise ValueError inside
+    ``Node.__init__``. The overrides rclpy read are in the private
+    ``Node._parameter_overrides`` (name -> Parameter); read it before any declaration.
+    """
+    return dict(getattr(node, '_parameter_overrides', None) or {})
 
 
 def guard_clock_subscription(node, reject: Callable[[object], bool]) -> bool:

@@ -75,6 +75,20 @@ def test_clock_subscription_is_reachable_and_guarded(context):
         node.destroy_node()
 
 
+def test_parameter_overrides_are_the_given_parameters(context):
+    """The private ``Node._parameter_overrides``: every given parameter, before declaration."""
+    node = rclpy.create_node('compat_overrides', context=context,
+                             parameter_overrides=[Parameter('omegan_n', value=3.0)])
+    try:
+        assert isinstance(getattr(node, '_parameter_overrides', None), dict), \
+            'rclpy moved the parameter overrides: compat.parameter_overrides must change'
+        given = compat.parameter_overrides(node)
+        assert given['omegan_n'].value == 3.0
+        assert not node.has_parameter('omegan_n')
+    finally:
+        node.destroy_node()
+
+
 def test_executor_del_still_needs_sigint_gc():
     """The executor's __del__ reads ``_sigint_gc``, set late in __init__."""
     executor = SingleThreadedExecutor.__new__(SingleThreadedExecutor)
