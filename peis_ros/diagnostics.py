@@ -134,6 +134,7 @@ def channel_status(node_name: str, hardware_id: str, channel: Channel) -> Diagno
     }
     if channel.codec.stamps is not None:
         values['stamp_resyncs'] = str(channel.codec.stamps.resyncs)
+    values['interface'] = 'velocity' if channel.velocity else 'position'
     values.update(channel.mode_values())
     values.update({f'dropped_{r}': str(channel.dropped[r]) for r in DROP_REASONS})
     return _status(level, f'{node_name}: channel {channel.name}', message, hardware_id, values)

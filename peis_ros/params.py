@@ -4,20 +4,23 @@ The peis_shaper node's parameters as ROS sees them: descriptors built from the c
 The parameters themselves (names, defaults, ranges, choices, descriptions) and the shaper they
 describe are data in :mod:`peis_ros.config`, which imports no ROS; this module adds what
 ``declare_parameter`` needs (ParameterType, ParameterDescriptor), the per-channel parameters
-(their type choices are the codec table of :mod:`peis_ros.channels`), and the declaration of
-a parameter with an error that names the bad value. The names of the config layer are
-re-exported here for the node and its tests.
+(their type choices are the codec table of :mod:`peis_ros.channels`), the declaration of a
+parameter with an error that names the bad value, the declaration of the optional ones only
+when given, and the start-up refusal of unknown (misspelled) parameters. The names of the
+config layer are re-exported here for the node and its tests.
 """
 
 import re
 from typing import List, Tuple
 
-from peis_ros import config
+from peis_ros import compat, config
 from peis_ros.channels import CHANNEL_TYPES
 # Re-exported: the node and its tests import the configuration through this module.
 from peis_ros.config import build_shaper, check_value, ConfigError, design_train  # noqa: F401
 from peis_ros.config import DISCRETIZATIONS, EXECUTORS, MAX_SPAN_SAMPLES, MODES  # noqa: F401
+from peis_ros.config import INTERFACES, known_parameter_names  # noqa: F401
 from peis_ros.config import realize, RELIABILITIES, ShaperConfig, ShaperDesign  # noqa: F401
+from peis_ros.config import unknown_parameters_error, VELOCITY_TYPES  # noqa: F401
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -28,7 +31,9 @@ __all__ = [
     'OUTPUT_PARAMETERS', 'STARTUP_PARAMETERS', 'MODES', 'EXECUTORS', 'RELIABILITIES',
     'channel_parameters', 'check_value', 'check_channel_name', 'ShaperConfig', 'ShaperDesign',
     'build_shaper', 'design_train', 'realize', 'PARAMETER_TYPES', 'type_word_of', 'declare',
-    'integers_as_doubles', 'format_value',
+    'integers_as_doubles', 'format_value', 'INTERFACES', 'interface_parameter',
+    'known_parameter_names', 'unknown_parameters_error', 'given_parameters',
+    'refuse_unknown_parameters', 'declare_if_given', 'declare_interface',
 ]
 
 # The ParameterType of each config-layer parameter type.
@@ -107,6 +112,23 @@ def channel_parameters(channel: str, max_axes: int) -> Tuple[ParameterSpec, ...]
     return _ros(config.channel_parameters(channel, max_axes, CHANNEL_TYPES))
 
 
+def interface_parameter(channel: str, channel_type: str) -> ParameterSpec:
+    """Return the read-only ``<channel>.interface``, its default given by the channel's type."""
+    return ParameterSpec(*config.interface_parameter(channel, channel_type))
+
+
+def given_parameters(node) -> frozenset:
+    """Return the names of the parameters given to ``node`` (params files, -p, overrides)."""
+    return frozenset(compat.parameter_overrides(node))
+
+
+def refuse_unknown_parameters(given, channels, max_axes: int) -> None:
+    """Raise ConfigError naming every ``given`` parameter the node does not have."""
+    error = unknown_parameters_error(given, known_parameter_names(channels, max_axes))
+    if error is not None:
+        raise ConfigError(error)
+
+
 def format_value(value) -> str:
     """Return a parameter value as a user would write it in YAML."""
     if isinstance(value, bool):
@@ -133,6 +155,34 @@ def declare(node, spec: ParameterSpec):
         except ConfigError as error:
             raise ConfigError(f'{error} ({spec.description})') from None
     return value
+
+
+def declare_if_given(node, spec: ParameterSpec):
+    """
+    Declare ``spec`` like :func:`declare`; one without a default only when given (else None).
+
+    A parameter declared without a value (``<channel>.joints`` unset) makes rclpy's
+    get_parameters service answer nothing at all for any request that names it, so
+    ``ros2 param dump`` printed ``ros__parameters: {}``; and rclpy cannot declare an empty
+    string array (``[]`` is taken as a byte array). So such a parameter is declared only when
+    given a value (an empty list, read by rcl as "not set", means the same as none).
+    """
+    if spec.default is None:
+        given = compat.parameter_overrides(node).get(spec.name)
+        if given is None or given.type_ == Parameter.Type.NOT_SET:
+            return None
+    return declare(node, spec)
+
+
+def declare_interface(node, channel: str, channel_type: str) -> bool:
+    """Declare ``<channel>.interface``; return True for a velocity interface."""
+    velocity = declare(node, interface_parameter(channel, channel_type)) == 'velocity'
+    if velocity and channel_type == 'joint_state':
+        raise ConfigError(
+            f'channel {channel!r}: {channel}.interface=velocity, but a joint_state channel '
+            'carries positions (they rest at the first input, never at zero): use '
+            'position, or a float64_multi_array channel for a velocity controller')
+    return velocity
 
 
 def _declare_given_value(node, spec: ParameterSpec):

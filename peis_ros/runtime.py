@@ -144,14 +144,18 @@ class Channel:
 
     ``codec`` is a :class:`peis_ros.channels.Codec` (it checks messages and the order of
     their stamps); ``warn`` logs a throttled warning. ``input_topic`` and ``output_topic``
-    are the resolved topic names, for messages.
+    are the resolved topic names, for messages. ``velocity`` (``<name>.interface``): the
+    channel commands a velocity (rests at zero; in timer mode a quiet input is brought to
+    zero), else a position (rests at the first input, held); None: the codec's default.
     """
 
     mode = ''
 
-    def __init__(self, name: str, codec, warn: Warn, rate_hz: float):
+    def __init__(self, name: str, codec, warn: Warn, rate_hz: float,
+                 velocity: Optional[bool] = None):
         self.name = name
         self.codec = codec
+        self.velocity = bool(codec.velocity if velocity is None else velocity)
         self.warn = warn
         self.rate_hz = rate_hz
         self.sample_period = 1.0 / rate_hz
@@ -160,7 +164,8 @@ class Channel:
         # The node's subscription and publisher of the channel (opaque here).
         self.subscription = None
         self.publisher = None
-        # Created by the first accepted input, at rest at its value.
+        # Created by the first accepted input, at rest at its value (position) or at zero
+        # (velocity).
         self.stream: Optional[StreamingShaper] = None
         self.latest: Optional[np.ndarray] = None
         self.last_output: Optional[np.ndarray] = None
@@ -193,7 +198,7 @@ class Channel:
 
     def admit(self, values: np.ndarray, shaper, budget: MemoryBudget, others: int) -> bool:
         """
-        Accept decoded ``values``; start the stream (at rest at them) on the first.
+        Accept decoded ``values``; start the stream on the first (at rest, see ``velocity``).
 
         Return False (the message counted as too_large) when its history would pass
         ``budget`` with ``others`` values shaped by the other channels.
@@ -207,9 +212,12 @@ class Channel:
         self.received += 1
         self.latest = values
         if self.stream is None:
-            # At rest at the first input: never command a move towards zero at start-up.
+            # A position channel rests at the first input: never command a move towards zero
+            # at start-up. A velocity channel rests at zero, where a machine at rest is: the
+            # first command is shaped from 0 like any other step, not sent as a jump.
+            initial = np.zeros_like(values) if self.velocity else values
             self.stream = StreamingShaper(shaper, self.sample_period, n_axes=values.size,
-                                          initial=values)
+                                          initial=initial)
         return True
 
     def take(self, values: np.ndarray, now_ns: int) -> Optional[np.ndarray]:
@@ -270,8 +278,9 @@ class TimerChannel(Channel):
 
     mode = 'timer'
 
-    def __init__(self, name: str, codec, warn: Warn, rate_hz: float):
-        super().__init__(name, codec, warn, rate_hz)
+    def __init__(self, name: str, codec, warn: Warn, rate_hz: float,
+                 velocity: Optional[bool] = None):
+        super().__init__(name, codec, warn, rate_hz, velocity)
         # Time (ns, the ticks' clock: steady, or simulated) of the last accepted input, None
         # to restart the count at the next tick; whether input_timeout_s has zeroed the
         # (velocity) input.
@@ -290,7 +299,7 @@ class TimerChannel(Channel):
         """Step at a tick at ``now_ns``; a velocity input quiet for ``timeout_ns`` goes to 0."""
         if self.stream is None:
             return None
-        if self.codec.velocity and not self.timed_out:
+        if self.velocity and not self.timed_out:
             self._check_input_timeout(now_ns, timeout_ns)
         return self.step(publish_always)
 
@@ -318,7 +327,7 @@ class TimerChannel(Channel):
 
     def mode_values(self) -> Dict[str, str]:
         """Return the input timeout's counters of a velocity channel."""
-        if not self.codec.velocity:
+        if not self.velocity:
             return {}
         return {'input_timeouts': str(self.input_timeouts),
                 'timed_out': 'true' if self.timed_out else 'false'}
@@ -329,8 +338,9 @@ class MessageChannel(Channel):
 
     mode = 'message'
 
-    def __init__(self, name: str, codec, warn: Warn, rate_hz: float):
-        super().__init__(name, codec, warn, rate_hz)
+    def __init__(self, name: str, codec, warn: Warn, rate_hz: float,
+                 velocity: Optional[bool] = None):
+        super().__init__(name, codec, warn, rate_hz, velocity)
         # Receive times (ns, node clock) of the latest messages.
         self.arrivals: deque = deque(maxlen=RATE_WINDOW)
         self.arrival_rate_hz = math.nan
@@ -383,6 +393,7 @@ class MessageChannel(Channel):
 CHANNEL_MODES = {cls.mode: cls for cls in (TimerChannel, MessageChannel)}
 
 
-def make_channel(mode: str, name: str, codec, warn: Warn, rate_hz: float) -> Channel:
-    """Return the channel of ``mode`` (a key of CHANNEL_MODES)."""
-    return CHANNEL_MODES[mode](name, codec, warn, rate_hz)
+def make_channel(mode: str, name: str, codec, warn: Warn, rate_hz: float,
+                 velocity: Optional[bool] = None) -> Channel:
+    """Return the channel of ``mode`` (a key of CHANNEL_MODES); ``velocity``: see Channel."""
+    return CHANNEL_MODES[mode](name, codec, warn, rate_hz, velocity)

@@ -9,7 +9,7 @@ top to bottom: parameters (:mod:`peis_ros.params`, from :mod:`peis_ros.config`) 
 (:mod:`peis_ros.diagnostics`); the parameter services run in :mod:`peis_ros.parameter_host`.
 
 Run it with ``ros2 run peis_ros peis_shaper --ros-args --params-file config/peis_shaper.yaml``
-or ``python -m peis_ros.shaper_node --ros-args ...``; see docs/node.md for the parameters.
+or ``python -m peis_ros.shaper_main --ros-args ...``; see docs/node.md for the parameters.
 """
 
 import gc
@@ -20,13 +20,14 @@ from typing import List, Optional
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
-from peis_ros import diagnostics
+from peis_ros import diagnostics, shaper_main
 from peis_ros.channels import InputRejected, make_codec
 from peis_ros.compat import guard_clock_subscription
 from peis_ros.design_worker import DesignCache, DesignWorker
 from peis_ros.parameter_host import ParameterChanges, ParameterHost
 from peis_ros.params import channel_parameters, check_channel_name, ConfigError, declare
-from peis_ros.params import format_value, NODE_PARAMETERS, OUTPUT_PARAMETERS
+from peis_ros.params import declare_if_given, declare_interface, format_value, given_parameters
+from peis_ros.params import NODE_PARAMETERS, OUTPUT_PARAMETERS, refuse_unknown_parameters
 from peis_ros.params import SHAPER_PARAMETERS, ShaperConfig, ShaperDesign
 from peis_ros.runtime import Channel, make_channel, MemoryBudget, Throttle, TickCounter
 from peis_ros.spinning import spin
@@ -106,7 +107,10 @@ class ShaperNode(Node):
     # Start-up: parameters -> design -> channels -> timer and subscriptions -> diagnostics.
 
     def _setup(self) -> None:
+        given = given_parameters(self)
         values = {spec.name: declare(self, spec) for spec in NODE_PARAMETERS}
+        # A misspelled parameter never passes silently: refused with the closest name.
+        refuse_unknown_parameters(given, values['channels'], int(values['max_axes']))
         self._rate_hz = float(values['rate_hz'])
         self._sample_period = 1.0 / self._rate_hz
         self._mode = values['mode']
@@ -195,14 +199,15 @@ class ShaperNode(Node):
 
     def _make_channel(self, name: str, max_axes: int, qos: QoSProfile) -> Channel:
         check_channel_name(name)
-        values = {spec.name.split('.', 1)[1]: declare(self, spec)
+        values = {spec.name.split('.', 1)[1]: declare_if_given(self, spec)
                   for spec in channel_parameters(name, max_axes)}
         try:
             codec = make_codec(values['type'], axes=int(values['axes']), max_axes=max_axes,
                                joints=tuple(values['joints'] or ()))
         except ValueError as error:
             raise ConfigError(f'channel {name!r}: {error}') from None
-        channel = make_channel(self._mode, name, codec, self._warn, self._rate_hz)
+        channel = make_channel(self._mode, name, codec, self._warn, self._rate_hz,
+                               declare_interface(self, name, codec.type_name))
         events = SubscriptionEventCallbacks(
             matched=lambda info, channel=channel: self._on_matched(channel, info))
         try:
@@ -375,12 +380,14 @@ class ShaperNode(Node):
 
 
 def main(args=None) -> int:
-    """Run the peis_shaper node until SIGINT/SIGTERM; return 1 if its parameters are unusable."""
+    """Run the node until SIGINT/SIGTERM (any number: exit 0, see shaper_main); 1: bad params."""
+    shaper_main.take_signals()
     try:
         rclpy.init(args=args)
     except Exception as error:  # rcl's argument or params-file parse error
         print(f'peis_shaper: cannot start ROS: {error}', file=sys.stderr)
         return 1
+    shaper_main.ros_started()
     node = None
     try:
         node = ShaperNode()
