@@ -58,33 +58,29 @@ class Candidate(NamedTuple):
     build: Callable
 
 
-def _zvd(k):
-    return lambda zeta, omega_n, vtol: shapers.zvd(k, zeta=zeta, omega_n=omega_n)
+def _build(shaper, humps):
+    """``build(zeta, omega_n, vtol)`` of one registry row: its exact design."""
+    def build(zeta, omega_n, vtol):
+        return shapers.make_shaper(shaper, zeta=zeta, omega_n=omega_n, vtol=vtol,
+                                   humps=humps, method='exact')
+    return build
 
 
-def _ei(humps):
-    maker = {1: shapers.ei, 2: shapers.ei2, 3: shapers.ei3}[humps]
-    return lambda zeta, omega_n, vtol: maker(vtol, 'exact', zeta=zeta, omega_n=omega_n)
+def _candidates():
+    """Every registered shaper of fixed humps, then each hump count of the others (PEI)."""
+    rows = [kind for kind in shapers.SHAPERS if kind.humps] + [
+        kind for kind in shapers.SHAPERS if kind.humps is None and not kind.by_design]
+    out = []
+    for kind in rows:
+        for humps in (shapers.HUMP_COUNTS if kind.humps is None else (kind.humps,)):
+            parameters = tuple(p for p in ('zeta', 'omega_n', 'vtol') if p in kind.uses)
+            out.append(Candidate(kind.train_name(humps), kind.label_for(humps), parameters,
+                                 _build(kind.name, humps)))
+    return tuple(out)
 
 
-def _pei(humps):
-    return lambda zeta, omega_n, vtol: shapers.pei(humps, vtol, 'exact', zeta=zeta,
-                                                   omega_n=omega_n)
-
-
-_MODE = ('zeta', 'omega_n')
-CANDIDATES = (
-    Candidate('zv', 'ZV', _MODE, _zvd(0)),
-    Candidate('zvd', 'ZVD', _MODE, _zvd(1)),
-    Candidate('zvdd', 'ZVDD', _MODE, _zvd(2)),
-    Candidate('zvddd', 'ZVDDD', _MODE, _zvd(3)),
-    Candidate('ei', 'EI', _MODE + ('vtol',), _ei(1)),
-    Candidate('ei2', '2H-EI', _MODE + ('vtol',), _ei(2)),
-    Candidate('ei3', '3H-EI', _MODE + ('vtol',), _ei(3)),
-    Candidate('pei1', 'PEI-IS1', _MODE + ('vtol',), _pei(1)),
-    Candidate('pei2', 'PEI-IS2', _MODE + ('vtol',), _pei(2)),
-    Candidate('pei3', 'PEI-IS3', _MODE + ('vtol',), _pei(3)),
-)
+# zv, zvd, zvdd, zvddd, ei, ei2, ei3, pei1, pei2, pei3 (the registry's order).
+CANDIDATES = _candidates()
 
 
 class Evaluation(NamedTuple):

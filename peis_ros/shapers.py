@@ -1,5 +1,5 @@
 """
-Input shaper design: ZV, ZVD^k, EI (one to three humps) and the PEI-IS family.
+Input shaper design: ZV, ZVD^k, EI (one to three humps), SI, auto and the PEI-IS family.
 
 Pure numpy/scipy, no ROS. Every shaper is an :class:`ImpulseTrain`: impulse times in seconds
 (starting at 0, strictly increasing) and amplitudes summing to 1, for a second-order mode
@@ -12,287 +12,34 @@ extra-insensitive input shapers", Automatica 49 (2013): products of two-impulse 
 delays are perturbed by ``eps`` (and ``delta`` for three humps). ``method='fit'`` uses the
 paper's design formulas (eq. 14, Table 1); ``method='exact'`` solves the paper's hump conditions
 numerically so the constrained hump peaks equal ``vtol``.
+
+This is the public module: ZV, ZVD^k and the EI fits are here, the exact EI designs in
+:mod:`peis_ros.ei_exact`, SI and auto in :mod:`peis_ros.si` and :mod:`peis_ros.auto`, the
+impulse train in :mod:`peis_ros.impulse_train`, the PEI design in :mod:`peis_ros.pei` (both
+re-exported), and the registry :data:`SHAPERS` of every shaper the node and the tools offer.
 """
 
 import functools
 import math
 import numbers
-import types
-from typing import Dict, NamedTuple, Optional, Sequence, Tuple
+from typing import Callable, Mapping, NamedTuple, Optional, Tuple
 
 import numpy as np
 from peis_ros import ei_exact
-from scipy import optimize
+from peis_ros.impulse_train import _check_method, _check_omega_n, _check_vtol, _check_zeta
+from peis_ros.impulse_train import DESIGN_METHODS, ImpulseTrain, ZVFactor
+# The PEI design (peis_ros.pei), re-exported: peis_ros.shapers is the public module.
+from peis_ros.pei import _ProductPRV  # noqa: F401 (tests reach it here)
+from peis_ros.pei import hump_peaks, pei, PEI_FIT_REGION, pei_from_perturbations
+from peis_ros.pei import pei_parameters, PEIParameters, PERTURBATION_MAX
 
 __all__ = [
     'ImpulseTrain', 'ZVFactor', 'PEIParameters', 'SHAPER_NAMES', 'DESIGN_METHODS',
     'zv', 'zvd', 'ei', 'ei2', 'ei3', 'pei', 'pei_parameters', 'pei_from_perturbations',
-    'hump_peaks', 'make_shaper', 'DEFAULT_UNCERTAINTY',
+    'hump_peaks', 'make_shaper', 'ShaperKind', 'SHAPERS', 'shaper_kind', 'shaper_family',
+    'shaper_label', 'DESIGN_ARGUMENTS', 'HUMP_COUNTS', 'PEI_FIT_REGION', 'PERTURBATION_MAX',
+    'EI_MAX_ZETA', 'EI_MAX_VTOL', 'DEFAULT_UNCERTAINTY',
 ]
-
-# Times closer than this (relative to the train's duration) are one impulse.
-_MERGE_RTOL = 1e-12
-# Tolerated deviation of sum(amplitudes) from 1 for a user-built train.
-_SUM_TOL = 1e-9
-
-
-# --------------------------------------------------------------------------------------------
-# Argument checks: every public constructor reports bad input with an actionable message.
-
-def _real(name, value):
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f'{name} must be a real number, got {value!r}')
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f'{name} must be finite, got {value!r}')
-    return value
-
-
-def _check_zeta(zeta, upper=1.0):
-    zeta = _real('zeta', zeta)
-    if not 0.0 <= zeta < 1.0:
-        raise ValueError(f'zeta={zeta:g} is outside [0, 1): the damping ratio of an '
-                         'underdamped mode')
-    if zeta > upper:
-        raise ValueError(f'zeta={zeta:g} is above {upper:g}, the largest damping this '
-                         "shaper's design formulas are valid for")
-    return zeta
-
-
-def _check_omega_n(omega_n):
-    omega_n = _real('omega_n', omega_n)
-    if omega_n <= 0.0:
-        raise ValueError(f'omega_n={omega_n:g} rad/s must be > 0 (natural frequency '
-                         'in rad/s; 2*pi*f for f in Hz)')
-    return omega_n
-
-
-def _check_vtol(vtol):
-    vtol = _real('vtol', vtol)
-    if not 0.0 < vtol < 1.0:
-        raise ValueError(f'vtol={vtol:g} is outside (0, 1): the tolerable residual vibration '
-                         'as a fraction (0.05 for 5 %)')
-    return vtol
-
-
-def _check_humps(humps):
-    if isinstance(humps, bool) or not isinstance(humps, numbers.Integral) \
-            or humps not in (1, 2, 3):
-        raise ValueError(f'humps={humps!r} must be 1, 2 or 3')
-    return int(humps)
-
-
-# PEI design methods: numerical solution of the design conditions, or the paper's fits.
-DESIGN_METHODS = ('exact', 'fit')
-
-
-def _check_method(method):
-    if method not in DESIGN_METHODS:
-        raise ValueError(f"method={method!r} must be 'exact' (numerical design) or "
-                         "'fit' (the published formulas)")
-    return method
-
-
-def _zv_amplitudes(zeta):
-    """Return (A1, A2) of the ZV shaper for damping ratio ``zeta``."""
-    k = math.exp(-math.pi * zeta / math.sqrt(1.0 - zeta * zeta))
-    return 1.0 / (1.0 + k), k / (1.0 + k)
-
-
-# --------------------------------------------------------------------------------------------
-# The impulse train.
-
-class ZVFactor(NamedTuple):
-    """
-    A two-impulse ZV factor ``A1 + A2 exp(-T s)`` with zeros at the poles of one mode.
-
-    Attributes
-    ----------
-    omega_n : float
-        Natural frequency (rad/s) of the mode the factor cancels.
-    zeta : float
-        Damping ratio of that mode.
-
-    """
-
-    omega_n: float
-    zeta: float
-
-    @property
-    def delay(self) -> float:
-        """Delay T (s) of the second impulse: half the damped period of the mode."""
-        return math.pi / (self.omega_n * math.sqrt(1.0 - self.zeta * self.zeta))
-
-    @property
-    def amplitudes(self) -> Tuple[float, float]:
-        """Amplitudes (A1, A2) of the two impulses (A1 + A2 = 1)."""
-        return _zv_amplitudes(self.zeta)
-
-    @property
-    def pole(self) -> complex:
-        """Return the cancelled pole ``-zeta wn + j wn sqrt(1 - zeta^2)`` (rad/s)."""
-        return complex(-self.zeta * self.omega_n,
-                       self.omega_n * math.sqrt(1.0 - self.zeta * self.zeta))
-
-
-def _readonly(array):
-    array.setflags(write=False)
-    return array
-
-
-def _merge(times, amplitudes):
-    """Sort impulses by time and merge those at (numerically) equal times."""
-    order = np.argsort(times, kind='stable')
-    times = times[order]
-    amplitudes = amplitudes[order]
-    tol = _MERGE_RTOL * max(float(times[-1]), 1e-300)
-    keep = np.concatenate(([True], np.diff(times) > tol))
-    groups = np.cumsum(keep) - 1
-    merged_amplitudes = np.bincount(groups, weights=amplitudes)
-    merged_times = times[keep]
-    merged_times[0] = 0.0
-    return merged_times, merged_amplitudes
-
-
-class ImpulseTrain:
-    """
-    An input shaper: impulses at ``times`` (s) with ``amplitudes`` summing to 1.
-
-    The shaped command is ``u_shaped(t) = sum_i A_i u(t - t_i)``. Instances are immutable.
-
-    Parameters
-    ----------
-    times : array_like
-        Impulse times in seconds, strictly increasing, the first exactly 0.
-    amplitudes : array_like
-        Impulse amplitudes, one per time, summing to 1 (unity DC gain) within 1e-9.
-    factors : sequence of ZVFactor, optional
-        For product shapers (ZVD^k, PEI and their convolutions): the two-impulse ZV factors
-        whose product this train is. The exact digital implementation needs them.
-    name : str
-        A short label, e.g. ``'pei3'``.
-    design : mapping, optional
-        Design values (``zeta``, ``omega_n``, ``vtol``, ``eps``, ``delta``...) kept for
-        reporting.
-
-    """
-
-    __slots__ = ('_times', '_amplitudes', '_factors', '_name', '_design')
-
-    def __init__(self, times, amplitudes, *, factors: Optional[Sequence[ZVFactor]] = None,
-                 name: str = 'custom', design: Optional[Dict[str, float]] = None):
-        times = np.array(times, dtype=np.float64, ndmin=1)
-        amplitudes = np.array(amplitudes, dtype=np.float64, ndmin=1)
-        if times.ndim != 1 or amplitudes.shape != times.shape or times.size == 0:
-            raise ValueError('times and amplitudes must be non-empty 1-D arrays of equal length')
-        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(amplitudes))):
-            raise ValueError('impulse times and amplitudes must be finite')
-        if times[0] != 0.0:
-            raise ValueError(f'the first impulse must be at t=0, got {times[0]!r}')
-        if np.any(np.diff(times) <= 0.0):
-            raise ValueError('impulse times must be strictly increasing')
-        total = float(np.sum(amplitudes))
-        if abs(total - 1.0) > _SUM_TOL:
-            raise ValueError(f'amplitudes must sum to 1 (unity DC gain), got {total!r}')
-        self._times = _readonly(times)
-        self._amplitudes = _readonly(amplitudes)
-        self._factors = None if factors is None else tuple(ZVFactor(*f) for f in factors)
-        self._name = str(name)
-        self._design = types.MappingProxyType(dict(design or {}))
-
-    @classmethod
-    def identity(cls) -> 'ImpulseTrain':
-        """Return the unit impulse at 0: no shaping (the empty product of ZV factors)."""
-        return cls([0.0], [1.0], factors=(), name='none')
-
-    @classmethod
-    def from_factors(cls, factors: Sequence[ZVFactor], *, name: str = 'product',
-                     design: Optional[Dict[str, float]] = None) -> 'ImpulseTrain':
-        """Return the product of two-impulse ZV factors, equal times collected."""
-        factors = tuple(ZVFactor(*f) for f in factors)
-        times = np.zeros(1)
-        amplitudes = np.ones(1)
-        for factor in factors:
-            a1, a2 = factor.amplitudes
-            times = np.concatenate((times, times + factor.delay))
-            amplitudes = np.concatenate((amplitudes * a1, amplitudes * a2))
-            if times.size > 256:
-                # Long products (ZVD^k, large k) have many equal times: collect as we go.
-                times, amplitudes = _merge(times, amplitudes)
-        times, amplitudes = _merge(times, amplitudes)
-        amplitudes = amplitudes / amplitudes.sum()
-        return cls(times, amplitudes, factors=factors, name=name, design=design)
-
-    @property
-    def times(self) -> np.ndarray:
-        """Return the impulse times in s (read-only float64 array, the first 0)."""
-        return self._times
-
-    @property
-    def amplitudes(self) -> np.ndarray:
-        """Impulse amplitudes, read-only float64 array summing to 1."""
-        return self._amplitudes
-
-    @property
-    def duration(self) -> float:
-        """Time of the last impulse (s): the delay the shaper adds to a move."""
-        return float(self._times[-1])
-
-    @property
-    def factors(self) -> Optional[Tuple[ZVFactor, ...]]:
-        """Return the ZV factors of a product shaper, or None for other shapers (EI family)."""
-        return self._factors
-
-    @property
-    def name(self) -> str:
-        """Short label of the shaper."""
-        return self._name
-
-    @property
-    def design(self) -> types.MappingProxyType:
-        """Read-only mapping of the design values the shaper was built from."""
-        return self._design
-
-    def __len__(self) -> int:
-        """Return the number of impulses."""
-        return int(self._times.size)
-
-    def __eq__(self, other):
-        """Compare impulses, factors and name."""
-        if not isinstance(other, ImpulseTrain):
-            return NotImplemented
-        return (np.array_equal(self._times, other._times)
-                and np.array_equal(self._amplitudes, other._amplitudes)
-                and self._factors == other._factors and self._name == other._name)
-
-    def __hash__(self):
-        """Hash the impulses."""
-        return hash((self._times.tobytes(), self._amplitudes.tobytes(), self._name))
-
-    def __repr__(self):
-        """Show name, impulse count and duration."""
-        return (f'ImpulseTrain(name={self._name!r}, impulses={len(self)}, '
-                f'duration={self.duration:.6g} s)')
-
-    def convolve(self, other: 'ImpulseTrain') -> 'ImpulseTrain':
-        """
-        Return the product shaper of ``self`` and ``other`` (shapes both modes).
-
-        The result's impulses are all pairwise sums of times with products of amplitudes,
-        equal times collected. It is a product shaper (has ``factors``) when both are.
-        """
-        if not isinstance(other, ImpulseTrain):
-            raise TypeError('convolve takes an ImpulseTrain')
-        times = np.add.outer(self._times, other._times).ravel()
-        amplitudes = np.multiply.outer(self._amplitudes, other._amplitudes).ravel()
-        times, amplitudes = _merge(times, amplitudes)
-        amplitudes = amplitudes / amplitudes.sum()
-        factors = None
-        if self._factors is not None and other._factors is not None:
-            factors = self._factors + other._factors
-        design = {'modes': self._design.get('modes', 1) + other._design.get('modes', 1)}
-        return ImpulseTrain(times, amplitudes, factors=factors,
-                            name=f'{self._name}*{other._name}', design=design)
 
 
 # --------------------------------------------------------------------------------------------
@@ -431,7 +178,8 @@ def _multi_hump_ei(humps, time_rows, amplitude_rows, vtol, method, zeta, omega_n
     vtol = _check_vtol(vtol)
     if vtol != 0.05:
         raise ValueError(f'vtol={vtol:g}: the published {humps}-hump EI fit is for 5 % only; '
-                         "use method='exact' for other tolerances")
+                         "use the exact design for other tolerances (method='exact': the "
+                         "node's design parameter exact, the tools' --design exact)")
     zeta = _check_zeta(zeta, EI_MAX_ZETA[humps])
     omega_n = _check_omega_n(omega_n)
     period = 2.0 * math.pi / omega_n
@@ -467,511 +215,168 @@ def ei3(vtol: float = 0.05, method: str = 'exact', *, zeta: float,
 
 
 # --------------------------------------------------------------------------------------------
-# PEI-IS: design of the perturbations.
+# The registry: one row per shaper, read by make_shaper, the node's parameters, the CLI, the
+# demo and the docs. A new shaper is a design function (above) and a row (below).
 
-class PEIParameters(NamedTuple):
+# Keyword arguments a design function may take; a row's ``uses`` names those it takes.
+DESIGN_ARGUMENTS = ('zeta', 'omega_n', 'vtol', 'humps', 'method', 'uncertainty')
+# Hump counts a shaper with a ``humps`` argument can be designed for.
+HUMP_COUNTS = (1, 2, 3)
+# Default fractional frequency uncertainty of 'si' and 'auto' (+-20 %).
+DEFAULT_UNCERTAINTY = 0.2
+
+FitRegion = Tuple[Tuple[float, float], Tuple[float, float]]
+
+
+class ShaperKind(NamedTuple):
     """
-    Impulse-time perturbations of a PEI shaper.
+    One registered shaper: its name, how it is designed, which design values it reads.
 
     Attributes
     ----------
-    eps : float
-        Perturbation of the inner factors F1, F2 (delays tau_d (1 -+ eps)).
-    delta : float or None
-        Perturbation of the outer factors F3, F4 of the three-hump shaper, else None.
+    name : str
+        The value of the ``shaper`` parameter (``--shaper`` of the CLIs).
+    label : str
+        Display name; ``{humps}`` is replaced by the hump count (``'PEI-IS{humps}'``).
+    design : callable
+        The design function, called with the keyword arguments named by ``uses``; returns
+        an :class:`ImpulseTrain` or raises ValueError saying why it cannot.
+    uses : tuple of str
+        The design arguments (of ``DESIGN_ARGUMENTS``) the shaper reads; the others are ignored.
+    humps : int or None
+        Humps of its sensitivity curve (0: no shaping); None when set by the ``humps`` argument
+        or by the design itself (``by_design``).
+    family : str
+        Shapers of one family differ by their hump count (``'zvd'``: ZVD, ZVDD, ZVDDD); the
+        comparisons set one shaper of each family side by side.
+    summary : str
+        One line for parameter descriptions, ``--help`` and the docs.
+    fit_region : mapping or None
+        For shapers made of curve fits: hump count -> ((zeta min, max), (vtol min, max)), the
+        region the fits were made for (``method='fit'``); None for closed-form designs.
+    by_design : bool
+        True when the design picks its own impulse count and hump count (``'si'``, ``'auto'``):
+        :meth:`hump_count` then reads them off the designed train.
 
     """
 
-    eps: float
-    delta: Optional[float] = None
+    name: str
+    label: str
+    design: Callable[..., ImpulseTrain]
+    uses: Tuple[str, ...]
+    humps: Optional[int]
+    family: str
+    summary: str
+    fit_region: Optional[Mapping[int, FitRegion]] = None
+    by_design: bool = False
 
-
-# Table 1 of the paper: e = p . phi(z, V), phi = [1, z, V, z^2, zV, V^2, z^3, z^2V, zV^2, V^3].
-_PEI2_P = (0.1138, 0.2118, 6.759, 0.05636, 8.133, -110.6, 1.785, 17.35, -51.90, 840.6)
-_PEI3_P = (0.1108, -0.02680, 4.543, 2.720, 16.78, -71.60, -8.383, -70.97, -217.3, 518.1)
-_PEI3_Q = (0.1793, 1.362, 10.44, -11.13, -39.53, -192.0, 44.26, 334.1, 647.2, 1566.0)
-# Regions (zeta range, vtol range) the paper's formulas were made for.
-PEI_FIT_REGION = {1: ((0.0, 0.3), (0.0, 0.15)), 2: ((0.0, 0.1), (0.01, 0.05)),
-                  3: ((0.0, 0.1), (0.01, 0.05))}
-# Eq. 14's safety factor: keeps the true peak at or below vtol over its region.
-_EQ14_GAIN = 0.9981
-
-
-def _phi(zeta, vtol):
-    z, v = zeta, vtol
-    return (1.0, z, v, z * z, z * v, v * v, z ** 3, z * z * v, z * v * v, v ** 3)
-
-
-def _dot(p, phi):
-    return sum(a * b for a, b in zip(p, phi))
-
-
-def _fit(humps, zeta, vtol):
-    if humps == 1:
-        _, a2 = _zv_amplitudes(zeta)
-        sigma = math.pi * a2 / math.sqrt(1.0 - zeta * zeta)
-        return PEIParameters(_EQ14_GAIN * math.sqrt(vtol) / sigma)
-    phi = _phi(zeta, vtol)
-    if humps == 2:
-        return PEIParameters(_dot(_PEI2_P, phi))
-    return PEIParameters(_dot(_PEI3_P, phi), _dot(_PEI3_Q, phi))
-
-
-class _ProductPRV:
-    """
-    Residual vibration of a product of ZV factors in normalized frequency wr = w / wn.
-
-    Each factor with delay c tau_d contributes |A1 exp(-a) + A2 exp(j b)|, a = zeta wr c pi / s,
-    b = wr c pi (s = sqrt(1 - zeta^2)); the PRV is their product. A factor depends on wr only
-    through c wr, which gives the derivatives with respect to the delay scales c for free.
-
-    A factor's squared magnitude is computed as ``(e - A2)^2 + 4 e A2 cos^2(b / 2)``
-    (``e = A1 exp(-a)``), a sum of two non-negative terms. The textbook form
-    ``e^2 + A2^2 + 2 e A2 cos b`` subtracts numbers of order 1 to get a value of order
-    ``eps^2`` near the factor's notch: with perturbations of 1e-6 its slope was rounding noise
-    (off by ~100 in d log V / d wr), and numpy's vector math and the scalar math disagreed on
-    its sign, so a hump's maximum looked bracketed on the grid and not to the root finder
-    (scipy's "f(a) and f(b) must have different signs", numpy/scipy dependent).
-    """
-
-    # Grid points per hump interval for locating local maxima before refining them.
-    GRID = 32
-
-    def __init__(self, zeta, scales):
-        self.a1, self.a2 = _zv_amplitudes(zeta)
-        s = math.sqrt(1.0 - zeta * zeta)
-        self.scales = tuple(scales)
-        # Per factor: decay rate and phase rate per unit of wr.
-        self.rates = [(zeta * math.pi * c / s, math.pi * c) for c in scales]
-        self.ra = np.array([r[0] for r in self.rates])[:, None]
-        self.rb = np.array([r[1] for r in self.rates])[:, None]
-
-    def value(self, wr):
-        """Return V at one normalized frequency (scalar math: the solvers call it often)."""
-        prod = 1.0
-        a1, a2 = self.a1, self.a2
-        for ra, rb in self.rates:
-            e = a1 * math.exp(-ra * wr)
-            ch = math.cos(0.5 * rb * wr)
-            prod *= (e - a2) * (e - a2) + 4.0 * e * a2 * ch * ch
-        return math.sqrt(prod)
-
-    def factor_dlogs(self, wr):
-        """Return d log V_k / d wr of every factor k at one normalized frequency."""
-        a1, a2 = self.a1, self.a2
-        out = []
-        for ra, rb in self.rates:
-            e = a1 * math.exp(-ra * wr)
-            h = 0.5 * rb * wr
-            ch, sh = math.cos(h), math.sin(h)
-            sq = (e - a2) * (e - a2) + 4.0 * e * a2 * ch * ch
-            dsq = -2.0 * ra * e * (e - a2) - 4.0 * a2 * e * ch * (ra * ch + rb * sh)
-            out.append(0.5 * dsq / max(sq, 1e-300))
-        return out
-
-    def dlog(self, wr):
-        """Return d log V / d wr at one normalized frequency."""
-        return sum(self.factor_dlogs(wr))
-
-    def scale_gradient(self, wr):
-        """Return d log V / d c_k at fixed wr for every factor's delay scale c_k."""
-        return [wr / c * d for c, d in zip(self.scales, self.factor_dlogs(wr))]
-
-    def _grid(self, wr):
-        """Return V and d log V / d wr on an array of normalized frequencies (as above)."""
-        a2 = self.a2
-        e = self.a1 * np.exp(-self.ra * wr)
-        h = 0.5 * self.rb * wr
-        ch, sh = np.cos(h), np.sin(h)
-        sq = (e - a2) * (e - a2) + 4.0 * e * a2 * ch * ch
-        dsq = -2.0 * self.ra * e * (e - a2) - 4.0 * a2 * e * ch * (self.ra * ch + self.rb * sh)
-        return np.sqrt(np.prod(sq, axis=0)), np.sum(0.5 * dsq / np.maximum(sq, 1e-300), axis=0)
-
-    def _refine(self, lo, hi):
+    def hump_count(self, humps: int = 1, train: Optional[ImpulseTrain] = None) -> int:
         """
-        Return the maximum of V on the grid cell [lo, hi] where the grid slope changes sign.
+        Return the humps of the shaper designed with the ``humps`` argument.
 
-        The bracket is checked with the function the root finder evaluates (scalar math):
-        next to a maximum the slope is a near-zero difference of large per-factor slopes, and
-        the grid's vector math can round it to the other sign. Where the scalar slope does not
-        change sign, V is monotonic on the cell (to rounding) and its maximum is an end.
+        A ``by_design`` shaper takes those of its designed ``train`` when given: the humps of
+        the registered shaper it is (auto's choice), else those of the EI shaper with as many
+        impulses (an n-impulse SI compares best with the (n - 2)-hump shapers).
         """
-        slope_lo, slope_hi = self.dlog(lo), self.dlog(hi)
-        if slope_lo > 0.0 > slope_hi:
-            return optimize.brentq(self.dlog, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps)
-        return lo if self.value(lo) >= self.value(hi) else hi
+        if self.by_design and train is not None:
+            for kind in SHAPERS:
+                counts = HUMP_COUNTS if kind.humps is None else (kind.humps,)
+                for count in counts:
+                    if not kind.by_design and kind.train_name(count) == train.name:
+                        return kind.hump_count(int(train.design.get('humps', count)))
+            return min(HUMP_COUNTS[-1], max(HUMP_COUNTS[0], len(train) - 2))
+        return int(humps) if self.humps is None else self.humps
 
-    def peaks(self, notches):
-        """
-        Global peak (value, wr) of V on each interval between neighbouring ``notches``.
+    def label_for(self, humps: int = 1) -> str:
+        """Return the display name of the shaper designed with the ``humps`` argument."""
+        return self.label.format(humps=self.hump_count(humps))
 
-        A hump can hold more than one local maximum (wide outer humps do), so every local
-        maximum found on a grid is refined (root of d log V / d wr) and the largest is kept.
-        """
-        n = self.GRID
-        lo = np.asarray(notches[:-1])[:, None]
-        hi = np.asarray(notches[1:])[:, None]
-        w = lo + (hi - lo) * (np.arange(1, n) / n)
-        values, slopes = self._grid(w.ravel())
-        values = values.reshape(w.shape)
-        slopes = slopes.reshape(w.shape)
-        result = []
-        for wi, vi, gi in zip(w, values, slopes):
-            i = int(np.argmax(vi))
-            best = (float(vi[i]), float(wi[i]))
-            rising = (gi[:-1] > 0.0) & (gi[1:] <= 0.0)
-            # Only maxima that could be the largest are worth refining.
-            candidates = rising & (np.maximum(vi[:-1], vi[1:]) >= 0.5 * best[0])
-            for i in np.flatnonzero(candidates):
-                peak = self._refine(float(wi[i]), float(wi[i + 1]))
-                value = self.value(peak)
-                if value >= best[0]:
-                    best = (value, peak)
-            result.append(best)
-        return result
+    def train_name(self, humps: int = 1) -> str:
+        """Return the ``ImpulseTrain.name`` of its designs (``'pei2'``, ``'zvd'``...)."""
+        if self.humps is not None or self.by_design:
+            return self.name
+        return f'{self.name}{int(humps)}'
 
 
-def _factor_scales(humps, params):
-    """Delay scales c_k (delay = c_k tau_d) of the ZV factors of a PEI shaper."""
-    eps, delta = params
-    if humps == 1:
-        return (1.0 - eps, 1.0 + eps)
-    if humps == 2:
-        return (1.0, 1.0 - eps, 1.0 + eps)
-    return (1.0 - eps, 1.0 + eps, 1.0 - delta, 1.0 + delta)
+def _identity(**_) -> ImpulseTrain:
+    return ImpulseTrain.identity()
 
 
-# d c_k / d (eps, delta) for the scales above.
-_SCALE_JACOBIAN = {1: ((-1.0, 1.0),), 2: ((0.0, -1.0, 1.0),),
-                   3: ((-1.0, 1.0, 0.0, 0.0), (0.0, 0.0, -1.0, 1.0))}
+def _si(*, zeta, omega_n, vtol, uncertainty):
+    from peis_ros import auto  # auto builds on this module
+    return auto.si_shaper(zeta, omega_n, vtol, uncertainty)
 
 
-def _all_humps(humps, zeta, params):
-    """Every hump between the outermost notches, low to high frequency: (prv, [(peak, wr)])."""
-    scales = _factor_scales(humps, params)
-    prv = _ProductPRV(zeta, scales)
-    return prv, prv.peaks(sorted({1.0 / c for c in scales}))
+def _auto(*, zeta, omega_n, vtol, uncertainty):
+    """Return the shortest shaper meeting the band; its ``design['auto_report']`` says why."""
+    from peis_ros import auto  # auto builds on this module
+    return auto.choose_shaper(zeta, omega_n, vtol, uncertainty).train
 
 
-def hump_peaks(humps: int, zeta: float, params: PEIParameters) -> Tuple[float, ...]:
-    """
-    Return the peak residual vibration of every hump of a PEI shaper, low to high frequency.
+SHAPERS = (
+    ShaperKind('pei', 'PEI-IS{humps}', pei, ('zeta', 'omega_n', 'vtol', 'humps', 'method'),
+               None, 'pei', 'PEI-IS, robust: humps of height vtol, designed exact or fit',
+               PEI_FIT_REGION),
+    ShaperKind('zv', 'ZV', zv, ('zeta', 'omega_n'), 1, 'zv', 'zero vibration, shortest'),
+    ShaperKind('zvd', 'ZVD', functools.partial(zvd, 1), ('zeta', 'omega_n'), 1, 'zvd',
+               'zero vibration and derivative'),
+    ShaperKind('zvdd', 'ZVDD', functools.partial(zvd, 2), ('zeta', 'omega_n'), 2, 'zvd',
+               'ZV cubed'),
+    ShaperKind('zvddd', 'ZVDDD', functools.partial(zvd, 3), ('zeta', 'omega_n'), 3, 'zvd',
+               'ZV to the fourth'),
+    ShaperKind('ei', 'EI', ei, ('zeta', 'omega_n', 'vtol', 'method'), 1, 'ei',
+               'extra insensitive, one hump of height vtol, designed exact or fit',
+               {1: ((0.0, EI_MAX_ZETA[1]), (0.0, EI_MAX_VTOL))}),
+    ShaperKind('ei2', '2H-EI', ei2, ('zeta', 'omega_n', 'vtol', 'method'), 2, 'ei',
+               'two-hump EI, humps of height vtol (exact; the fit at 5 %)',
+               {2: ((0.0, EI_MAX_ZETA[2]), (0.05, 0.05))}),
+    ShaperKind('ei3', '3H-EI', ei3, ('zeta', 'omega_n', 'vtol', 'method'), 3, 'ei',
+               'three-hump EI, humps of height vtol (exact; the fit at 5 %)',
+               {3: ((0.0, EI_MAX_ZETA[3]), (0.05, 0.05))}),
+    ShaperKind('si', 'SI', _si, ('zeta', 'omega_n', 'vtol', 'uncertainty'), None, 'si',
+               'specified insensitivity: V <= vtol on omega_n (1 -+ uncertainty)',
+               by_design=True),
+    ShaperKind('auto', 'auto', _auto, ('zeta', 'omega_n', 'vtol', 'uncertainty'), None,
+               'auto', 'the shortest shaper (or SI) with V <= vtol on omega_n (1 -+ uncertainty)',
+               by_design=True),
+    ShaperKind('none', 'no shaping', _identity, (), 0, 'none', 'the identity: no shaping'),
+)
 
-    One hump: [1/(1+eps), 1/(1-eps)]. Two: [1/(1+eps), 1] and [1, 1/(1-eps)]. Three:
-    [1/(1+delta), 1/(1+eps)], [1/(1+eps), 1/(1-eps)] and [1/(1-eps), 1/(1-delta)].
-    """
-    _, humps_found = _all_humps(_check_humps(humps), _check_zeta(zeta), PEIParameters(*params))
-    return tuple(peak for peak, _ in humps_found)
-
-
-# Upper limit on the perturbations, and why there is one. Designs exist up to p < 1 (at p = 1
-# the factor with delay tau_d (1 - p) is the identity), but past about 0.95 they stop being the
-# shaper they are named for: the factor's notch at wn / (1 - p) leaves for 20 wn and beyond, the
-# lobes between it and its neighbours become "humps" and the constrained peak stops growing
-# with p (measured, two humps: zeta 0.3 -> 0.0994 at p 0.95, 0.1012 at 0.97, 0.0817 at 0.99;
-# zeta 0.1 -> 0.414, 0.421, 0.263), so the monotone root-finding above and the limits it
-# reports hold only below the cap. It refuses, for example, the two-hump design at zeta 0.3
-# for vtol in (0.0994, 0.1012], found near p = 0.96; the error names the limit. A factor delay
-# under tau_d / 20 also needs a sample rate above 20 / tau_d to be realized exactly.
-PERTURBATION_MAX = 0.95
-
-
-# Pairs of humps (0 lower, 1 middle, 2 upper) a three-hump design can set to vtol, in the
-# order tried: the paper's conditions first.
-_PEI3_BINDINGS = ((1, 2), (0, 2), (0, 1))
-
-
-def _conditions(humps, zeta, params, binding=(1, 2)):
-    """
-    Return the design conditions: log peaks, their gradients and the log peak of every hump.
-
-    The log peaks are those the design sets to log vtol, the gradients in (eps[, delta]).
-
-    The paper fixes the upper hump (two humps), the middle and upper humps (three). The lower
-    hump is the lower one in the paper's region but not everywhere: with heavy damping it
-    rises above its neighbour, and past zeta ~ 0.4 the upper hump cannot reach vtol at all
-    before the lower one passes it. Two humps: the larger of both is fixed. Three humps:
-    ``binding`` names the pair of humps (from ``_PEI3_BINDINGS``) set to vtol.
-    """
-    prv, found = _all_humps(humps, zeta, params)
-    if humps == 1:
-        chosen = [found[0]]
-    elif humps == 2:
-        chosen = [max(found)]
-    else:
-        chosen = [found[binding[0]], found[binding[1]]]
-    logs, grads = [], []
-    for peak, wr in chosen:
-        dc = prv.scale_gradient(wr)
-        logs.append(math.log(peak))
-        grads.append([sum(j * d for j, d in zip(row, dc)) for row in _SCALE_JACOBIAN[humps]])
-    return logs, grads, [math.log(peak) for peak, _ in found]
+SHAPER_NAMES = tuple(kind.name for kind in SHAPERS)
+_KINDS = {kind.name: kind for kind in SHAPERS}
 
 
-def _solve_scalar(humps, zeta, vtol, start):
-    """
-    Find eps in (0, PERTURBATION_MAX) with the constrained peak == vtol, or None.
-
-    Safeguarded Newton with the analytic derivative; the peak grows monotonically with eps.
-    """
-    target = math.log(vtol)
-
-    def residual(eps):
-        logs, grads, _ = _conditions(humps, zeta, PEIParameters(eps))
-        return logs[0] - target, grads[0][0]
-
-    lo, hi = 0.0, PERTURBATION_MAX
-    f_hi, _ = residual(hi)
-    if f_hi < 0.0:
-        return None
-    eps = min(max(start, 1e-6), hi * 0.999)
-    for _ in range(100):
-        f, df = residual(eps)
-        if abs(f) < 1e-12:
-            return eps
-        if f > 0.0:
-            hi = eps
-        else:
-            lo = eps
-        step = eps - f / df if df > 0.0 else None
-        eps = step if step is not None and lo < step < hi else 0.5 * (lo + hi)
-        if hi - lo < 1e-15:
-            return eps
-    return eps
+def shaper_kind(shaper: str) -> ShaperKind:
+    """Return the registry row of ``shaper``; raise ValueError naming the choices."""
+    kind = _KINDS.get(shaper) if isinstance(shaper, str) else None
+    if kind is None:
+        raise ValueError(f'shaper={shaper!r} is not one of: {", ".join(SHAPER_NAMES)}')
+    return kind
 
 
-def _newton_pei3(zeta, vtol, start, binding):
-    """Damped Newton on the two log-peak conditions in (eps, delta); None if it fails."""
-    target = math.log(vtol)
-
-    def residual(x):
-        logs, grads, all_logs = _conditions(3, zeta, PEIParameters(x[0], x[1]), binding)
-        return np.array(logs) - target, np.array(grads), all_logs
-
-    x = np.array(start, dtype=float)
-    if not 0.0 < x[0] < x[1] < PERTURBATION_MAX:
-        return None
-    f, jac, all_logs = residual(x)
-    for _ in range(60):
-        if np.max(np.abs(f)) < 1e-12:
-            break
-        try:
-            step = np.linalg.solve(jac, -f)
-        except np.linalg.LinAlgError:
-            return None
-        t = 1.0
-        while True:
-            xn = x + t * step
-            if 0.0 < xn[0] < xn[1] < PERTURBATION_MAX:
-                fn, jn, ln = residual(xn)
-                if np.max(np.abs(fn)) < np.max(np.abs(f)):
-                    break
-            t *= 0.5
-            if t < 1e-6:
-                return None
-        x, f, jac, all_logs = xn, fn, jn, ln
-    if np.max(np.abs(f)) > 1e-9 or max(all_logs) > target + 1e-9:
-        return None
-    return x
-
-
-def _solve_pei3(zeta, vtol, start):
-    """Solve for the first pair of binding humps whose design keeps every hump <= vtol."""
-    for binding in _PEI3_BINDINGS:
-        x = _newton_pei3(zeta, vtol, start, binding)
-        if x is not None:
-            return x
+def shaper_family(family: str, humps: int) -> Optional[ShaperKind]:
+    """Return the shaper of ``family`` with ``humps`` humps (a ``humps``-argument one fits any)."""
+    for kind in SHAPERS:
+        if kind.family == family and kind.humps in (None, humps):
+            return kind
     return None
 
 
-def _pei3_start(zeta, vtol):
-    """Start for the three-hump solver: the fit, clamped into its region and rescaled."""
-    (_, zmax), (vmin, vmax) = PEI_FIT_REGION[3]
-    z, v = min(zeta, zmax), min(max(vtol, vmin), vmax)
-    eps, delta = _fit(3, z, v)
-    # Outside the region both perturbations grow roughly like sqrt(vtol) / A2 (Theorem 1).
-    scale = math.sqrt(vtol / v) * _zv_amplitudes(z)[1] / _zv_amplitudes(zeta)[1]
-    delta = min(delta * scale, 0.9 * PERTURBATION_MAX)
-    return min(eps * scale, 0.6 * delta), delta
-
-
-def _pei3_exact(zeta, vtol):
-    x = _solve_pei3(zeta, vtol, _pei3_start(zeta, vtol))
-    if x is None:
-        limit = _pei_limit(3, zeta)
-        if limit is None or vtol > limit:
-            # Beyond the limit no design exists: skip the slow continuation.
-            return None
-        # Continuation from the middle of the fit region towards (zeta, vtol).
-        z0, v0 = 0.05, 0.03
-        x = _solve_pei3(z0, v0, _fit(3, z0, v0))
-        for t in np.linspace(0.0, 1.0, 17)[1:]:
-            if x is None:
-                return None
-            z = z0 + t * (zeta - z0)
-            v = math.exp(math.log(v0) + t * (math.log(vtol) - math.log(v0)))
-            x = _solve_pei3(z, v, x)
-    return None if x is None else PEIParameters(float(x[0]), float(x[1]))
-
-
-def _solve_exact(humps, zeta, vtol):
-    if humps == 3:
-        return _pei3_exact(zeta, vtol)
-    start = _fit(humps, min(zeta, 0.1 if humps == 2 else 0.3), vtol).eps
-    eps = _solve_scalar(humps, zeta, vtol, start)
-    return None if eps is None else PEIParameters(eps)
-
-
-@functools.lru_cache(maxsize=512)
-def _pei_limit(humps, zeta):
-    """
-    Largest vtol an exact design reaches at ``zeta``, or None if none is found.
-
-    The hump peaks grow with the perturbations, so the limit is the design whose outer
-    perturbation is PERTURBATION_MAX: for three humps, the eps at delta = PERTURBATION_MAX
-    that makes the binding humps equal.
-    """
-    if humps < 3:
-        logs, _, _ = _conditions(humps, zeta, PEIParameters(PERTURBATION_MAX))
-        return math.exp(logs[0])
-    limits = []
-    for binding in _PEI3_BINDINGS:
-        def imbalance(eps):
-            logs, _, _ = _conditions(3, zeta, PEIParameters(eps, PERTURBATION_MAX), binding)
-            return logs[0] - logs[1]
-
-        lo, hi = 1e-6, PERTURBATION_MAX * (1.0 - 1e-6)
-        if (imbalance(lo) < 0.0) != (imbalance(hi) < 0.0):
-            eps = optimize.brentq(imbalance, lo, hi, xtol=1e-9)
-            _, _, all_logs = _conditions(3, zeta, PEIParameters(eps, PERTURBATION_MAX))
-            third = all_logs[3 - sum(binding)]
-            if third <= max(all_logs[i] for i in binding) + 1e-9:
-                limits.append(math.exp(max(all_logs)))
-    return max(limits, default=None)
-
-
-def _in_region(humps, zeta, vtol):
-    (zlo, zhi), (vlo, vhi) = PEI_FIT_REGION[humps]
-    return zlo <= zeta <= zhi and vlo <= vtol <= vhi
-
-
-def pei_parameters(zeta: float, vtol: float = 0.05, humps: int = 1,
-                   method: str = 'exact') -> PEIParameters:
-    """
-    Design the impulse-time perturbations of a PEI shaper.
-
-    Parameters
-    ----------
-    zeta : float
-        Damping ratio of the mode, 0 <= zeta < 1.
-    vtol : float
-        Tolerable residual vibration (fraction, 0 < vtol < 1): the height of the humps.
-    humps : {1, 2, 3}
-        Number of humps of the sensitivity curve (PEI-IS1, PEI-IS2, PEI-IS3).
-    method : {'exact', 'fit'}
-        ``'fit'``: the paper's formulas (eq. 14 for one hump, Table 1 for two and three),
-        only on the regions they were made for (``PEI_FIT_REGION``). ``'exact'``: the
-        constrained hump peaks solved to equal ``vtol`` (relative error < 1e-6); works wherever
-        such a design exists with perturbations below ``PERTURBATION_MAX``.
-
-    Returns
-    -------
-    PEIParameters
-        ``eps`` (and ``delta`` for three humps).
-
-    Raises
-    ------
-    ValueError
-        For arguments out of range, a fit asked for outside its region, or a tolerance above
-        the largest one an exact design reaches (the message names that limit).
-
-    """
-    zeta = _check_zeta(zeta)
-    vtol = _check_vtol(vtol)
-    humps = _check_humps(humps)
-    method = _check_method(method)
-    if method == 'fit':
-        if not _in_region(humps, zeta, vtol):
-            (zlo, zhi), (vlo, vhi) = PEI_FIT_REGION[humps]
-            raise ValueError(
-                f"the paper's {humps}-hump PEI fit is only valid for zeta in [{zlo:g}, "
-                f'{zhi:g}] and vtol in [{vlo:g}, {vhi:g}] (got zeta={zeta:g}, vtol={vtol:g}); '
-                "use method='exact'")
-        return _fit(humps, zeta, vtol)
-    params = _solve_exact(humps, zeta, vtol)
-    if params is None:
-        limit = _pei_limit(humps, zeta)
-        if limit is None or limit >= vtol:
-            raise ValueError(f'the exact {humps}-hump PEI design did not converge at '
-                             f"zeta={zeta:g}, vtol={vtol:g}; try method='fit' or another vtol")
-        raise ValueError(
-            f'vtol={vtol:g}: {humps}-hump PEI has no solution above vtol={limit:.3g} at '
-            f'zeta={zeta:g} (its perturbation would pass {PERTURBATION_MAX:g}); lower vtol '
-            'or use fewer humps')
-    return params
-
-
-def pei(humps: int = 1, vtol: float = 0.05, method: str = 'exact', *,
-        zeta: float, omega_n: float) -> ImpulseTrain:
-    """
-    Return a perturbation-based extra-insensitive shaper (PEI-IS1, -IS2 or -IS3).
-
-    PEI-IS1 is ``F1 F2`` (4 impulses, 2 tau_d), PEI-IS2 ``F0 F1 F2`` (8 impulses, 3 tau_d),
-    PEI-IS3 ``F1 F2 F3 F4`` (15 impulses, 4 tau_d: of the 16 products two coincide, F1 F2's
-    tau_d (1 - eps) + tau_d (1 + eps) and F3 F4's tau_d (1 - delta) + tau_d (1 + delta)),
-    with ``F0`` the ZV factor of the mode and
-    ``F1, F2`` (``F3, F4``) ZV factors whose delays are ``tau_d (1 -+ eps)`` (``delta``).
-    See :func:`pei_parameters` for ``vtol`` and ``method``.
-    """
-    omega_n = _check_omega_n(omega_n)
-    params = pei_parameters(zeta, vtol, humps, method)
-    return _pei_train(int(humps), params, float(zeta), omega_n, {'vtol': float(vtol)})
-
-
-def _pei_train(humps, params, zeta, omega_n, extra):
-    factors = [ZVFactor(omega_n / c, zeta) for c in _factor_scales(humps, params)]
-    design = dict(extra, zeta=zeta, omega_n=omega_n, humps=humps, eps=params.eps)
-    if params.delta is not None:
-        design['delta'] = params.delta
-    return ImpulseTrain.from_factors(factors, name=f'pei{humps}', design=design)
-
-
-def pei_from_perturbations(humps: int, eps: float, delta: Optional[float] = None, *,
-                           zeta: float, omega_n: float) -> ImpulseTrain:
-    """
-    Return the PEI shaper with given perturbations (no design: e.g. to plot several eps).
-
-    ``eps`` (and ``delta`` for three humps, ``0 <= eps < delta < 1``) perturb the factor
-    delays to ``tau_d (1 -+ eps)``; ``eps = 0`` gives ZVD (one hump) or ZVDD (two humps).
-    """
-    humps = _check_humps(humps)
-    zeta = _check_zeta(zeta)
-    omega_n = _check_omega_n(omega_n)
-    eps = _real('eps', eps)
-    if humps == 3:
-        delta = _real('delta', delta if delta is not None else float('nan'))
-        if not 0.0 <= eps < delta < 1.0:
-            raise ValueError(f'eps={eps:g}, delta={delta:g}: need 0 <= eps < delta < 1')
-    else:
-        if not 0.0 <= eps < 1.0:
-            raise ValueError(f'eps={eps:g} must be in [0, 1)')
-        delta = None
-    return _pei_train(humps, PEIParameters(eps, delta), zeta, omega_n, {})
-
-
-# --------------------------------------------------------------------------------------------
-# One entry point for tools and the node.
-
-SHAPER_NAMES = ('pei', 'zv', 'zvd', 'zvdd', 'zvddd', 'ei', 'ei2', 'ei3', 'si', 'auto', 'none')
-# Default fractional frequency uncertainty of 'si' and 'auto' (+-20 %).
-DEFAULT_UNCERTAINTY = 0.2
+def shaper_label(train_name: str) -> str:
+    """Return the display name of a train by its name: 'PEI-IS2', 'ZVDD', '2H-EI'..."""
+    for kind in SHAPERS:
+        counts = HUMP_COUNTS if kind.humps is None else (kind.humps,)
+        for humps in counts:
+            if kind.train_name(humps) == train_name:
+                return kind.label_for(humps)
+    return train_name
 
 
 def make_shaper(shaper: str, *, zeta: float, omega_n: float, vtol: float = 0.05,
                 humps: int = 1, method: str = 'exact',
                 uncertainty: float = DEFAULT_UNCERTAINTY) -> ImpulseTrain:
     """
-    Build a shaper by name (one of ``SHAPER_NAMES``); arguments a shaper ignores are unused.
+    Build a shaper by name (a row of ``SHAPERS``); arguments it does not use are ignored.
 
     ``'none'`` is the identity (no shaping); ``humps`` is for ``'pei'``, ``vtol`` and
     ``method`` for ``'pei'`` and the EI family (``'ei'``, ``'ei2'``, ``'ei3'``: exact designs
@@ -980,22 +385,7 @@ def make_shaper(shaper: str, *, zeta: float, omega_n: float, vtol: float = 0.05,
     specified-insensitivity shaper of that band, and the shortest shaper of the registry with
     V <= vtol on it (:mod:`peis_ros.auto`; the train's ``design['auto_report']`` says why).
     """
-    if shaper == 'none':
-        return ImpulseTrain.identity()
-    if shaper == 'pei':
-        return pei(humps, vtol, method, zeta=zeta, omega_n=omega_n)
-    if shaper in ('zv', 'zvd', 'zvdd', 'zvddd'):
-        return zvd(len(shaper) - 2, zeta=zeta, omega_n=omega_n)
-    if shaper == 'ei':
-        return ei(vtol, method, zeta=zeta, omega_n=omega_n)
-    if shaper == 'ei2':
-        return ei2(vtol, method, zeta=zeta, omega_n=omega_n)
-    if shaper == 'ei3':
-        return ei3(vtol, method, zeta=zeta, omega_n=omega_n)
-    if shaper in ('si', 'auto'):
-        from peis_ros import auto  # auto builds on this module
-        if shaper == 'si':
-            return auto.si_shaper(zeta, omega_n, vtol, uncertainty)
-        choice = auto.choose_shaper(zeta, omega_n, vtol, uncertainty)
-        return choice.train
-    raise ValueError(f'shaper={shaper!r} is not one of {", ".join(SHAPER_NAMES)}')
+    kind = shaper_kind(shaper)
+    given = {'zeta': zeta, 'omega_n': omega_n, 'vtol': vtol, 'humps': humps, 'method': method,
+             'uncertainty': uncertainty}
+    return kind.design(**{name: given[name] for name in kind.uses})
