@@ -30,6 +30,8 @@ from typing import Dict, List, Optional
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from peis_ros.adaptive import MoveWindows, REASONS, RetunePolicy, WINDOW_MODES
+from peis_ros.compat import parameter_overrides
+from peis_ros.config import unknown_parameters_error
 from peis_ros.identify import DEFAULT_MIN_SIGNIFICANCE, identify, MAX_MODES
 from peis_ros.params import ConfigError, ParameterSpec
 from rcl_interfaces.msg import SetParametersResult
@@ -280,12 +282,9 @@ class IdentifierNode(Node):
         return value
 
     def _check_unknown(self) -> None:
-        known = set(_SPECS) | {'use_sim_time'}
-        unknown = sorted(name for name in self._parameter_overrides
-                         if name not in known and not name.startswith('qos_overrides.'))
-        if unknown:
-            raise ConfigError(f'unknown parameter(s) {", ".join(unknown)} (the node has '
-                              f'{", ".join(sorted(_SPECS))})')
+        error = unknown_parameters_error(parameter_overrides(self), _SPECS)
+        if error:
+            raise ConfigError(error)
 
     def _make_windows(self) -> MoveWindows:
         v = self._values
