@@ -89,7 +89,8 @@ def test_never_retunes_a_plant_without_vibration(ros_domain_id):
 
 
 @pytest.mark.parametrize('args, message', [
-    (['-p', 'measurment.type:=imu'], "unknown parameter 'measurment.type' (did you mean 'measurement.type'?)"),
+    (['-p', 'measurment.type:=imu'],
+     "unknown parameter 'measurment.type' (did you mean 'measurement.type'?)"),
     (['-p', 'measurement.type:=imu', '-p', 'measurement.axes:=[w]'], 'not an Imu axis'),
     (['-p', 'window.kind:=both'], 'window.kind'),
     (['-p', 'window.min_s:=5.0'], 'longer than'),
