@@ -187,13 +187,22 @@ def _choose(zeta, omega_n, vtol, uncertainty, include_si):
                                      vtol, band))
     if include_si:
         meeting = sorted((e for e in evaluations if e.meets), key=lambda e: e.duration)
-        try:
-            train = si_shaper(zeta, omega_n, vtol, uncertainty,
-                              [e.train for e in meeting[:1]])
-            evaluations.append(_evaluate('si', 'SI', train, zeta, omega_n, vtol, band))
-        except ValueError as error:
+        # SI is a local optimization: started from the best registry shaper and on its own
+        # it can end in different optima (scipy 1.11 vs newer), so both are tried and the
+        # shorter one that meets the band is the SI candidate.
+        tried, errors = [], []
+        for starts in ([e.train for e in meeting[:1]], []) if meeting else ([],):
+            try:
+                train = si_shaper(zeta, omega_n, vtol, uncertainty, starts)
+            except ValueError as error:
+                errors.append(str(error))
+                continue
+            tried.append(_evaluate('si', 'SI', train, zeta, omega_n, vtol, band))
+        if tried:
+            evaluations.append(min(tried, key=lambda e: (not e.meets, e.duration)))
+        else:
             evaluations.append(Evaluation('si', 'SI', None, math.inf, math.inf, False,
-                                          str(error)))
+                                          errors[0]))
     ranked = sorted(evaluations, key=lambda e: (not e.meets, e.duration, e.worst))
     # Durations equal to within _TIE_RTOL: the larger margin first.
     best = ranked[0]

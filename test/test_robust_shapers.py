@@ -147,7 +147,7 @@ def test_fits_match_klipper(zeta):
         np.testing.assert_allclose(train.times, t, rtol=1e-13)
 
 
-def test_fits_unchanged_bit_for_bit():
+def test_fits_unchanged_to_the_last_bits():
     # Values the fit code printed before the exact designs existed (repr of float64).
     cases = [
         (shapers.ei, [0.35488138, 0.45299809, 0.19212052999999996],
@@ -161,8 +161,9 @@ def test_fits_unchanged_bit_for_bit():
     ]
     for maker, amplitudes, times in cases:
         train = maker(0.05, 'fit', zeta=0.1, omega_n=10.0)
-        assert train.amplitudes.tolist() == amplitudes
-        assert train.times.tolist() == times
+        # To the last bits: numpy 1.26 (Ubuntu 24.04) rounds one amplitude 1 ulp apart.
+        np.testing.assert_array_max_ulp(train.amplitudes, np.array(amplitudes), maxulp=2)
+        np.testing.assert_array_max_ulp(train.times, np.array(times), maxulp=2)
     with pytest.raises(ValueError, match='5 % only'):
         shapers.ei2(0.04, 'fit', zeta=0.1, omega_n=10.0)
 
