@@ -29,6 +29,7 @@ from typing import Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
+from peis_ros import shaper_main
 from peis_ros.adaptive import MoveWindows, REASONS, RetunePolicy, WINDOW_MODES
 from peis_ros.compat import parameter_overrides
 from peis_ros.config import unknown_parameters_error
@@ -570,12 +571,14 @@ class IdentifierNode(Node):
 
 
 def main(args=None) -> int:
-    """Run the peis_identifier node until SIGINT/SIGTERM; 1 if its parameters are unusable."""
+    """Run the node until SIGINT/SIGTERM (any number: exit 0, see shaper_main); 1: bad params."""
+    shaper_main.take_signals()
     try:
         rclpy.init(args=args)
     except Exception as error:
         print(f'peis_identifier: cannot start ROS: {error}', file=sys.stderr)
         return 1
+    shaper_main.ros_started()
     node = None
     try:
         node = IdentifierNode()
