@@ -93,28 +93,39 @@ def spin_events_once(executor, timeout_sec: float = EVENTS_SPIN_TIMEOUT_S) -> No
 
 class ServiceNode:
     """
-    ``node`` as rclpy's ParameterService sees it: services created on ``helper``.
+    ``node`` as rclpy's ParameterService sees it: services owned by ``node``, served by ``server``.
 
-    Works around: ParameterService can only serve the parameters of the node it creates its
-    services on, and a node's services are served by whatever executor spins it. To serve a
-    node's parameters from another thread, ParameterService is given this proxy: it creates
-    the services on the helper node (spun in that thread) and forwards everything else, the
-    parameter methods its callbacks call, to the node. It relies on ParameterService using
-    only ``get_name`` and ``create_service`` at construction (and holding a weak reference:
-    the caller keeps the proxy).
+    Works around: ParameterService creates its services in the node's default callback group,
+    and an rclpy executor serves every entity of the nodes added to it (a node belongs to one
+    executor: adding it to a second one removes it from the first). To serve a node's
+    parameters from another thread, ParameterService is given this proxy: its services are
+    created on the node (rcl's graph shows the node as their owner: ``ros2 node info``,
+    rqt_reconfigure), in ``callback_group`` (a group of their own, never held by the
+    samples), and then moved from the node's private entity list ``Node._services`` to the
+    ``server`` node's, so that only the executor spinning ``server`` (in that thread) waits on
+    them and runs them. Everything else, the parameter methods its callbacks call, is
+    forwarded to the node. It relies on ParameterService using only ``get_name`` and
+    ``create_service`` at construction (and holding a weak reference: the caller keeps the
+    proxy); ``server.destroy_node()`` destroys the services.
     """
 
-    def __init__(self, node, helper):
+    def __init__(self, node, server, callback_group):
         self._node = node
-        self._helper = helper
+        self._server = server
+        self._callback_group = callback_group
 
     def get_name(self) -> str:
         """Return the node's name (the services are ``<name>/set_parameters`` etc.)."""
         return self._node.get_name()
 
     def create_service(self, *args, **kwargs):
-        """Create a service on the helper node."""
-        return self._helper.create_service(*args, **kwargs)
+        """Create a service on the node, in the callback group, served with ``server``."""
+        kwargs['callback_group'] = self._callback_group
+        service = self._node.create_service(*args, **kwargs)
+        self._node._services.remove(service)
+        self._server._services.append(service)
+        self._server._wake_executor()
+        return service
 
     def __getattr__(self, name):
         """Forward everything else (the parameter methods) to the node."""

@@ -14,6 +14,7 @@ from typing import Callable, List
 from peis_ros.compat import ServiceNode, spin_events_once
 from peis_ros.params import ConfigError, format_value, integers_as_doubles
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_service import ParameterService
@@ -33,12 +34,16 @@ class ParameterHost:
 
     A change of a shaper parameter is checked by designing the new shaper (its cost:
     docs/benchmarks.md); in the executor that runs the samples, every tick due meanwhile
-    would be late or missed. So the node is created without
-    parameter services, and rclpy's ParameterService is set up for it on a hidden helper node
-    (``_<node>_parameters``, same namespace, same service names ``<node>/set_parameters``
-    etc.) spun by rclpy's EventsExecutor in a daemon thread. The services call the node's
-    own parameter methods, so every callback and check is the node's; the swap of the shaper
-    into the streams is guarded by the node's lock. The switch interval of the interpreter is
+    would be late or missed. So the node is created without parameter services, and rclpy's
+    ParameterService is set up for it through compat.ServiceNode: the services
+    (``<node>/list_parameters``, ``.../set_parameters`` etc.) are the node's own, as with
+    every rclpy node (``ros2 node info``, rqt_reconfigure find them by their owner), in a
+    callback group of their own, but they are served from a daemon thread: rclpy's
+    EventsExecutor there spins a hidden server node (``_<node>_parameters``, no entities of
+    its own) that holds them, so that the executor spinning the node, whichever it is, never
+    waits on them. The services call the node's own parameter methods, so every callback and
+    check is the node's; the swap of the shaper into the streams is guarded by the node's
+    lock. The switch interval of the interpreter is
     lowered to SWITCH_INTERVAL_S so that the samples get the GIL back within that time while
     a design runs. The node keeps working however it is spun (its own ``main`` or a user's
     executor).
@@ -49,9 +54,10 @@ class ParameterHost:
         self.helper = Node(f'_{node.get_name()}_parameters', namespace=node.get_namespace(),
                            context=node.context, use_global_arguments=False,
                            enable_rosout=False, start_parameter_services=False)
-        # rclpy's ParameterService, its services on the helper, its calls to the node (it
-        # holds a weak reference to the proxy: keep the proxy).
-        self.proxy = ServiceNode(node, self.helper)
+        # rclpy's ParameterService, its services the node's (in their own group) served with
+        # the helper, its calls to the node (it holds a weak reference to the proxy: keep it).
+        self.callback_group = MutuallyExclusiveCallbackGroup()
+        self.proxy = ServiceNode(node, self.helper, self.callback_group)
         self.service = ParameterService(self.proxy)
         if sys.getswitchinterval() > SWITCH_INTERVAL_S:
             sys.setswitchinterval(SWITCH_INTERVAL_S)
@@ -80,7 +86,7 @@ class ParameterHost:
                 self.node.get_logger().error(f'parameter service callback failed: {error!r}')
 
     def close(self) -> None:
-        """Stop the thread and destroy the helper node."""
+        """Stop the thread, destroy the helper node and with it the parameter services."""
         self._closing = True
         self.executor.wake()
         self.thread.join(PARAMETER_THREAD_JOIN_S)

@@ -168,3 +168,74 @@ def test_spin_events_once_runs_callbacks(context):
     finally:
         executor.shutdown()
         node.destroy_node()
+
+
+def test_a_node_belongs_to_one_executor(context):
+    """Adding a node to a second executor takes it from the first (why ServiceNode moves)."""
+    node = rclpy.create_node('compat_one_executor', context=context)
+    first = SingleThreadedExecutor(context=context)
+    second = SingleThreadedExecutor(context=context)
+    try:
+        first.add_node(node)
+        second.add_node(node)
+        assert first.get_nodes() == [], ('rclpy executors now share a node: the parameter '
+                                         'services could stay on the node, served by a '
+                                         'second executor filtering callback groups')
+        assert node.executor is second
+    finally:
+        first.shutdown()
+        second.shutdown()
+        node.destroy_node()
+
+
+def test_service_node_services_are_the_nodes_served_by_the_server(context):
+    """ServiceNode: the services are the node's in rcl, in the server's entity list."""
+    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+    from rclpy.experimental import EventsExecutor
+    from rcl_interfaces.srv import ListParameters
+    node = rclpy.create_node('compat_owner', namespace='/compat', context=context,
+                             start_parameter_services=False)
+    server = rclpy.create_node('_compat_server', namespace='/compat', context=context,
+                               start_parameter_services=False)
+    client_node = rclpy.create_node('compat_client', context=context)
+    group = MutuallyExclusiveCallbackGroup()
+    proxy = compat.ServiceNode(node, server, group)
+    node.declare_parameter('gain', 2.5)
+    ParameterService(proxy)
+    executor = EventsExecutor(context=context)
+    executor.add_node(server)
+    executor.add_node(client_node)
+    try:
+        assert not [s for s in node.services if '_param' in s.srv_name], (
+            'the services stayed in Node._services: the executor spinning the node runs them')
+        served = {s.srv_name: s for s in server.services if '_param' in s.srv_name}
+        assert 'compat_owner/list_parameters' in served, served
+        assert len(served) == 6, served
+        assert all(s.callback_group is group for s in served.values())
+        assert not any(s.callback_group is node.default_callback_group
+                       for s in served.values())
+        # rcl's graph: the owner is the node, the server owns none.
+        deadline = 200
+        owned = {}
+        while deadline and '/compat/compat_owner/list_parameters' not in owned:
+            compat.spin_events_once(executor, 0.05)
+            owned = dict(client_node.get_service_names_and_types_by_node(
+                'compat_owner', '/compat'))
+            deadline -= 1
+        assert owned.get('/compat/compat_owner/list_parameters') == [
+            'rcl_interfaces/srv/ListParameters'], owned
+        assert not [n for n in dict(client_node.get_service_names_and_types_by_node(
+            '_compat_server', '/compat')) if '_param' in n]
+        # Served by the server's executor, answering with the node's parameters.
+        client = client_node.create_client(ListParameters, '/compat/compat_owner/list_parameters')
+        future = client.call_async(ListParameters.Request())
+        for _ in range(200):
+            compat.spin_events_once(executor, 0.05)
+            if future.done():
+                break
+        assert 'gain' in future.result().result.names
+    finally:
+        executor.shutdown()
+        server.destroy_node()
+        client_node.destroy_node()
+        node.destroy_node()
