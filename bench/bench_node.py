@@ -28,6 +28,11 @@ Sections (``--only`` picks some):
   (BENCH_RETUNE=cached or none swaps the cycle for cached values or no design at all, and
   BENCH_IDLE_LOAD=20/100 runs an idle-priority CPU burner, busy 20 ms of every 100, through
   the section: the diagnosis in docs/benchmarks.md.)
+- params: missed ticks per parameter call at 1 kHz (timer mode, TwistStamped, as in timer):
+  runs of ``--params-seconds`` without calls and with a call every 100 ms of each kind
+  (rqt_reconfigure's list + describe + get; a set that designs nothing; fresh designs), this
+  tree's node and ``--baseline``'s alternating, ``--rounds`` rounds; the excess over the run
+  without calls of the same round and node, per call. Target: <= 0.1 per call.
 - shutdown: SIGINT and SIGTERM under 1 kHz traffic, per executor: time to exit, exit code,
   traceback or not.
 
@@ -60,6 +65,7 @@ from geometry_msgs.msg import TwistStamped
 import numpy as np
 from peis_ros.domain_ids import reserved_domain_id
 import rclpy
+import rclpy.task
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -69,7 +75,7 @@ from std_msgs.msg import Float64MultiArray
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PASSTHROUGH = os.path.join(REPO, 'bench', 'passthrough_node.py')
-SECTIONS = ('latency', 'cpu', 'capacity', 'axes', 'timer', 'shutdown')
+SECTIONS = ('latency', 'cpu', 'capacity', 'axes', 'timer', 'params', 'shutdown')
 EXECUTOR_OPTIONS = ('events',)
 TARGETS = {'passthrough': 'passthrough', 'shaper': 'peis_shaper'}
 
@@ -755,10 +761,26 @@ def axes_table(result, seconds, input_hz):
 # ----------------------------------------------------------------------------------------------
 # Timer quality.
 
-def retune_cycle(rng):
+def read_all(client):
+    """List, describe and get every parameter of the node (rqt_reconfigure); a future."""
+    done = rclpy.task.Future()
+
+    def described(future, names):
+        got = client.get_parameters(names)
+        got.add_done_callback(lambda f: done.set_result(f.result()))
+
+    def listed(future):
+        names = list(future.result().result.names)
+        client.describe_parameters(names).add_done_callback(
+            lambda f, names=names: described(f, names))
+    client.list_parameters().add_done_callback(listed)
+    return done
+
+
+def retune_cycle(rng, kind=None):
     """Return the parameter changes of the retune cycle, fresh values every call."""
     step = [0]
-    kind = os.environ.get('BENCH_RETUNE', 'fresh')
+    kind = kind or os.environ.get('BENCH_RETUNE', 'fresh')
     if kind == 'cached':
         def cached_change():
             step[0] += 1
@@ -785,8 +807,15 @@ def retune_cycle(rng):
     return next_change
 
 
-def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, label=None):
-    """Return the tick statistics of a 1 kHz timer run of ``seconds``."""
+def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, label=None,
+                calls=None):
+    """
+    Return the tick statistics of a 1 kHz timer run of ``seconds``.
+
+    ``retune``: a parameter call every 100 ms, the retune cycle (retune_cycle: BENCH_RETUNE,
+    or ``calls``); ``calls='read'`` makes it what rqt_reconfigure does on opening the node
+    (list, describe and get all parameters), no change.
+    """
     rate_hz = 1000.0
     period_ns = 1e9 / rate_hz
     with timer_target(kind, domain_id, 'twist_stamped', rate_hz, executor,
@@ -803,7 +832,7 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
         if retune:
             client = AsyncParameterClient(driver.node, 'peis_shaper')
             driver.spin_until(client.services_are_ready, 15.0, 'parameter services', target)
-            changes = retune_cycle(np.random.default_rng(11))
+            changes = retune_cycle(np.random.default_rng(11), calls)
             next_time = [time.perf_counter() + 0.1]
 
             def done(future, sent):
@@ -811,7 +840,7 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
                 result = future.result()
                 if result is None:
                     return
-                if all(r.successful for r in result.results):
+                if calls == 'read' or all(r.successful for r in result.results):
                     retunes['accepted'] += 1
                 else:
                     retunes['refused'] += 1
@@ -820,7 +849,8 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
                 if now >= next_time[0]:
                     next_time[0] += 0.1
                     sent = time.perf_counter()
-                    future = client.set_parameters(changes())
+                    future = read_all(client) if calls == 'read' else \
+                        client.set_parameters(changes())
                     future.add_done_callback(lambda f, sent=sent: done(f, sent))
                     retunes['sent'] += 1
 
@@ -873,6 +903,66 @@ def bench_timer(driver, domain_id, args):
                                         args.option_seconds, retune, root=root,
                                         label=f'shaper @ {args.baseline}'))
     return rows
+
+
+PARAMETER_CALLS = ('read', 'none', 'fresh')
+
+
+def bench_params(driver, domain_id, args):
+    """
+    Missed ticks per parameter call: this tree's shaper and ``--baseline``'s, alternating.
+
+    Per round and per node: a run without calls, then one run per kind of PARAMETER_CALLS
+    (a call every 100 ms): 'read' (list + describe + get, what rqt_reconfigure does),
+    'none' (a set that designs nothing: publish_when_settled), 'fresh' (the retune cycle,
+    fresh designs). The excess missed ticks over the run without calls, per call, is the
+    cost of the calls (the table).
+    """
+    nodes = [(None, 'shaper')]
+    with contextlib.ExitStack() as stack:
+        if args.baseline:
+            root = stack.enter_context(tempfile.TemporaryDirectory(prefix='peis_baseline_'))
+            export_tree(args.baseline, root)
+            nodes.append((root, f'shaper @ {args.baseline}'))
+        rows = []
+        for round_index in range(args.rounds):
+            for calls in (None,) + PARAMETER_CALLS:
+                for root, label in nodes:
+                    row = timer_trial(driver, domain_id, 'shaper', 'single_threaded',
+                                      args.params_seconds, calls is not None, root=root,
+                                      label=label, calls=calls)
+                    row.update(calls=calls or '-', round=round_index)
+                    rows.append(row)
+    return rows
+
+
+def params_table(rows):
+    """Return the Markdown lines of the missed ticks per parameter call."""
+    lines = ['| node | calls every 100 ms | runs | calls sent / answered | missed ticks '
+             '(stamps), sum | excess over no calls, per call | call round trip p50 / max '
+             '(ms) | load |',
+             '|---|---|---:|---|---:|---:|---|---:|']
+    for label in dict.fromkeys(row['kind'] for row in rows):
+        mine = [row for row in rows if row['kind'] == label]
+        quiet = {row['round']: row['missed_stamps'] for row in mine if row['calls'] == '-'}
+        for calls in ('-',) + PARAMETER_CALLS:
+            runs = [row for row in mine if row['calls'] == calls]
+            if not runs:
+                continue
+            missed = sum(row['missed_stamps'] for row in runs)
+            sent = sum(row['retunes']['sent'] for row in runs)
+            answered = sum(row['retunes']['accepted'] + row['retunes']['refused']
+                           for row in runs)
+            excess = sum(row['missed_stamps'] - quiet.get(row['round'], 0) for row in runs)
+            per_call = f'{excess / sent:+.3f}' if sent else '-'
+            trips = [row['retune_round_trip_ms'] for row in runs if row['retune']]
+            trip = (f'{np.median([t[0] for t in trips]):.1f} / {max(t[2] for t in trips):.1f}'
+                    if trips else '-')
+            loads = ', '.join(f'{row["load"]:.1f}' for row in runs)
+            lines.append(f'| {label} | {calls} | {len(runs)} | '
+                         f'{sent} / {answered if sent else "-"} | {missed} | {per_call} | '
+                         f'{trip} | {loads} |')
+    return lines
 
 
 def export_tree(ref, directory):
@@ -1012,6 +1102,8 @@ def main():
     parser.add_argument('--timer-seconds', type=float, default=60.0)
     parser.add_argument('--option-seconds', type=float, default=20.0,
                         help='timer runs of the executor options and the passthrough')
+    parser.add_argument('--params-seconds', type=float, default=10.0,
+                        help='timer runs of the params section')
     parser.add_argument('--shutdown-repeat', type=int, default=2)
     parser.add_argument('--baseline', metavar='GIT_REF',
                         help='also time the shaper of this commit (git archive) in the timer '
@@ -1026,7 +1118,7 @@ def main():
         args.rounds, args.latency_seconds, args.cpu_seconds = 1, 1.0, 2.0
         args.latency_rounds = 1
         args.capacity_seconds, args.capacity_refine, args.axes_seconds = 1.0, 0, 1.0
-        args.timer_seconds = args.option_seconds = 3.0
+        args.timer_seconds = args.option_seconds = args.params_seconds = 3.0
         args.shutdown_repeat = 1
     facts = machine()
     started = time.perf_counter()
@@ -1057,6 +1149,9 @@ def main():
                 with idle_load(os.environ.get('BENCH_IDLE_LOAD', '')):
                     rows = results['timer'] = bench_timer(driver, domain_id, args)
                 tables.append(('Timer quality at 1 kHz', timer_table(rows)))
+            if 'params' in args.only:
+                rows = results['params'] = bench_params(driver, domain_id, args)
+                tables.append(('Missed ticks per parameter call at 1 kHz', params_table(rows)))
             if 'shutdown' in args.only:
                 rows = results['shutdown'] = bench_shutdown(driver, domain_id, args)
                 tables.append(('Shutdown under 1 kHz traffic', shutdown_table(rows)))
