@@ -15,6 +15,12 @@ throttled logger (what the node called per bad message before); and a full pass 
 cyclic garbage collector over everything built so far, before and after ``gc.freeze()``
 (what the node's ``main`` does after start-up).
 
+Where the time goes, in four more tables: the timer-mode tick callback (the default
+configuration) against the passthrough's; a cProfile of ``_on_input`` (own time per
+function and message); single operations at 6 values (numpy against plain Python, message
+construction, the clock calls); and ``_on_input`` with another Python thread busy at the
+default 5 ms and the node's 0.2 ms GIL switch interval (sys.setswitchinterval).
+
 Both nodes live in one rclpy context, discovery on loopback only, on a ROS_DOMAIN_ID reserved
 with peis_ros/domain_ids.py; nothing leaves the process (no subscriber is connected). About
 20 s. docs/benchmarks.md quotes the result.
@@ -24,6 +30,7 @@ Usage: python bench/bench_callbacks.py [--messages N] [--repeat R]
 
 import argparse
 import gc
+import math
 import os
 import sys
 import time
@@ -99,6 +106,132 @@ def idle_spin_us(node, passes):
     return entities, seconds / passes * 1e6
 
 
+def tick_us(node, channel, messages):
+    """Return the mean us of the node's timer callback, each tick after a new input."""
+    on_tick, on_input = node._on_tick, node._on_input
+    total = 0
+    clock = time.perf_counter_ns
+    for msg in messages:
+        on_input(channel, msg)
+        start = clock()
+        on_tick()
+        total += clock() - start
+    return total / len(messages) / 1e3
+
+
+def passthrough_tick_us(node, messages):
+    """Return the mean us of the passthrough's timer callback, each after a new input."""
+    total = 0
+    clock = time.perf_counter_ns
+    for msg in messages:
+        node._on_latest(msg)
+        start = clock()
+        node._on_tick()
+        total += clock() - start
+    return total / len(messages) / 1e3
+
+
+def profile_top(callback, messages, limit=14):
+    """Return [(function, calls per message, us per message)] of ``callback`` (cProfile)."""
+    import cProfile
+    import pstats
+    profile = cProfile.Profile()
+    profile.enable()
+    for msg in messages:
+        callback(msg)
+    profile.disable()
+    stats = pstats.Stats(profile).stats
+    rows = []
+    for (path, line, name), (_, calls, tottime, _, _) in stats.items():
+        where = f'{os.path.basename(path)}:{line}({name})' if line else name
+        rows.append((where, calls / len(messages), tottime / len(messages) * 1e6))
+    rows.sort(key=lambda row: -row[2])
+    return rows[:limit]
+
+
+def primitives_us(batches=200, batch=100):
+    """
+    Return {operation: us} of single operations at 6 values, numpy against plain Python.
+
+    The fastest of ``batches`` batches of ``batch`` calls: on a loaded machine a mean
+    measures the other processes too.
+    """
+    import array
+    from std_msgs.msg import Float64MultiArray
+    values = np.linspace(0.1, 0.6, N_AXES)
+    data = array.array('d', values.tobytes())
+    weights = np.array([0.25, 0.5, 0.25])
+    gathered = np.ones((3, N_AXES))
+    as_list = values.tolist()
+    out = Float64MultiArray()
+    operations = {
+        'np.array(array.array) (decode before)': lambda: np.array(data, dtype=np.float64),
+        'np.frombuffer(array.array).copy() (decode now)':
+            lambda: np.frombuffer(data, dtype=np.float64).copy(),
+        'array.array.tolist()': data.tolist,
+        'ndarray.tobytes()': values.tobytes,
+        'weights.dot(gathered) (3 taps x 6)': lambda: weights.dot(gathered),
+        'the same sum in Python lists': lambda: [
+            0.25 * a + 0.5 * b + 0.25 * c for a, b, c in zip(as_list, as_list, as_list)],
+        'ndarray.copy()': values.copy,
+        'array.array() + frombytes (encode before)':
+            lambda: array.array('d').frombytes(values.tobytes()),
+        "array.array('d', bytes) (encode now)": lambda: array.array('d', values.tobytes()),
+        'Float64MultiArray() (a new message)': Float64MultiArray,
+        'msg.data = array.array (reused message)': lambda: setattr(out, 'data', data),
+        'time.perf_counter()': time.perf_counter,
+        'time.monotonic_ns()': time.monotonic_ns,
+    }
+    result = {}
+    for label, operation in operations.items():
+        best = math.inf
+        for _ in range(batches):
+            start = time.perf_counter()
+            for _ in range(batch):
+                operation()
+            best = min(best, time.perf_counter() - start)
+        result[label] = best / batch * 1e6
+    return result
+
+
+def gil_switch_us(callback, messages, interval_s):
+    """
+    Return us per callback alone, with a busy Python thread, and the longest, at ``interval_s``.
+
+    What the samples wait for the GIL while another thread (the parameter thread checking a
+    change) runs Python code, at the switch interval ``interval_s`` (s).
+    """
+    import threading
+    previous = sys.getswitchinterval()
+    sys.setswitchinterval(interval_s)
+    try:
+        start = time.perf_counter()
+        for msg in messages:
+            callback(msg)
+        alone = (time.perf_counter() - start) / len(messages) * 1e6
+        stop = threading.Event()
+
+        def busy():
+            while not stop.is_set():
+                sum(range(200))
+        thread = threading.Thread(target=busy, daemon=True)
+        thread.start()
+        try:
+            worst = 0.0
+            start = time.perf_counter()
+            for msg in messages:
+                t0 = time.perf_counter()
+                callback(msg)
+                worst = max(worst, time.perf_counter() - t0)
+            contended = (time.perf_counter() - start) / len(messages) * 1e6
+        finally:
+            stop.set()
+            thread.join()
+    finally:
+        sys.setswitchinterval(previous)
+    return alone, contended, worst * 1e6
+
+
 def gc_pass_ms():
     """Return the ms of a full collection before and after gc.freeze() (then unfrozen)."""
     gc.collect()
@@ -153,13 +286,38 @@ def run(args):
                 lambda msg: logger.warn('dropped a message', throttle_duration_sec=5.0), bad),
         }
         costs.update(gc_pass_ms())
+        messages = _messages(args.messages, seed=50)
+        profile = profile_top(lambda msg: shaper._on_input(channel, msg), messages)
+        switch = {interval: gil_switch_us(lambda msg: shaper._on_input(channel, msg),
+                                          messages[:2000], interval)
+                  for interval in (0.005, 0.0002)}
+        # The default configuration: timer mode (a tick after every new input).
+        timer_shaper = ShaperNode('peis_shaper_timer', parameter_overrides=[
+            Parameter('mode', value='timer'), Parameter('rate_hz', value=RATE_HZ)])
+        timer_passthrough = PassthroughNode('timer', RATE_HZ, 'float64_multi_array', 10)
+        try:
+            # The timers are never spun here: the callbacks are called directly.
+            timer_channel = timer_shaper._channels[0]
+            for msg in warm:
+                timer_shaper._on_input(timer_channel, msg)
+                timer_shaper._on_tick()
+            ticks = {'shaper': [], 'passthrough': []}
+            for repeat in range(args.repeat):
+                messages = _messages(args.messages, seed=repeat + 10)
+                ticks['shaper'].append(tick_us(timer_shaper, timer_channel, messages))
+                ticks['passthrough'].append(passthrough_tick_us(timer_passthrough, messages))
+        finally:
+            timer_passthrough.destroy_node()
+            timer_shaper.destroy_node()
+        extra = {'profile': profile, 'switch': switch, 'ticks': ticks,
+                 'primitives': primitives_us()}
     finally:
         if passthrough is not None:
             passthrough.destroy_node()
         if shaper is not None:
             shaper.destroy_node()
         rclpy.try_shutdown()
-    return rows, spins, costs
+    return rows, spins, costs, extra
 
 
 def main():
@@ -171,7 +329,7 @@ def main():
     args = parser.parse_args()
     with reserved_domain_id() as domain_id:
         os.environ['ROS_DOMAIN_ID'] = str(domain_id)
-        rows, spins, costs = run(args)
+        rows, spins, costs, extra = run(args)
     print('# In-process callback cost, message mode, 6 axes, PEI-IS2 at 1 kHz\n')
     print(f'{args.repeat} repeats of {args.messages} messages (a new random value each); '
           'median of the repeats, us per message\n')
@@ -194,6 +352,26 @@ def main():
     for label, value in costs.items():
         unit = '' if '(ms)' in label else ' us'
         print(f'| {label} | {value:.1f}{unit} |')
+    ticks = {name: float(np.median(v)) for name, v in extra['ticks'].items()}
+    print('\n## Timer mode (the default configuration): the tick callback after a new input\n')
+    print(f'shaper `_on_tick` {ticks["shaper"]:.1f} us, passthrough `_on_tick` '
+          f'{ticks["passthrough"]:.1f} us: {ticks["shaper"] - ticks["passthrough"]:+.1f} us '
+          '(the input callbacks before them not counted: the shaper only stores the decoded '
+          'values there, the passthrough the message)')
+    print('\n## Where `_on_input` spends its time (cProfile, own time per message; '
+          'the profiler adds its own cost to every call)\n')
+    print('| function | calls per message | us per message |\n|---|---:|---:|')
+    for where, calls, us in extra['profile']:
+        print(f'| `{where}` | {calls:.2f} | {us:.2f} |')
+    print('\n## Single operations at 6 values (fastest batch of 100 calls, us per call)\n')
+    print('| operation | us |\n|---|---:|')
+    for label, us in extra['primitives'].items():
+        print(f'| {label} | {us:.2f} |')
+    print('\n## The GIL: `_on_input` with another Python thread busy (2000 messages)\n')
+    print('| switch interval | alone (us) | with a busy thread (us) | longest (us) |\n'
+          '|---:|---:|---:|---:|')
+    for interval, (alone, contended, worst) in extra['switch'].items():
+        print(f'| {interval * 1e3:g} ms | {alone:.1f} | {contended:.1f} | {worst:.0f} |')
     return 0
 
 

@@ -14,6 +14,11 @@ Sections (``--only`` picks some):
   Target: added p50 <= 50 us, added p99 <= 200 us over the passthrough.
 - cpu: timer mode at 1 kHz, 6 and 100 axes, inputs at 100 Hz (a random walk: the shaper is
   always moving); process CPU (utime + stime of every thread). Target: <= 1.25 x passthrough.
+- workloads: what users run with the default configuration (rate_hz 1000, QoS depth 10):
+  timer mode fed at 100 Hz and at 1 kHz, message mode fed at 1 kHz; 6 and 100 axes; the
+  passthrough, the shaper with the default executor and with events, alternating per round:
+  CPU against the passthrough's, added p50/p99 latency (message mode), loss, missed ticks.
+  Targets (issue 15): CPU <= 1.1 x, added p50 <= 30 us, zero loss.
 - capacity: message mode, rising input rates then bisection: the highest with zero loss
   (node-side counts on /diagnostics: every message sent received and republished; QoS depth
   10, the default). Target: >= 80 % of the passthrough's.
@@ -65,17 +70,18 @@ from geometry_msgs.msg import TwistStamped
 import numpy as np
 from peis_ros.domain_ids import reserved_domain_id
 import rclpy
-import rclpy.task
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+import rclpy.task
 from std_msgs.msg import Float64MultiArray
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PASSTHROUGH = os.path.join(REPO, 'bench', 'passthrough_node.py')
-SECTIONS = ('latency', 'cpu', 'capacity', 'axes', 'timer', 'params', 'shutdown')
+SECTIONS = ('latency', 'cpu', 'workloads', 'capacity', 'axes', 'timer', 'params',
+            'shutdown')
 EXECUTOR_OPTIONS = ('events',)
 TARGETS = {'passthrough': 'passthrough', 'shaper': 'peis_shaper'}
 
@@ -606,6 +612,126 @@ def cpu_table(rows, input_hz):
 
 
 # ----------------------------------------------------------------------------------------------
+# Workloads: what users run, the default configuration against the passthrough.
+
+# (mode, input rate Hz): into the node at rate_hz 1000.
+WORKLOADS = (('timer', 100.0), ('timer', 1000.0), ('message', 1000.0))
+WORKLOAD_RUNS = (('passthrough', 'single_threaded'), ('shaper', 'single_threaded'),
+                 ('shaper', 'events'))
+
+
+def workload_trial(driver, domain_id, kind, executor, mode, input_hz, n_axes, seconds):
+    """
+    Return CPU, latency, loss and missed ticks of one run of a workload (rate_hz 1000).
+
+    QoS depth 10 (the default). The latency (message mode only: the k-th output answers
+    the k-th input) is per message; lost: inputs the node did not receive, or (message mode)
+    did not republish, from its own counts on /diagnostics.
+    """
+    prefix = f'/wl_{kind}_{executor}_{mode}'
+    if kind == 'shaper':
+        target = Target('shaper', domain_id, shaper_args(mode, 1000.0, executor=executor,
+                                                         prefix=prefix))
+    else:
+        target = Target('passthrough', domain_id, passthrough_args(prefix),
+                        passthrough_options(mode, 1000.0))
+    with target:
+        stream = driver.stream(Float64MultiArray, prefix, depth=10)
+        driver.connect(stream, target)
+        warm = int(2.0 * input_hz)
+        count = warm + int(seconds * input_hz)
+        make = array_messages(random_walk(min(count, 20000), n_axes, seed=n_axes))
+        marks = {'t_warm': time.perf_counter() + 2.0}
+
+        def mark(now):
+            if 'start' not in marks and now >= marks['t_warm']:
+                marks['start'] = (now, target.cpu_seconds())
+
+        before = driver.fresh_status(target.status_name, target=target)
+        stream.clear()
+        send = driver.drive(stream, input_hz, count, make, every=mark)
+        end = (time.perf_counter(), target.cpu_seconds())
+        start = marks.get('start', end)
+        if mode == 'message':
+            with contextlib.suppress(RuntimeError):
+                driver.spin_until(lambda: len(stream.times) >= count, 2.0, 'outputs')
+        driver.spin(0.3)
+        after = driver.fresh_status(target.status_name, target=target)
+        ticks = driver.fresh_status(target.tick_status_name, target=target)
+        received = int(after['received']) - int(before['received'])
+        published = int(after['published']) - int(before['published'])
+        lost = count - (min(received, published) if mode == 'message' else received)
+        latency = (math.nan,) * 3
+        if mode == 'message' and len(stream.times) == count:
+            got = np.array(stream.times, dtype=np.int64)
+            latency = percentiles((got[warm:] - send[warm:]) * 1e-3)
+        wall = end[0] - start[0]
+        result = {'kind': kind, 'executor': executor, 'mode': mode, 'input_hz': input_hz,
+                  'axes': n_axes, 'cpu': (end[1] - start[1]) / wall if wall > 0 else math.nan,
+                  'latency_us': latency, 'lost': lost,
+                  'missed_ticks': int(ticks.get('missed_ticks', 0)) if mode == 'timer' else 0,
+                  'alive': target.running(), 'load': load()}
+    _wait_exit_free(driver, stream)
+    return result
+
+
+def bench_workloads(driver, domain_id, args):
+    """Every workload, passthrough and shaper runs alternating per round; return rows."""
+    rows = []
+    for mode, input_hz in WORKLOADS:
+        for n_axes in (6, 100):
+            runs = {run: [] for run in WORKLOAD_RUNS}
+            for round_index in range(args.rounds):
+                order = WORKLOAD_RUNS if round_index % 2 == 0 else WORKLOAD_RUNS[::-1]
+                for kind, executor in order:
+                    runs[(kind, executor)].append(workload_trial(
+                        driver, domain_id, kind, executor, mode, input_hz, n_axes,
+                        args.workload_seconds))
+            row = {'mode': mode, 'input_hz': input_hz, 'axes': n_axes,
+                   'runs': {f'{k}/{e}': v for (k, e), v in runs.items()}}
+            rows.append(row)
+            print(f'  workload {mode} {input_hz:g} Hz {n_axes} axes: ' + ', '.join(
+                f'{name} cpu {[round(100 * r["cpu"], 1) for r in v]} lost '
+                f'{[r["lost"] for r in v]} p50 {[round(r["latency_us"][0]) for r in v]}'
+                for name, v in row['runs'].items() if v), flush=True)
+    return rows
+
+
+def workloads_table(rows, seconds):
+    """Return the Markdown lines of the workload results (ratios against the passthrough)."""
+    lines = ['| mode | input | axes | node | executor | CPU (% of a core) | / passthrough '
+             '| p50 / p99 latency (us) | added p50 / p99 (us) | lost | missed ticks | '
+             'targets (CPU <= 1.1, added p50 <= 30 us, no loss) |',
+             '|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---|']
+    for row in rows:
+        base = row['runs']['passthrough/single_threaded']
+        base_cpu = float(np.median([r['cpu'] for r in base]))
+        base_lat = [float(np.median([r['latency_us'][i] for r in base])) for i in (0, 1)]
+        for name, runs in row['runs'].items():
+            kind, executor = name.split('/')
+            cpu = float(np.median([r['cpu'] for r in runs]))
+            lat = [float(np.median([r['latency_us'][i] for r in runs])) for i in (0, 1)]
+            lost = sum(r['lost'] for r in runs)
+            missed = sum(r['missed_ticks'] for r in runs)
+            message = row['mode'] == 'message'
+            added = [lat[i] - base_lat[i] for i in (0, 1)]
+            ok = cpu / base_cpu <= 1.1 and lost == 0 and (not message or added[0] <= 30.0)
+            lines.append(
+                f'| {row["mode"]} | {row["input_hz"]:g} Hz | {row["axes"]} | {kind} | '
+                f'{executor} | {100 * cpu:.1f} | {cpu / base_cpu:.2f} | '
+                + (f'{lat[0]:.0f} / {lat[1]:.0f} | ' if message else '- | ')
+                + (f'{added[0]:+.0f} / {added[1]:+.0f} | ' if message and kind == 'shaper'
+                   else '- | ')
+                + f'{lost} | {missed} | '
+                + ('- |' if kind == 'passthrough' else f'{verdict(ok)} |'))
+    lines.append('')
+    lines.append(f'rate_hz 1000, QoS depth 10 (the defaults); runs of {seconds:g} s after 2 s '
+                 'of warm-up, medians over the rounds (the three nodes alternate, reversed '
+                 'every other round); lost and missed are sums.')
+    return lines
+
+
+# ----------------------------------------------------------------------------------------------
 # Capacity.
 
 def capacity_trial(driver, stream, target, rate_hz, seconds):
@@ -1096,6 +1222,7 @@ def main():
     parser.add_argument('--latency-rounds', type=int, default=3)
     parser.add_argument('--latency-seconds', type=float, default=5.0)
     parser.add_argument('--cpu-seconds', type=float, default=8.0)
+    parser.add_argument('--workload-seconds', type=float, default=8.0)
     parser.add_argument('--capacity-seconds', type=float, default=2.0)
     parser.add_argument('--capacity-refine', type=int, default=3)
     parser.add_argument('--axes-seconds', type=float, default=3.0)
@@ -1116,6 +1243,7 @@ def main():
     args = parser.parse_args()
     if args.quick:
         args.rounds, args.latency_seconds, args.cpu_seconds = 1, 1.0, 2.0
+        args.workload_seconds = 2.0
         args.latency_rounds = 1
         args.capacity_seconds, args.capacity_refine, args.axes_seconds = 1.0, 0, 1.0
         args.timer_seconds = args.option_seconds = args.params_seconds = 3.0
@@ -1137,6 +1265,10 @@ def main():
             if 'cpu' in args.only:
                 rows = results['cpu'] = bench_cpu(driver, domain_id, args)
                 tables.append(('CPU, timer mode at 1 kHz', cpu_table(rows, args.input_hz)))
+            if 'workloads' in args.only:
+                rows = results['workloads'] = bench_workloads(driver, domain_id, args)
+                tables.append(('Workloads at 1 kHz, default configuration against the '
+                               'passthrough', workloads_table(rows, args.workload_seconds)))
             if 'capacity' in args.only:
                 result = results['capacity'] = bench_capacity(driver, domain_id, args)
                 tables.append(('Capacity: highest input rate with zero loss',
