@@ -35,7 +35,8 @@ Sections (``--only`` picks some):
   the section: the diagnosis in docs/benchmarks.md.)
 - params: missed ticks per parameter call at 1 kHz (timer mode, TwistStamped, as in timer):
   runs of ``--params-seconds`` without calls and with a call every 100 ms of each kind
-  (rqt_reconfigure's list + describe + get; a set that designs nothing; fresh designs), this
+  (rqt_reconfigure's list + describe + get; a set that designs nothing; the retune cycle;
+  a zeta slider, a fresh solve each time), this
   tree's node and ``--baseline``'s alternating, ``--rounds`` rounds; the excess over the run
   without calls of the same round and node, per call. Target: <= 0.1 per call.
 - shutdown: SIGINT and SIGTERM under 1 kHz traffic, per executor: time to exit, exit code,
@@ -912,6 +913,11 @@ def retune_cycle(rng, kind=None):
             step[0] += 1
             return [Parameter('omega_n', value=10.0 + step[0] % 4)]
         return cached_change
+    if kind == 'zeta':
+        def slider():  # a zeta slider: a fresh solve of the PEI-IS2 perturbations each time
+            step[0] += 1
+            return [Parameter('zeta', value=float(rng.uniform(0.04, 0.06)))]
+        return slider
     if kind == 'none':
         def no_design():
             step[0] += 1
@@ -1031,7 +1037,7 @@ def bench_timer(driver, domain_id, args):
     return rows
 
 
-PARAMETER_CALLS = ('read', 'none', 'fresh')
+PARAMETER_CALLS = ('read', 'none', 'fresh', 'zeta')
 
 
 def bench_params(driver, domain_id, args):

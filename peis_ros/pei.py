@@ -367,6 +367,10 @@ def _pei3_exact(zeta, vtol):
     return None if x is None else PEIParameters(float(x[0]), float(x[1]))
 
 
+# The perturbations depend on (humps, zeta, vtol) only: a retune of omega_n alone (an
+# identifier's correction, a slider) reuses them and only rebuilds the train
+# (bench/bench_warm_start.py: a warm start from the current solution saves no evaluation).
+@functools.lru_cache(maxsize=512)
 def _solve_exact(humps, zeta, vtol):
     if humps == 3:
         return _pei3_exact(zeta, vtol)
