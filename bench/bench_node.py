@@ -693,7 +693,8 @@ def bench_workloads(driver, domain_id, args):
             rows.append(row)
             print(f'  workload {mode} {input_hz:g} Hz {n_axes} axes: ' + ', '.join(
                 f'{name} cpu {[round(100 * r["cpu"], 1) for r in v]} lost '
-                f'{[r["lost"] for r in v]} p50 {[round(r["latency_us"][0]) for r in v]}'
+                f'{[r["lost"] for r in v]} p50 '
+                f'{[format(r["latency_us"][0], ".0f") for r in v]}'
                 for name, v in row['runs'].items() if v), flush=True)
     return rows
 
