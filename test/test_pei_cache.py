@@ -1,0 +1,33 @@
+"""The exact PEI perturbations are solved once per (humps, zeta, vtol): omega_n reuses them."""
+
+from peis_ros import pei
+from peis_ros.shapers import make_shaper
+import pytest
+
+
+@pytest.mark.parametrize('humps', [1, 2, 3])
+def test_an_omega_n_retune_solves_nothing(humps, monkeypatch):
+    zeta, vtol = 0.0437 + 0.001 * humps, 0.0461
+    first = make_shaper('pei', zeta=zeta, omega_n=10.0, humps=humps, vtol=vtol)
+    evaluations = []
+    conditions = pei._conditions
+
+    def counted(*args, **kwargs):
+        evaluations.append(args)
+        return conditions(*args, **kwargs)
+    monkeypatch.setattr(pei, '_conditions', counted)
+    moved = make_shaper('pei', zeta=zeta, omega_n=12.5, humps=humps, vtol=vtol)
+    assert evaluations == []
+    # The same perturbations: the times scale with 1 / omega_n, the amplitudes stay.
+    assert moved.amplitudes == pytest.approx(first.amplitudes, abs=0.0)
+    assert moved.times == pytest.approx([t * 10.0 / 12.5 for t in first.times], rel=1e-12)
+    # Another zeta is solved afresh.
+    make_shaper('pei', zeta=zeta * 1.01, omega_n=12.5, humps=humps, vtol=vtol)
+    assert evaluations
+
+
+def test_a_refused_design_is_refused_again():
+    with pytest.raises(ValueError, match='no solution above'):
+        pei.pei_parameters(0.2, 0.1, 3)
+    with pytest.raises(ValueError, match='no solution above'):
+        pei.pei_parameters(0.2, 0.1, 3)
