@@ -165,8 +165,8 @@ def primitives_us(batches=200, batch=100):
     as_list = values.tolist()
     out = Float64MultiArray()
     operations = {
-        'np.array(array.array) (decode before)': lambda: np.array(data, dtype=np.float64),
-        'np.frombuffer(array.array).copy() (decode now)':
+        'np.array(array.array) (the decode)': lambda: np.array(data, dtype=np.float64),
+        'np.frombuffer(array.array).copy() (tried: slower)':
             lambda: np.frombuffer(data, dtype=np.float64).copy(),
         'array.array.tolist()': data.tolist,
         'ndarray.tobytes()': values.tobytes,
@@ -174,9 +174,9 @@ def primitives_us(batches=200, batch=100):
         'the same sum in Python lists': lambda: [
             0.25 * a + 0.5 * b + 0.25 * c for a, b, c in zip(as_list, as_list, as_list)],
         'ndarray.copy()': values.copy,
-        'array.array() + frombytes (encode before)':
+        'array.array() + frombytes (the encode)':
             lambda: array.array('d').frombytes(values.tobytes()),
-        "array.array('d', bytes) (encode now)": lambda: array.array('d', values.tobytes()),
+        "array.array('d', bytes) (tried: slower)": lambda: array.array('d', values.tobytes()),
         'Float64MultiArray() (a new message)': Float64MultiArray,
         'msg.data = array.array (reused message)': lambda: setattr(out, 'data', data),
         'time.perf_counter()': time.perf_counter,

@@ -60,16 +60,12 @@ class InputRejected(ValueError):
 
 def _float_array(values: np.ndarray) -> array.array:
     """Return a float64 vector as the array.array('d') message sequence fields hold."""
-    # array.array('d', bytes) in one call: a third of frombytes on an empty array at 6
-    # values (bench/bench_callbacks.py).
-    return array.array('d', np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    out = array.array('d')
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return out
 
 
 def _vector(values) -> np.ndarray:
-    """Return a message's float64 sequence (array.array('d'), or a list) as a new vector."""
-    if type(values) is array.array and values.typecode == 'd':
-        # A copy of its buffer: np.array() reads an array.array element by element.
-        return np.frombuffer(values, dtype=np.float64).copy()
     return np.array(values, dtype=np.float64).reshape(-1)
 
 
