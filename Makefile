@@ -64,6 +64,7 @@ bench: $(STAMP)
 	$(PY) bench/bench_design.py
 	$(PY) bench/bench_streaming.py
 	$(PY) bench/bench_callbacks.py
+	$(PY) bench/bench_warm_start.py
 	$(PY) bench/bench_identify.py
 
 # The node under load against a passthrough node (about 13 minutes): docs/benchmarks.md.
