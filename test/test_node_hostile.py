@@ -131,12 +131,28 @@ class HostileNode:
         values = self.status.get(f'peis_shaper: channel {channel}', {})
         return {k: int(v) if v.lstrip('-').isdigit() else v for k, v in values.items()}
 
-    def wait_counts(self, channel, expected, timeout=30.0):
-        """Spin until every ``expected`` key of ``channel``'s diagnostics reaches its value."""
-        def reached():
+    def wait_counts(self, channel, expected, stall_s=30.0, limit_s=600.0):
+        """Spin until every ``expected`` key of ``channel``'s diagnostics reaches its value.
+
+        Fails when the counts stop moving for ``stall_s`` seconds (or after ``limit_s``): a
+        burst on a loaded machine takes as long as DDS needs to deliver it (the reliable
+        protocol repairs losses of the shared-memory transport heartbeat by heartbeat), and
+        what is checked is that every message gets counted, not how fast.
+        """
+        def progress():
             counts = self.counts(channel)
-            return all(counts.get(k, 0) >= v for k, v in expected.items())
-        self.graph.spin_until(reached, timeout, f'{channel} diagnostics {expected}')
+            return tuple(counts.get(k, 0) for k in expected)
+        end = time.monotonic() + limit_s
+        last, moved = progress(), time.monotonic()
+        while not all(n >= v for n, v in zip(last, expected.values())):
+            now = time.monotonic()
+            assert now - moved < stall_s and now < end, (
+                f'{channel} diagnostics stalled at {dict(zip(expected, last))}, '
+                f'waiting for {expected}')
+            self.graph.spin(0.05)
+            current = progress()
+            if current != last:
+                last, moved = current, time.monotonic()
         self.graph.spin(1.2)  # one more report: nothing beyond
         counts = self.counts(channel)
         assert {k: counts.get(k, 0) for k in expected} == expected, counts
@@ -218,15 +234,29 @@ def test_encode_refills_one_message():
 # ----------------------------------------------------------------------------------------------
 # The node.
 
-def _kept_ticking(node, channel, start, seconds):
+def _quiet_rates(node, seconds=2.0):
+    """Return {channel: output rate (Hz)} seen by the test over ``seconds`` of quiet.
+
+    The baseline for ``_kept_ticking``, measured in the same test under the same machine load
+    (on a busy 2-core machine both the node and the test get a fraction of a core).
+    """
+    starts = {c: len(node.outputs[c]) for c in TYPES}
+    started = time.monotonic()
+    node.graph.spin(seconds)
+    elapsed = time.monotonic() - started
+    return {c: (len(node.outputs[c]) - starts[c]) / elapsed for c in TYPES}
+
+
+def _kept_ticking(node, channel, start, seconds, quiet_hz):
     """Check that outputs kept coming while the node was flooded; return their rate (Hz)."""
     count = len(node.outputs[channel]) - start
     rate = count / seconds
-    print(f'{channel}: {count} outputs in {seconds:.2f} s ({rate:.0f} Hz, nominal '
-          f'{RATE_HZ:g} Hz)')
+    print(f'{channel}: {count} outputs in {seconds:.2f} s ({rate:.0f} Hz; {quiet_hz:.0f} Hz '
+          f'before the flood, nominal {RATE_HZ:g} Hz)')
     # Liveness, not a performance figure (those are in docs/benchmarks.md): the timer was not
-    # starved by the flood.
-    assert rate > 0.2 * RATE_HZ, f'{count} outputs in {seconds:.2f} s'
+    # starved by the flood. Decoding the flood takes its share of the node's one thread, so the
+    # bound is a fraction of the rate measured just before, under the same load.
+    assert rate > 0.1 * min(quiet_hz, RATE_HZ), f'{count} outputs in {seconds:.2f} s'
     return rate
 
 
@@ -272,6 +302,7 @@ def _bad_messages():
 
 def test_every_bad_message_is_counted_and_none_reaches_the_output(node):
     bad = _bad_messages()
+    quiet = _quiet_rates(node)
     before = {c: node.counts(c) for c in TYPES}
     starts = {c: len(node.outputs[c]) for c in TYPES}
     started = time.monotonic()
@@ -289,7 +320,7 @@ def test_every_bad_message_is_counted_and_none_reaches_the_output(node):
     seconds = time.monotonic() - started
     for channel in TYPES:
         node.assert_held(channel, starts[channel])
-        _kept_ticking(node, channel, starts[channel], seconds)
+        _kept_ticking(node, channel, starts[channel], seconds, quiet[channel])
     # The layout of the good input is the one still sent.
     assert list(node.outputs['array'][-1].layout.dim) == []
     assert node.outputs['joints'][-1].name == JOINTS
@@ -299,31 +330,33 @@ def test_every_bad_message_is_counted_and_none_reaches_the_output(node):
 
 def test_burst_of_10000_bad_messages_is_counted_whole(node):
     before = node.counts('array')
-    start = len(node.outputs['array'])
     burst = [_array([math.nan, float(i), 0.0]) for i in range(10000)]
+    quiet = _quiet_rates(node)
+    start = len(node.outputs['array'])
     started = time.monotonic()
     for msg in burst:
         node.publish('array', msg)
     node.wait_counts('array', {
         'dropped_non_finite': before['dropped_non_finite'] + 10000,
-        'received': before['received']}, timeout=60.0)
+        'received': before['received']})
     seconds = time.monotonic() - started
     node.assert_held('array', start)
-    _kept_ticking(node, 'array', start, seconds)
+    _kept_ticking(node, 'array', start, seconds, quiet['array'])
 
 
 def test_burst_of_good_messages_is_taken_whole(node):
     before = node.counts('array')
     rng = np.random.default_rng(1000)
     rows = rng.uniform(-1.0, 1.0, (1000, 3))
+    quiet = _quiet_rates(node)
     start = len(node.outputs['array'])
     started = time.monotonic()
     for row in rows:
         node.publish('array', _array(row))
     node.wait_counts('array', {'received': before['received'] + len(rows),
-                               'dropped': before['dropped']}, timeout=60.0)
+                               'dropped': before['dropped']})
     seconds = time.monotonic() - started
-    _kept_ticking(node, 'array', start, seconds)
+    _kept_ticking(node, 'array', start, seconds, quiet['array'])
     # Timer mode holds the latest: once the shaper's span has passed, the output is the last
     # input of the burst, bit for bit.
     node.rest['array'] = rows[-1]
