@@ -132,7 +132,8 @@ class HostileNode:
         return {k: int(v) if v.lstrip('-').isdigit() else v for k, v in values.items()}
 
     def wait_counts(self, channel, expected, stall_s=30.0, limit_s=600.0):
-        """Spin until every ``expected`` key of ``channel``'s diagnostics reaches its value.
+        """
+        Spin until every ``expected`` key of ``channel``'s diagnostics reaches its value.
 
         Fails when the counts stop moving for ``stall_s`` seconds (or after ``limit_s``): a
         burst on a loaded machine takes as long as DDS needs to deliver it (the reliable
@@ -235,7 +236,8 @@ def test_encode_refills_one_message():
 # The node.
 
 def _quiet_rates(node, seconds=2.0):
-    """Return {channel: output rate (Hz)} seen by the test over ``seconds`` of quiet.
+    """
+    Return {channel: output rate (Hz)} seen by the test over ``seconds`` of quiet.
 
     The baseline for ``_kept_ticking``, measured in the same test under the same machine load
     (on a busy 2-core machine both the node and the test get a fraction of a core).
