@@ -9,8 +9,9 @@ of zeta and of vtol from them, this counts the evaluations of the hump condition
 design does (from the paper's fit, rescaled) and warm-started from the current solution;
 it times one evaluation of the conditions; and it times what a step of omega_n alone
 designs (the perturbations depend on zeta, vtol and humps only, cached by
-peis_ros.pei._solve_exact: only the impulse train is rebuilt). Timings are the fastest of ``--repeat`` runs (a loaded
-machine inflates a mean); the evaluation counts do not depend on the load.
+peis_ros.pei._solve_exact: only the impulse train is rebuilt). Timings are the fastest of
+``--repeat`` runs (a loaded machine inflates a mean); the evaluation counts do not depend
+on the load.
 
 Usage: python bench/bench_warm_start.py [--repeat N]
 """
