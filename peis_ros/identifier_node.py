@@ -29,16 +29,14 @@ from typing import Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
-from peis_ros import shaper_main
 from peis_ros.adaptive import MoveWindows, REASONS, RetunePolicy, WINDOW_MODES
 from peis_ros.compat import parameter_overrides
 from peis_ros.config import unknown_parameters_error
 from peis_ros.identify import DEFAULT_MIN_SIGNIFICANCE, identify, MAX_MODES
 from peis_ros.params import ConfigError, ParameterSpec
+from peis_ros.spinning import run_node, spin
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
@@ -572,32 +570,7 @@ class IdentifierNode(Node):
 
 def main(args=None) -> int:
     """Run the node until SIGINT/SIGTERM (any number: exit 0, see shaper_main); 1: bad params."""
-    shaper_main.take_signals()
-    try:
-        rclpy.init(args=args)
-    except Exception as error:
-        print(f'peis_identifier: cannot start ROS: {error}', file=sys.stderr)
-        return 1
-    shaper_main.ros_started()
-    node = None
-    try:
-        node = IdentifierNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except ConfigError as error:
-        rclpy.logging.get_logger('peis_identifier').fatal(f'refusing to start: {error}')
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('peis_identifier', IdentifierNode, spin, args)
 
 
 if __name__ == '__main__':

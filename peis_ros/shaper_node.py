@@ -20,7 +20,7 @@ from typing import List, Optional
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
-from peis_ros import diagnostics, shaper_main
+from peis_ros import diagnostics
 from peis_ros.channels import InputRejected, make_codec
 from peis_ros.compat import guard_clock_subscription
 from peis_ros.design_worker import DesignCache, DesignWorker
@@ -30,12 +30,10 @@ from peis_ros.params import declare_if_given, declare_interface, format_value, g
 from peis_ros.params import NODE_PARAMETERS, OUTPUT_PARAMETERS, refuse_unknown_parameters
 from peis_ros.params import SHAPER_PARAMETERS, ShaperConfig, ShaperDesign
 from peis_ros.runtime import Channel, make_channel, MemoryBudget, Throttle, TickCounter
-from peis_ros.spinning import spin
-import rclpy
+from peis_ros.spinning import run_node, spin
 from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
 from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, Header
@@ -381,16 +379,7 @@ class ShaperNode(Node):
 
 def main(args=None) -> int:
     """Run the node until SIGINT/SIGTERM (any number: exit 0, see shaper_main); 1: bad params."""
-    shaper_main.take_signals()
-    try:
-        rclpy.init(args=args)
-    except Exception as error:  # rcl's argument or params-file parse error
-        print(f'peis_shaper: cannot start ROS: {error}', file=sys.stderr)
-        return 1
-    shaper_main.ros_started()
-    node = None
-    try:
-        node = ShaperNode()
+    def run(node):
         # Everything built so far lives as long as the process (modules, the node, its
         # design): exempt it from the collector, whose full pass over it would stall the
         # ticks (its cost: bench/bench_callbacks.py). Later full passes scan only newer
@@ -398,20 +387,7 @@ def main(args=None) -> int:
         gc.collect()
         gc.freeze()
         spin(node, node.executor_name)
-    except ConfigError as error:
-        rclpy.logging.get_logger('peis_shaper').fatal(f'refusing to start: {error}')
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # A signal shut the context down while the node was being built: the end asked for.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('peis_shaper', ShaperNode, run, args)
 
 
 if __name__ == '__main__':

@@ -4,11 +4,54 @@ How the peis_shaper node is spun: its executor, chosen by the ``executor`` param
 rclpy's internals this relies on are in :mod:`peis_ros.compat`.
 """
 
+import sys
+from typing import Callable, Optional, Sequence
+
+from peis_ros import shaper_main
 from peis_ros.compat import new_single_threaded_executor, spin_events_once
-from peis_ros.config import EXECUTORS
+from peis_ros.config import ConfigError, EXECUTORS
+import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-__all__ = ['spin']
+__all__ = ['run_node', 'spin']
+
+
+def run_node(name: str, build: Callable[[], Node], run: Callable[[Node], None],
+             args: Optional[Sequence[str]] = None) -> int:
+    """
+    Start ROS, build a node with ``build()`` and ``run(node)`` it until SIGINT/SIGTERM.
+
+    The whole life of a peis_ros node process, shared by its executables. Returns the exit
+    code: 0 for the end asked for (any number of signals, at any moment: see shaper_main);
+    1 when ROS cannot start (a bad argument or params file) or the node refuses its
+    parameters (ConfigError, logged FATAL under ``name``).
+    """
+    shaper_main.take_signals()
+    try:
+        rclpy.init(args=args)
+    except Exception as error:  # rcl's argument or params-file parse error
+        print(f'{name}: cannot start ROS: {error}', file=sys.stderr)
+        return 1
+    shaper_main.ros_started()
+    node = None
+    try:
+        node = build()
+        run(node)
+    except ConfigError as error:
+        rclpy.logging.get_logger(name).fatal(f'refusing to start: {error}')
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        # A signal shut the context down while the node was being built: the end asked for.
+        if rclpy.ok():
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
 
 
 def spin(node: Node, executor_name: str = 'single_threaded') -> None:
