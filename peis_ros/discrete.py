@@ -32,7 +32,8 @@ import numpy as np
 
 from peis_ros.shapers import ImpulseTrain, ZVFactor
 
-__all__ = ['DiscreteShaper', 'discretize', 'min_sample_rate', 'DISCRETIZATION_METHODS']
+__all__ = ['DiscreteShaper', 'discretize', 'combine', 'min_sample_rate',
+           'DISCRETIZATION_METHODS']
 
 DISCRETIZATION_METHODS = ('exact', 'linear', 'round')
 
@@ -397,12 +398,65 @@ def discretize(train: ImpulseTrain, sample_period: float,
 
 
 def _product(train: ImpulseTrain, sample_period: float,
-             stages: Sequence[Tuple[np.ndarray, np.ndarray]]) -> DiscreteShaper:
+             stages: Sequence[Tuple[np.ndarray, np.ndarray]],
+             method: str = 'exact') -> DiscreteShaper:
     """Convolve factor tap sets into one discrete shaper."""
     delays = np.zeros(1, np.int64)
     weights = np.ones(1)
     for stage_delays, stage_weights in stages:
         delays, weights = _collect(np.add.outer(delays, stage_delays).ravel(),
                                    np.multiply.outer(weights, stage_weights).ravel())
-    return DiscreteShaper._build(delays, _unit_sum(weights), sample_period, 'exact', train,
+    return DiscreteShaper._build(delays, _unit_sum(weights), sample_period, method, train,
                                  stages)
+
+
+def combine(shapers: Sequence, sample_period: float, method: str = 'exact') -> DiscreteShaper:
+    """
+    Return the shaper of several modes: each discretized on its own, the taps convolved.
+
+    Parameters
+    ----------
+    shapers : sequence of ImpulseTrain or DiscreteShaper
+        One shaper per mode (the primary mode first). ImpulseTrains are discretized with
+        ``method``; DiscreteShapers must have been made for ``sample_period``.
+    sample_period : float
+        Sample period Ts (s).
+    method : {'exact', 'linear', 'round'}
+        See :func:`discretize`.
+
+    Returns
+    -------
+    DiscreteShaper
+        The convolution of the modes' taps (unit DC gain), its stages those of every mode in
+        turn, its source the convolution of the modes' trains. Discretized factor by factor:
+        each mode keeps its own exact notches at any rate (a convolved train of an EI and a
+        ZVD, say, split as one train would lose the ZVD's). One shaper is returned as
+        discretized; none is the identity.
+
+    """
+    sample_period = _check_sample_period(sample_period)
+    if method not in DISCRETIZATION_METHODS:
+        raise ValueError(f'method={method!r} must be one of {", ".join(DISCRETIZATION_METHODS)}')
+    discrete = []
+    for shaper in shapers:
+        if isinstance(shaper, ImpulseTrain):
+            shaper = discretize(shaper, sample_period, method)
+        elif not isinstance(shaper, DiscreteShaper):
+            raise ValueError(f'combine takes ImpulseTrains or DiscreteShapers, got '
+                             f'{type(shaper)}')
+        elif not math.isclose(shaper.sample_period, sample_period, rel_tol=1e-9):
+            raise ValueError(f'a discrete shaper made for sample_period={shaper.sample_period!r}'
+                             f' s cannot be combined at {sample_period!r} s')
+        discrete.append(shaper)
+    if not discrete:
+        return DiscreteShaper.identity(sample_period)
+    if len(discrete) == 1:
+        return discrete[0]
+    source = discrete[0].source
+    for shaper in discrete[1:]:
+        source = None if source is None or shaper.source is None else \
+            source.convolve(shaper.source)
+    methods = {shaper.method for shaper in discrete}
+    stages = [stage for shaper in discrete for stage in shaper.stages]
+    return _product(source, sample_period, stages,
+                    methods.pop() if len(methods) == 1 else 'custom')

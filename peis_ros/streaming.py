@@ -28,6 +28,16 @@ tap and segment, cost O(taps x axes) independent of the span. Once the last chan
 input is one span old nothing is pending and the output is the input itself, bit for bit (no
 running sum, so no round-off to accumulate). A replaced shaper's segment stays active for one
 span of its own, then is dropped. While the input holds at rest a step is a byte comparison.
+
+Axes with shapers of their own
+------------------------------
+Each axis may have its own shaper (a 6-joint arm has six modes). A segment then holds the
+union of the axes' tap delays and a weight per tap and axis (zero where an axis has no tap):
+one gather and one multiply-and-sum for all axes, so axes that share a shaper share the
+gather, and six different shapers cost about what one does (bench/bench_streaming.py). A
+retune of some axes starts a new segment for all; for the axes whose shaper did not change
+the old and the new segment carry the same weights, so their increments are delivered
+exactly as before (their output is unchanged; the replaced segment ends one span later).
 """
 
 import math
@@ -40,7 +50,7 @@ from peis_ros.discrete import _check_sample_period, DiscreteShaper, DISCRETIZATI
     discretize
 from peis_ros.shapers import ImpulseTrain
 
-__all__ = ['StreamingShaper', 'shape_signal']
+__all__ = ['StreamingShaper', 'shape_signal', 'per_axis_shapers']
 
 # Rows of the offline path processed at once: keeps the per-tap temporaries in cache.
 _BLOCK_ROWS = 8192
@@ -67,6 +77,25 @@ def _as_discrete(shaper, sample_period: float, method: str) -> DiscreteShaper:
     raise ValueError(f'shaper must be an ImpulseTrain or a DiscreteShaper, got {type(shaper)}')
 
 
+def per_axis_shapers(shaper, n_axes: int, sample_period: float,
+                     method: str = 'exact') -> tuple:
+    """
+    Return the discrete shaper of each of ``n_axes`` axes.
+
+    ``shaper`` is one ImpulseTrain or DiscreteShaper for every axis, or a list (or tuple) of
+    them with one per axis. Shapers equal to each other come back as one object (the axes
+    share it).
+    """
+    if isinstance(shaper, (list, tuple)):
+        if len(shaper) != n_axes:
+            raise ValueError(f'{len(shaper)} shapers given for {n_axes} axes: give one shaper, '
+                             'or one per axis')
+        distinct = {}
+        return tuple(distinct.setdefault(one, one) for one in
+                     (_as_discrete(s, sample_period, method) for s in shaper))
+    return (_as_discrete(shaper, sample_period, method),) * n_axes
+
+
 class _Segment:
     """
     One shaper's share of the pending increments: the inputs after ``begin`` up to ``end``.
@@ -77,17 +106,37 @@ class _Segment:
     allocates (almost) nothing.
     """
 
-    __slots__ = ('weights', 'span', 'view_index', 'begin', 'end', 'index', 'gathered')
+    __slots__ = ('weights', 'span', 'view_index', 'begin', 'end', 'index', 'gathered',
+                 'per_axis', 'product')
 
-    def __init__(self, shaper: DiscreteShaper, begin: Optional[int], n_axes: int):
-        self.weights = shaper.weights
-        self.span = shaper.span
+    def __init__(self, shapers: tuple, begin: Optional[int], n_axes: int):
+        distinct = {id(shaper): shaper for shaper in shapers}
+        if len(distinct) == 1:
+            shaper = shapers[0]
+            self.per_axis = False
+            self.weights = shaper.weights
+            delays = shaper.delays
+        else:
+            # The union of the axes' delays; an axis's weight is 0 at the delays it lacks.
+            self.per_axis = True
+            delays = np.unique(np.concatenate([s.delays for s in distinct.values()]))
+            self.weights = np.zeros((delays.size, n_axes))
+            for axis, shaper in enumerate(shapers):
+                self.weights[np.searchsorted(delays, shaper.delays), axis] = shaper.weights
+        self.span = int(delays[-1])
         # Row of input k - n_i in the window history[base - span:base + 1] (base: row of k).
-        self.view_index = shaper.span - shaper.delays
+        self.view_index = self.span - delays
         self.begin = begin
         self.end = None
-        self.index = np.empty(len(shaper), np.int64)
-        self.gathered = np.empty((len(shaper), n_axes))
+        self.index = np.empty(delays.size, np.int64)
+        self.gathered = np.empty((delays.size, n_axes))
+        self.product = np.empty((delays.size, n_axes)) if self.per_axis else None
+
+    def deliver(self, gathered: np.ndarray) -> np.ndarray:
+        """Return the weighted sum over taps of ``gathered`` (taps x axes), per axis."""
+        if self.per_axis:
+            return np.multiply(self.weights, gathered, out=self.product).sum(axis=0)
+        return self.weights.dot(gathered)
 
 
 class StreamingShaper:
@@ -96,9 +145,10 @@ class StreamingShaper:
 
     Parameters
     ----------
-    shaper : ImpulseTrain or DiscreteShaper
-        The shaper. An ImpulseTrain is discretized with ``discretization``; a DiscreteShaper
-        must have been made for ``sample_period``.
+    shaper : ImpulseTrain or DiscreteShaper, or a list of them
+        The shaper, or one per axis. An ImpulseTrain is discretized with ``discretization``;
+        a DiscreteShaper must have been made for ``sample_period``. Several modes on one
+        axis: :func:`peis_ros.discrete.combine`.
     sample_period : float
         Sample period Ts (s) of the stream.
     n_axes : int
@@ -136,7 +186,7 @@ class StreamingShaper:
         self._sample_period = sample_period
         self._method = method
         self._n_axes = int(n_axes)
-        self._shaper = _as_discrete(shaper, sample_period, method)
+        self._set_shapers(per_axis_shapers(shaper, self._n_axes, sample_period, method))
         value = None if initial is None else self._value(initial, 'initial')
         self._shape = (self._n_axes,)
         self._scalar = np.empty(1)
@@ -152,9 +202,19 @@ class StreamingShaper:
     # Properties.
 
     @property
-    def shaper(self) -> DiscreteShaper:
-        """Return the active discrete shaper."""
+    def shaper(self) -> Optional[DiscreteShaper]:
+        """Return the active discrete shaper of every axis; None when the axes' differ."""
         return self._shaper
+
+    @property
+    def shapers(self) -> tuple:
+        """Return the active discrete shaper of each axis."""
+        return self._shapers
+
+    def _set_shapers(self, shapers: tuple) -> None:
+        self._shapers = shapers
+        self._shaper = shapers[0] if all(s is shapers[0] for s in shapers) else None
+        self._span = max(s.span for s in set(shapers))
 
     @property
     def n_axes(self) -> int:
@@ -240,31 +300,33 @@ class StreamingShaper:
         Increments already received finish with the old weights, new ones use the new: the
         output does not move at the switch. ``DiscreteShaper.identity`` (or
         ``ImpulseTrain.identity()``) is bypass. Setting the active shaper again does nothing.
+        With one shaper per axis, each axis goes on bumplessly from its own previous shaper
+        and the axes whose shaper is unchanged go on exactly as before.
 
         Parameters
         ----------
-        shaper : ImpulseTrain or DiscreteShaper
-            The new shaper; an ImpulseTrain is discretized with this object's method, a
-            DiscreteShaper must match ``sample_period``.
+        shaper : ImpulseTrain or DiscreteShaper, or a list of them
+            The new shaper, or one per axis; an ImpulseTrain is discretized with this
+            object's method, a DiscreteShaper must match ``sample_period``.
 
         """
-        new = _as_discrete(shaper, self._sample_period, self._method)
-        if new == self._shaper:
+        new = per_axis_shapers(shaper, self._n_axes, self._sample_period, self._method)
+        if new == self._shapers:
             return
         if self.settled:
             # Nothing pending: start afresh at rest at the last input (ring sized for new).
-            self._shaper = new
+            self._set_shapers(new)
             if self._started:
                 self._rest(self._last_input(), keep_index=True)
             else:
                 self._wait_for_first_sample()
             return
-        self._grow(max([new.span, self._current.span] + [s.span for s in self._old]))
+        self._set_shapers(new)
+        self._grow(max([self._span, self._current.span] + [s.span for s in self._old]))
         last = self._step_index - 1
         self._current.end = last
         self._old.append(self._current)
         self._current = _Segment(new, last, self._n_axes)
-        self._shaper = new
 
     def reset(self, value) -> None:
         """Forget everything and rest at ``value`` (a scalar, or an array of ``n_axes``)."""
@@ -294,7 +356,7 @@ class StreamingShaper:
 
     def _rest(self, value: np.ndarray, keep_index: bool = False) -> None:
         """Rest at ``value``: every remembered input equals it, nothing pending."""
-        rows = self._shaper.span + 1
+        rows = self._span + 1
         # The ring is stored twice over (rows j and j + rows hold the same input) so that the
         # inputs a step needs are one contiguous window: a gather with fixed indices.
         self._rows = rows
@@ -304,7 +366,7 @@ class StreamingShaper:
             self._step_index = 0  # index k of the next input
         self._due = self._step_index - 1  # nothing pending once input _due is processed
         self._last_change = self._step_index - rows  # the ring is full of the current input
-        self._current = _Segment(self._shaper, None, self._n_axes)
+        self._current = _Segment(self._shapers, None, self._n_axes)
         self._old: List[_Segment] = []
         self._input_bytes = value.tobytes()
         self._input_values = value.tolist() if self._few else None
@@ -400,7 +462,7 @@ class StreamingShaper:
             index = np.maximum(current.view_index, span - (k - begin), out=current.index)
         gathered = history[base - span:base + 1].take(index, axis=0, out=current.gathered,
                                                       mode='clip')
-        output = current.weights.dot(gathered)
+        output = current.deliver(gathered)
         if self._old:
             self._old_segments(k, history, base, output)
         self._output = output
@@ -422,7 +484,7 @@ class StreamingShaper:
             gathered = history[base - span:base + 1].take(index, axis=0, out=segment.gathered,
                                                           mode='clip')
             # sum_i c_i (u[end] - u[...]) is still to come from it (weights sum to 1).
-            output += segment.weights.dot(gathered)
+            output += segment.deliver(gathered)
             output -= history[base - (k - segment.end)]
         if len(keep) != len(self._old):
             self._old[:] = keep
@@ -435,8 +497,10 @@ def shape_signal(shaper, signal, sample_period: float, initial=None,
 
     Parameters
     ----------
-    shaper : ImpulseTrain or DiscreteShaper
-        The shaper (an ImpulseTrain is discretized with ``discretization``).
+    shaper : ImpulseTrain or DiscreteShaper, or a list of them
+        The shaper (an ImpulseTrain is discretized with ``discretization``), or one per
+        column of ``signal``. Several modes: :func:`peis_ros.discrete.combine`, or
+        :meth:`peis_ros.config.ShapingPlan.axis_shapers` for the node's description.
     signal : array_like
         Samples, shape ``(N,)`` or ``(N, n_axes)``.
     sample_period : float
@@ -460,7 +524,6 @@ def shape_signal(shaper, signal, sample_period: float, initial=None,
     """
     sample_period = _check_sample_period(sample_period)
     method = _check_method(discretization)
-    discrete = _as_discrete(shaper, sample_period, method)
     try:
         x = np.array(signal, dtype=np.float64)
     except (TypeError, ValueError):
@@ -480,9 +543,17 @@ def shape_signal(shaper, signal, sample_period: float, initial=None,
             rest = np.full(x.shape[1], float(rest))
         if rest.shape != (x.shape[1],) or not np.all(np.isfinite(rest)):
             raise ValueError(f'initial must be a finite scalar or have shape ({x.shape[1]},)')
-    for delays, weights in discrete.stages:
-        x = _fir_stage(x, rest, delays, weights)
-    return x.reshape(-1) if flat else x
+    shapers = per_axis_shapers(shaper, x.shape[1], sample_period, method)
+    columns = {}
+    for axis, one in enumerate(shapers):
+        columns.setdefault(id(one), (one, []))[1].append(axis)
+    out = np.empty_like(x)
+    for one, axes in columns.values():
+        part = x[:, axes] if len(columns) > 1 else x
+        for delays, weights in one.stages:
+            part = _fir_stage(part, rest[axes], delays, weights)
+        out[:, axes] = part
+    return out.reshape(-1) if flat else out
 
 
 def _fir_stage(x: np.ndarray, rest: np.ndarray, delays: np.ndarray,
