@@ -11,10 +11,11 @@ checked by :meth:`ShaperConfig.check` on its way into :func:`design_train`.
 """
 
 import difflib
-from typing import Any, Dict, Iterable, List, NamedTuple, Optional, Tuple
+import re
+from typing import Any, Callable, Dict, Iterable, List, Mapping, NamedTuple, Optional, Tuple
 
 from peis_ros.auto import UNCERTAINTY_MAX, UNCERTAINTY_MIN
-from peis_ros.discrete import DiscreteShaper, DISCRETIZATION_METHODS, discretize
+from peis_ros.discrete import combine, DiscreteShaper, DISCRETIZATION_METHODS, discretize
 from peis_ros.shapers import DEFAULT_UNCERTAINTY, DESIGN_METHODS, ImpulseTrain, make_shaper
 from peis_ros.shapers import SHAPER_NAMES, SHAPERS
 
@@ -25,6 +26,8 @@ __all__ = [
     'ShaperConfig', 'ShaperDesign',
     'build_shaper', 'design_train', 'realize', 'INTERFACES', 'VELOCITY_TYPES',
     'interface_parameter', 'known_parameter_names', 'unknown_parameters_error',
+    'mode_parameters', 'axis_parameters', 'check_mode_names', 'ModeConfig', 'ShapingPlan',
+    'AxisDesign', 'PlanDesign', 'combine_designs', 'design_plan', 'MODE_DEFAULTS',
 ]
 
 MODES = ('timer', 'message')
@@ -44,7 +47,7 @@ DISCRETIZATIONS = DISCRETIZATION_METHODS
 # Parameter types (the ParameterType of each is in peis_ros.params), as users write them.
 TYPE_WORDS = {
     'bool': 'a bool', 'integer': 'an integer', 'double': 'a double', 'string': 'a string',
-    'string_array': 'a list of strings',
+    'string_array': 'a list of strings', 'double_array': 'a list of doubles',
 }
 
 # Longest shaper (samples) the node accepts: 200 s at 1 kHz, a PEI-IS3 of a 0.01 Hz mode. The
@@ -204,6 +207,14 @@ STARTUP_PARAMETERS = (
         'single_threaded (rclpy.executors.SingleThreadedExecutor) or events '
         '(rclpy.experimental.EventsExecutor: a fraction of the CPU per callback).',
         read_only=True, choices=EXECUTORS),
+    ParameterSpec(
+        'modes', None,
+        'Names of extra modes to cancel besides the primary one (shaper, omega_n, zeta...); '
+        'each has live <mode>.shaper, .humps, .zeta, .omega_n (required), .vtol and .channels '
+        'parameters. An axis is shaped by the primary shaper convolved with every extra '
+        "mode's that applies to its channel. Declared only when given (default none).",
+        read_only=True, type_='string_array',
+        constraints='names of letters, digits and _, starting with a letter; not a channel'),
 )
 
 NODE_PARAMETERS = SHAPER_PARAMETERS + OUTPUT_PARAMETERS + STARTUP_PARAMETERS
@@ -240,6 +251,78 @@ def channel_parameters(channel: str, max_axes: int,
     )
 
 
+def axis_parameters(channel: str) -> Tuple[ParameterSpec, ...]:
+    """Return the live per-axis ``<channel>.omega_n`` and ``<channel>.zeta`` (double arrays)."""
+    order = ('one value for every axis of the channel, or one per axis (joint_state: in the '
+             'order of <channel>.joints, else of the first message)')
+    return (
+        ParameterSpec(
+            f'{channel}.omega_n', None,
+            f'Natural frequency of the primary mode per axis, rad/s: [] the node-wide '
+            f'omega_n, {order}.', type_='double_array',
+            constraints=f'each {_SHAPER_SPECS["omega_n"].minimum:g} .. '
+                        f'{_SHAPER_SPECS["omega_n"].maximum:g} rad/s; 0, 1 or axes values'),
+        ParameterSpec(
+            f'{channel}.zeta', None,
+            f'Damping ratio of the primary mode per axis: [] the node-wide zeta, {order}.',
+            type_='double_array',
+            constraints=f'each {_SHAPER_SPECS["zeta"].minimum:g} .. '
+                        f'{_SHAPER_SPECS["zeta"].maximum:g}; 0, 1 or axes values'),
+    )
+
+
+# Defaults of an extra mode's parameters (omega_n has none: it is required).
+MODE_DEFAULTS = {'shaper': 'zvd', 'humps': 2, 'zeta': 0.0, 'vtol': 0.05}
+
+
+def mode_parameters(mode: str) -> Tuple[ParameterSpec, ...]:
+    """Return the live parameters ``<mode>.shaper`` etc. of extra mode ``mode``."""
+    specs = {spec.name: spec for spec in SHAPER_PARAMETERS}
+    return (
+        specs['shaper']._replace(
+            name=f'{mode}.shaper', default=MODE_DEFAULTS['shaper'],
+            description=f'Shaper of extra mode {mode} (any of the node\'s shaper choices; '
+                        'default zvd).'),
+        specs['humps']._replace(name=f'{mode}.humps', default=MODE_DEFAULTS['humps'],
+                                description=f'Humps of extra mode {mode} (pei, default 2).'),
+        specs['zeta']._replace(name=f'{mode}.zeta', default=MODE_DEFAULTS['zeta'],
+                               description=f'Damping ratio of extra mode {mode} (default 0.0).'),
+        specs['omega_n']._replace(
+            name=f'{mode}.omega_n', default=None, type_='double',
+            description=f'Natural frequency of extra mode {mode}, rad/s (required).'),
+        specs['vtol']._replace(name=f'{mode}.vtol', default=MODE_DEFAULTS['vtol'],
+                               description=f'Tolerable residual vibration of extra mode {mode} '
+                                           '(default 0.05).'),
+        ParameterSpec(
+            f'{mode}.channels', None,
+            f'Channels extra mode {mode} applies to; [] (the default): every channel.',
+            type_='string_array'),
+    )
+
+
+_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
+
+
+def check_mode_names(modes: Iterable[str], channels: Iterable[str]) -> Tuple[str, ...]:
+    """Return ``modes`` if each can name an extra mode, else raise ConfigError why not."""
+    modes = tuple(modes)
+    channels = set(channels)
+    reserved = {spec.name for spec in NODE_PARAMETERS} | set(RCLPY_PARAMETERS) | {'qos_overrides'}
+    for mode in modes:
+        if not isinstance(mode, str) or not _NAME.match(mode):
+            raise ConfigError(f'modes: {mode!r} is not a valid mode name (letters, digits and _, '
+                              'starting with a letter)')
+        if mode in channels:
+            raise ConfigError(f'modes: {mode!r} is also a channel name; parameters '
+                              f'{mode}.omega_n etc. would mean both: choose another name')
+        if mode in reserved:
+            raise ConfigError(f'modes: {mode!r} is the name of a node parameter; choose another '
+                              'mode name')
+    if len(set(modes)) != len(modes):
+        raise ConfigError(f'modes={list(modes)} names a mode twice')
+    return modes
+
+
 def interface_parameter(channel: str, channel_type: str) -> ParameterSpec:
     """Return the read-only ``<channel>.interface``, its default given by the channel's type."""
     default = 'velocity' if channel_type in VELOCITY_TYPES else 'position'
@@ -253,12 +336,16 @@ def interface_parameter(channel: str, channel_type: str) -> ParameterSpec:
         read_only=True, choices=INTERFACES)
 
 
-def known_parameter_names(channels: Iterable[str], max_axes: int = 256) -> List[str]:
-    """Return the names of every parameter the node declares with ``channels``."""
+def known_parameter_names(channels: Iterable[str], max_axes: int = 256,
+                          modes: Iterable[str] = ()) -> List[str]:
+    """Return the names of every parameter the node declares with ``channels``, ``modes``."""
     names = [spec.name for spec in NODE_PARAMETERS]
     for channel in channels:
         names += [spec.name for spec in channel_parameters(channel, max_axes)]
         names.append(f'{channel}.interface')
+        names += [spec.name for spec in axis_parameters(channel)]
+    for mode in modes:
+        names += [spec.name for spec in mode_parameters(mode)]
     return names
 
 
@@ -405,3 +492,354 @@ def build_shaper(config: ShaperConfig, sample_period: float) -> ShaperDesign:
 
     """
     return realize(config, design_train(config), sample_period)
+
+
+# --------------------------------------------------------------------------------------------
+# Per-axis and extra modes: the shaper of every axis of every channel.
+
+def _float_tuple(name: str, value) -> Tuple[float, ...]:
+    """Return a double array parameter as a tuple of floats (None and [] are ())."""
+    if value is None:
+        return ()
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [value]
+    try:
+        return tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ConfigError(f'{name}={value!r} must be a list of numbers') from None
+
+
+class ModeConfig(NamedTuple):
+    """An extra mode: its shaper's values and the channels it applies to (() = every one)."""
+
+    name: str
+    shaper: str
+    humps: int
+    zeta: float
+    omega_n: Optional[float]
+    vtol: float
+    channels: Tuple[str, ...] = ()
+
+    def applies_to(self, channel: str) -> bool:
+        """Return whether the mode shapes ``channel``."""
+        return not self.channels or channel in self.channels
+
+    def shaper_config(self, primary: ShaperConfig) -> ShaperConfig:
+        """Return the mode's ShaperConfig: its values, the rest (design...) the primary's."""
+        return primary._replace(shaper=self.shaper, humps=self.humps, zeta=self.zeta,
+                                omega_n=self.omega_n, vtol=self.vtol)
+
+    def summary(self) -> str:
+        """Return the mode's values, for messages."""
+        where = f', channels {", ".join(self.channels)}' if self.channels else ''
+        return (f'mode {self.name}: shaper={self.shaper}, humps={self.humps}, '
+                f'zeta={self.zeta:g}, omega_n={self.omega_n:g} rad/s, vtol={self.vtol:g}'
+                + where)
+
+
+class ShapingPlan(NamedTuple):
+    """
+    What shapes every axis: the primary mode, its per-channel overrides and the extra modes.
+
+    ``axis_omega_n`` and ``axis_zeta`` map a channel to its ``<channel>.omega_n`` /
+    ``<channel>.zeta`` (a tuple: empty for the node-wide value, one value for every axis,
+    or one per axis). The shaper of axis ``i`` of channel ``c`` is the primary shaper with
+    that axis's omega_n and zeta, convolved with each extra mode's that applies to ``c``.
+    This one description is read by the node (from its parameters), the design CLI
+    (``--mode``) and :meth:`axis_shapers` (for :func:`peis_ros.streaming.shape_signal`).
+    """
+
+    primary: ShaperConfig
+    axis_omega_n: Tuple[Tuple[str, Tuple[float, ...]], ...] = ()
+    axis_zeta: Tuple[Tuple[str, Tuple[float, ...]], ...] = ()
+    modes: Tuple[ModeConfig, ...] = ()
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any], channels: Iterable[str] = (),
+                    modes: Iterable[str] = ()) -> 'ShapingPlan':
+        """
+        Build from parameter values by name (the node's, or a YAML's ros__parameters).
+
+        Missing per-channel values are [], missing mode values their defaults; a mode
+        without omega_n is refused (ConfigError).
+        """
+        channels = tuple(channels)
+        primary = ShaperConfig.from_mapping({**defaults(SHAPER_PARAMETERS), **{
+            name: values[name] for name in ShaperConfig._fields if name in values}})
+        plan = cls(
+            primary,
+            tuple((c, _float_tuple(f'{c}.omega_n', values.get(f'{c}.omega_n')))
+                  for c in channels),
+            tuple((c, _float_tuple(f'{c}.zeta', values.get(f'{c}.zeta'))) for c in channels),
+            tuple(ModeConfig(
+                mode, values.get(f'{mode}.shaper', MODE_DEFAULTS['shaper']),
+                int(values.get(f'{mode}.humps', MODE_DEFAULTS['humps'])),
+                float(values.get(f'{mode}.zeta', MODE_DEFAULTS['zeta'])),
+                None if values.get(f'{mode}.omega_n') is None
+                else float(values[f'{mode}.omega_n']),
+                float(values.get(f'{mode}.vtol', MODE_DEFAULTS['vtol'])),
+                tuple(values.get(f'{mode}.channels') or ())) for mode in modes))
+        return plan.check(channels)
+
+    @property
+    def channels(self) -> Tuple[str, ...]:
+        """Return the channels the plan has per-axis values for."""
+        return tuple(channel for channel, _ in self.axis_omega_n)
+
+    def replace(self, changes: Mapping[str, Any]) -> 'ShapingPlan':
+        """Return the plan with parameter ``changes`` (name -> value) applied, checked."""
+        primary = self.primary._replace(**{name: value for name, value in changes.items()
+                                           if name in ShaperConfig._fields})
+        omega_n = tuple((c, _float_tuple(f'{c}.omega_n', changes[f'{c}.omega_n'])
+                         if f'{c}.omega_n' in changes else v) for c, v in self.axis_omega_n)
+        zeta = tuple((c, _float_tuple(f'{c}.zeta', changes[f'{c}.zeta'])
+                      if f'{c}.zeta' in changes else v) for c, v in self.axis_zeta)
+        modes = []
+        for mode in self.modes:
+            values = {}
+            for field in ('shaper', 'humps', 'zeta', 'omega_n', 'vtol', 'channels'):
+                name = f'{mode.name}.{field}'
+                if name in changes:
+                    value = changes[name]
+                    values[field] = tuple(value or ()) if field == 'channels' else value
+            modes.append(mode._replace(**values))
+        return self._replace(primary=primary, axis_omega_n=omega_n, axis_zeta=zeta,
+                             modes=tuple(modes)).check(self.channels)
+
+    def check(self, channels: Iterable[str] = ()) -> 'ShapingPlan':
+        """Return self if every value is one the node can use; else raise ConfigError why."""
+        self.primary.check()
+        known = set(channels) | set(self.channels)
+        for name, per_channel in (('omega_n', self.axis_omega_n), ('zeta', self.axis_zeta)):
+            spec = _SHAPER_SPECS[name]
+            for channel, values in per_channel:
+                for value in values:
+                    if not spec.minimum <= value <= spec.maximum:
+                        raise ConfigError(
+                            f'{channel}.{name}={list(values)}: {value:g} is outside '
+                            f'[{spec.minimum:g}, {spec.maximum:g}] ({spec.description})')
+        for mode in self.modes:
+            if mode.omega_n is None:
+                raise ConfigError(f'{mode.name}.omega_n is not set: extra mode {mode.name} '
+                                  'needs the natural frequency of its mode, rad/s')
+            for field in ('shaper', 'humps', 'zeta', 'omega_n', 'vtol'):
+                spec = _SHAPER_SPECS[field]
+                value = getattr(mode, field)
+                if spec.choices and value not in spec.choices:
+                    raise ConfigError(f'{mode.name}.{field}={value!r} is not one of: '
+                                      f'{", ".join(spec.choices)}')
+                if spec.minimum is not None and not spec.minimum <= value <= spec.maximum:
+                    raise ConfigError(f'{mode.name}.{field}={value:g} is outside '
+                                      f'[{spec.minimum:g}, {spec.maximum:g}]')
+            unknown = [c for c in mode.channels if c not in known]
+            if unknown and known:
+                raise ConfigError(f'{mode.name}.channels={list(mode.channels)}: '
+                                  f'{", ".join(map(repr, unknown))} is not a channel (channels: '
+                                  f'{", ".join(sorted(known))})')
+        return self
+
+    def lengths(self, channel: str) -> Tuple[int, int]:
+        """Return the lengths of ``<channel>.omega_n`` and ``<channel>.zeta``."""
+        return (len(dict(self.axis_omega_n).get(channel, ())),
+                len(dict(self.axis_zeta).get(channel, ())))
+
+    def per_axis(self, channel: str) -> Optional[int]:
+        """Return the axes ``channel``'s per-axis values need (None: one for every axis)."""
+        count = max(self.lengths(channel))
+        return count if count > 1 else None
+
+    def check_axes(self, channel: str, axes: Optional[int], what: str = '') -> None:
+        """Raise ConfigError if ``channel``'s per-axis values do not fit ``axes`` axes."""
+        for name, length in zip(('omega_n', 'zeta'), self.lengths(channel)):
+            if length > 1 and axes is not None and length != axes:
+                raise ConfigError(
+                    f'{channel}.{name} has {length} values but channel {channel} has {axes} '
+                    f'axes{what}: give [] (the node-wide {name}), one value, or {axes}')
+        omega_n, zeta = self.lengths(channel)
+        if omega_n > 1 and zeta > 1 and omega_n != zeta:
+            raise ConfigError(f'{channel}.omega_n has {omega_n} values but {channel}.zeta has '
+                              f'{zeta}: per-axis lists must have one value per axis')
+
+    def axis_configs(self, channel: str, axes: Optional[int] = None
+                     ) -> Tuple[Tuple[ShaperConfig, ...], ...]:
+        """
+        Return the modes' ShaperConfigs of each axis of ``channel``, the primary first.
+
+        One entry (every axis) unless the channel has per-axis values; then one per axis
+        (``axes``, if given, must match them).
+        """
+        self.check_axes(channel, axes)
+        omega_n = dict(self.axis_omega_n).get(channel, ())
+        zeta = dict(self.axis_zeta).get(channel, ())
+        count = self.per_axis(channel) or 1
+        extra = tuple(mode.shaper_config(self.primary) for mode in self.modes
+                      if mode.applies_to(channel))
+        configs = []
+        for axis in range(count):
+            primary = self.primary
+            if omega_n:
+                primary = primary._replace(omega_n=omega_n[axis if len(omega_n) > 1 else 0])
+            if zeta:
+                primary = primary._replace(zeta=zeta[axis if len(zeta) > 1 else 0])
+            configs.append((primary,) + extra)
+        return tuple(configs)
+
+    def axis_shapers(self, channel: str, axes: int, sample_period: float) -> list:
+        """Return the combined DiscreteShaper of each of ``axes`` axes (offline use)."""
+        configs = self.axis_configs(channel, axes)
+        designs = [combine_designs([build_shaper(c, sample_period) for c in axis],
+                                   sample_period) for axis in configs]
+        return [designs[axis if len(designs) > 1 else 0].active_discrete
+                for axis in range(axes)]
+
+    def summary(self) -> str:
+        """Return the extra modes and per-axis values (for messages; '' if none)."""
+        parts = [f'{c}.{name}={list(v)}' for name, per_channel in
+                 (('omega_n', self.axis_omega_n), ('zeta', self.axis_zeta))
+                 for c, v in per_channel if v]
+        parts += [mode.summary() for mode in self.modes]
+        return '; '.join(parts)
+
+
+class AxisDesign(NamedTuple):
+    """The shaper of one axis (or all axes of a channel): its modes' designs, combined."""
+
+    designs: Tuple[ShaperDesign, ...]
+    train: ImpulseTrain
+    discrete: DiscreteShaper
+
+    @property
+    def enabled(self) -> bool:
+        """Return whether shaping is on (the primary's ``enabled``)."""
+        return self.designs[0].config.enabled
+
+    @property
+    def active_train(self) -> ImpulseTrain:
+        """Return the train applied: the identity when shaping is disabled."""
+        return self.train if self.enabled else ImpulseTrain.identity()
+
+    @property
+    def active_discrete(self) -> DiscreteShaper:
+        """Return the discrete shaper applied: the identity when shaping is disabled."""
+        if self.enabled:
+            return self.discrete
+        return DiscreteShaper.identity(self.discrete.sample_period)
+
+    def describe(self) -> str:
+        """Return e.g. 'pei2*zvd (24 impulses over 0.6 s; 60 taps)'."""
+        if not self.enabled:
+            return f'none (bypass; configured {self.train.name})'
+        return (f'{self.train.name} ({len(self.train)} impulses over '
+                f'{self.train.duration:.6g} s; {len(self.discrete)} taps)')
+
+
+def combine_designs(designs: Iterable[ShaperDesign], sample_period: float) -> AxisDesign:
+    """
+    Return the axis shaper of the modes' ``designs`` (primary first): convolved, checked.
+
+    Each mode was discretized on its own (every notch exact at any rate); the taps are
+    convolved (:func:`peis_ros.discrete.combine`). Raises ConfigError when the combined
+    shaper spans more than MAX_SPAN_SAMPLES.
+    """
+    designs = tuple(designs)
+    if len(designs) == 1:
+        return AxisDesign(designs, designs[0].train, designs[0].discrete)
+    train = designs[0].train
+    for design in designs[1:]:
+        train = train.convolve(design.train)
+    discrete = combine([design.discrete for design in designs], sample_period)
+    if discrete.span > MAX_SPAN_SAMPLES:
+        raise ConfigError(
+            f'the combined shaper {train.name} spans {discrete.span} samples '
+            f'({discrete.duration:g} s at {1.0 / sample_period:g} Hz), more than the '
+            f'{MAX_SPAN_SAMPLES} the node buffers')
+    return AxisDesign(designs, train, discrete)
+
+
+class PlanDesign(NamedTuple):
+    """
+    The designed plan: the primary design and each channel's axis designs.
+
+    ``channels`` maps a channel to its AxisDesigns: one (every axis) or one per axis.
+    """
+
+    plan: ShapingPlan
+    primary: ShaperDesign
+    channels: Tuple[Tuple[str, Tuple[AxisDesign, ...]], ...]
+
+    def axis_designs(self, channel: str) -> Tuple[AxisDesign, ...]:
+        """Return ``channel``'s axis designs."""
+        return dict(self.channels)[channel]
+
+    def distinct(self, labels: Mapping[str, Callable[[int], str]] = None
+                 ) -> List[Tuple[AxisDesign, List[str]]]:
+        """
+        Return every distinct shaper with what it serves, in channel order.
+
+        Each entry is ``(design, ['arm[0]', 'setpoint (all axes)' ...])``; ``labels`` maps a
+        channel to a function giving the label of its axis ``i`` (e.g. the joint name).
+        """
+        found: Dict[Tuple[DiscreteShaper, ImpulseTrain], Tuple[AxisDesign, List[str]]] = {}
+        for channel, designs in self.channels:
+            for axis, design in enumerate(designs):
+                if len(designs) == 1:
+                    served = f'{channel} (all axes)'
+                else:
+                    label = labels.get(channel) if labels else None
+                    served = f'{channel}[{axis}]' + (f' ({label(axis)})' if label else '')
+                key = (design.active_discrete, design.active_train)
+                found.setdefault(key, (design, []))[1].append(served)
+        return list(found.values())
+
+    @property
+    def max_span(self) -> int:
+        """Return the longest active span of any axis (samples)."""
+        return max(d.active_discrete.span for _, designs in self.channels for d in designs)
+
+
+def design_plan(plan: ShapingPlan, channel_axes: Mapping[str, Optional[int]],
+                design: Callable[[ShaperConfig], ShaperDesign],
+                sample_period: float) -> PlanDesign:
+    """
+    Design every shaper ``plan`` needs for the channels of ``channel_axes`` (name -> axes).
+
+    ``design`` designs one mode's ShaperConfig (a DesignCache's ``design``). Errors of the
+    primary shaper keep the core's message; those of extra modes and per-axis values say
+    which mode or axis.
+
+    Raises
+    ------
+    ConfigError
+        Why a shaper cannot be designed, a per-axis list does not fit a channel's axes, or
+        a combined shaper is too long.
+
+    """
+    primary = design(plan.primary)
+    designed: Dict[Tuple[ShaperConfig, ...], AxisDesign] = {}
+    channels = []
+    for channel, axes in channel_axes.items():
+        plan.check_axes(channel, axes)
+        per_axis = []
+        for axis, configs in enumerate(plan.axis_configs(channel)):
+            if configs not in designed:
+                modes = []
+                for index, config in enumerate(configs):
+                    if index == 0 and config == plan.primary:
+                        modes.append(primary)
+                        continue
+                    try:
+                        modes.append(design(config))
+                    except ConfigError as error:
+                        if index == 0:
+                            what = f'{channel} axis {axis} ({config.summary()})'
+                        else:
+                            what = [m for m in plan.modes if m.applies_to(channel)][index - 1]
+                            what = what.summary()
+                        raise ConfigError(f'{what}: {error}') from None
+                try:
+                    designed[configs] = combine_designs(modes, sample_period)
+                except ConfigError as error:
+                    raise ConfigError(f'channel {channel}: {error}') from None
+            per_axis.append(designed[configs])
+        channels.append((channel, tuple(per_axis)))
+    return PlanDesign(plan, primary, tuple(channels))

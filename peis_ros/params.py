@@ -10,6 +10,7 @@ when given, and the start-up refusal of unknown (misspelled) parameters. The nam
 config layer are re-exported here for the node and its tests.
 """
 
+import array
 import re
 from typing import List, Tuple
 
@@ -21,6 +22,8 @@ from peis_ros.config import DISCRETIZATIONS, EXECUTORS, MAX_SPAN_SAMPLES, MODES 
 from peis_ros.config import INTERFACES, known_parameter_names  # noqa: F401
 from peis_ros.config import realize, RELIABILITIES, ShaperConfig, ShaperDesign  # noqa: F401
 from peis_ros.config import unknown_parameters_error, VELOCITY_TYPES  # noqa: F401
+from peis_ros.config import check_mode_names, design_plan, ModeConfig, PlanDesign  # noqa: F401
+from peis_ros.config import ShapingPlan  # noqa: F401
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -33,7 +36,9 @@ __all__ = [
     'build_shaper', 'design_train', 'realize', 'PARAMETER_TYPES', 'type_word_of', 'declare',
     'integers_as_doubles', 'format_value', 'INTERFACES', 'interface_parameter',
     'known_parameter_names', 'unknown_parameters_error', 'given_parameters',
-    'refuse_unknown_parameters', 'declare_if_given', 'declare_interface',
+    'refuse_unknown_parameters', 'declare_if_given', 'declare_interface', 'axis_parameters',
+    'mode_parameters', 'declare_list', 'ShapingPlan', 'design_plan', 'PlanDesign',
+    'check_mode_names',
 ]
 
 # The ParameterType of each config-layer parameter type.
@@ -41,6 +46,7 @@ PARAMETER_TYPES = {
     'bool': ParameterType.PARAMETER_BOOL, 'integer': ParameterType.PARAMETER_INTEGER,
     'double': ParameterType.PARAMETER_DOUBLE, 'string': ParameterType.PARAMETER_STRING,
     'string_array': ParameterType.PARAMETER_STRING_ARRAY,
+    'double_array': ParameterType.PARAMETER_DOUBLE_ARRAY,
 }
 _KINDS = {value: kind for kind, value in PARAMETER_TYPES.items()}
 
@@ -112,6 +118,32 @@ def channel_parameters(channel: str, max_axes: int) -> Tuple[ParameterSpec, ...]
     return _ros(config.channel_parameters(channel, max_axes, CHANNEL_TYPES))
 
 
+def axis_parameters(channel: str) -> Tuple[ParameterSpec, ...]:
+    """Return the live ``<channel>.omega_n`` and ``<channel>.zeta`` double arrays."""
+    return _ros(config.axis_parameters(channel))
+
+
+def mode_parameters(mode: str) -> Tuple[ParameterSpec, ...]:
+    """Return the live parameters of extra mode ``mode``."""
+    return _ros(config.mode_parameters(mode))
+
+
+def declare_list(node, spec: ParameterSpec) -> list:
+    """
+    Declare a live list parameter whose default is ``[]``; return its value as a list.
+
+    rclpy cannot declare an empty list of a given type (``[]`` is taken as a byte array) and
+    a parameter declared without a value is answered by nothing at all through
+    get_parameters, so it is declared with its type and, when not given, set to the empty
+    list of that type at once.
+    """
+    value = declare(node, spec)
+    if value is None:
+        node.set_parameters([Parameter(spec.name, Parameter.Type(spec.parameter_type), [])])
+        return []
+    return list(value)
+
+
 def interface_parameter(channel: str, channel_type: str) -> ParameterSpec:
     """Return the read-only ``<channel>.interface``, its default given by the channel's type."""
     return ParameterSpec(*config.interface_parameter(channel, channel_type))
@@ -122,9 +154,9 @@ def given_parameters(node) -> frozenset:
     return frozenset(compat.parameter_overrides(node))
 
 
-def refuse_unknown_parameters(given, channels, max_axes: int) -> None:
+def refuse_unknown_parameters(given, channels, max_axes: int, modes=()) -> None:
     """Raise ConfigError naming every ``given`` parameter the node does not have."""
-    error = unknown_parameters_error(given, known_parameter_names(channels, max_axes))
+    error = unknown_parameters_error(given, known_parameter_names(channels, max_axes, modes))
     if error is not None:
         raise ConfigError(error)
 
@@ -137,7 +169,7 @@ def format_value(value) -> str:
         return repr(value)
     if isinstance(value, str):
         return repr(value)
-    if isinstance(value, (list, tuple)):
+    if isinstance(value, (list, tuple, array.array)):
         return '[' + ', '.join(format_value(v) for v in value) + ']'
     return str(value)
 
@@ -201,6 +233,10 @@ def _declare_given_value(node, spec: ParameterSpec):
             expected == ParameterType.PARAMETER_DOUBLE:
         value = float(given)
         node.get_logger().info(f'{spec.name}: integer {given} read as {value!r}')
+    elif given_type == ParameterType.PARAMETER_INTEGER_ARRAY and \
+            expected == ParameterType.PARAMETER_DOUBLE_ARRAY:
+        value = [float(v) for v in given]
+        node.get_logger().info(f'{spec.name}: integers {list(given)} read as {value!r}')
     elif given_type != expected:
         hint = ''
         if given_type == ParameterType.PARAMETER_DOUBLE and \
@@ -224,9 +260,16 @@ def integers_as_doubles(node, parameters: List[Parameter]) -> List[Parameter]:
     """Return ``parameters`` with an integer sent to a double parameter made a double."""
     converted = []
     for parameter in parameters:
-        if parameter.type_ == Parameter.Type.INTEGER and node.has_parameter(parameter.name) \
-                and node.describe_parameter(parameter.name).type == \
-                ParameterType.PARAMETER_DOUBLE:
-            parameter = Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
+        if parameter.type_ in (Parameter.Type.INTEGER, Parameter.Type.INTEGER_ARRAY) and \
+                node.has_parameter(parameter.name):
+            expected = node.describe_parameter(parameter.name).type
+            if parameter.type_ == Parameter.Type.INTEGER and \
+                    expected == ParameterType.PARAMETER_DOUBLE:
+                parameter = Parameter(parameter.name, Parameter.Type.DOUBLE,
+                                      float(parameter.value))
+            elif parameter.type_ == Parameter.Type.INTEGER_ARRAY and \
+                    expected == ParameterType.PARAMETER_DOUBLE_ARRAY:
+                parameter = Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY,
+                                      [float(v) for v in parameter.value])
         converted.append(parameter)
     return converted

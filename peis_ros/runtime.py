@@ -167,6 +167,10 @@ class Channel:
         # Created by the first accepted input, at rest at its value (position) or at zero
         # (velocity).
         self.stream: Optional[StreamingShaper] = None
+        # The discrete shaper of every axis (one) or of each axis (one per axis: per-axis
+        # omega_n / zeta), as the node designed it; the stream's values are the axes' in
+        # every field (joint_state: positions then velocities).
+        self.axis_shapers: tuple = ()
         self.latest: Optional[np.ndarray] = None
         self.last_output: Optional[np.ndarray] = None
         self.received = 0
@@ -196,15 +200,43 @@ class Channel:
             f'channel {self.name}: dropped a message on {self.input_topic} ({reason}: '
             f'{detail}); {self.dropped_total} dropped so far'))
 
+    def value_shapers(self, shapers, size: int):
+        """
+        Return the shaper of each of ``size`` values from axis ``shapers``; None if unfit.
+
+        ``shapers``: one DiscreteShaper, or a tuple of one (every axis) or one per axis.
+        """
+        if not isinstance(shapers, tuple):
+            return shapers
+        if len(shapers) == 1:
+            return shapers[0]
+        axes = self.codec.axes or size
+        if axes != len(shapers) or size % axes:
+            return None
+        return list(shapers) * (size // axes)
+
     def admit(self, values: np.ndarray, shaper, budget: MemoryBudget, others: int) -> bool:
         """
         Accept decoded ``values``; start the stream on the first (at rest, see ``velocity``).
 
-        Return False (the message counted as too_large) when its history would pass
-        ``budget`` with ``others`` values shaped by the other channels.
+        ``shaper``: see :meth:`value_shapers`. Return False (the message counted as
+        too_large) when its history would pass ``budget`` with ``others`` values shaped by
+        the other channels, or (wrong_length) when the channel's per-axis shapers are not
+        one per axis of the first message.
         """
         if self.stream is None:
-            refusal = budget.refusal(shaper.span, values.size, others)
+            axis_shapers = shaper
+            shaper = self.value_shapers(shaper, values.size)
+            if shaper is None:
+                self.dropped['wrong_length'] += 1
+                axes = self.codec.axes or values.size
+                self.warn(('per_axis', self.name), lambda: (
+                    f'channel {self.name}: dropped the first message: it has {axes} axes but '
+                    f'{self.name}.omega_n / {self.name}.zeta give {len(axis_shapers)} '
+                    f'(set them to one value per axis, one value, or [])'))
+                return False
+            span = max(s.span for s in shaper) if isinstance(shaper, list) else shaper.span
+            refusal = budget.refusal(span, values.size, others)
             if refusal is not None:
                 self.dropped['too_large'] += 1
                 self.warn(('history', self.name), lambda: f'channel {self.name}: {refusal}')
@@ -243,9 +275,11 @@ class Channel:
         return output
 
     def set_shaper(self, shaper) -> None:
-        """Swap the discrete shaper in bumplessly (before the next sample)."""
+        """Swap the shaper in bumplessly (before the next sample); see value_shapers."""
+        if isinstance(shaper, tuple):
+            self.axis_shapers = shaper
         if self.stream is not None:
-            self.stream.set_shaper(shaper)
+            self.stream.set_shaper(self.value_shapers(shaper, self.stream.n_axes))
 
     def matched(self, current: int, total: int, change: int) -> None:
         """Count publishers on the input; a new one's stamps are judged afresh."""

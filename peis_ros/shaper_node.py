@@ -28,7 +28,9 @@ from peis_ros.parameter_host import ParameterChanges, ParameterHost
 from peis_ros.params import channel_parameters, check_channel_name, ConfigError, declare
 from peis_ros.params import declare_if_given, declare_interface, format_value, given_parameters
 from peis_ros.params import NODE_PARAMETERS, OUTPUT_PARAMETERS, refuse_unknown_parameters
-from peis_ros.params import SHAPER_PARAMETERS, ShaperConfig, ShaperDesign
+from peis_ros.params import axis_parameters, check_mode_names, declare_list, design_plan
+from peis_ros.params import mode_parameters, PlanDesign, ShapingPlan
+from peis_ros.params import SHAPER_PARAMETERS, ShaperConfig
 from peis_ros.runtime import Channel, make_channel, MemoryBudget, Throttle, TickCounter
 from peis_ros.spinning import spin
 import rclpy
@@ -90,9 +92,9 @@ class ShaperNode(Node):
             raise
         channels = ', '.join(f'{c.name} ({c.codec.type_name}: {c.input_topic} -> '
                              f'{c.output_topic})' for c in self._channels)
-        self.get_logger().info(
-            f'shaping {channels} with {diagnostics.describe_design(self._design)} at '
-            f'{self._rate_hz:g} Hz, mode {self._mode}')
+        shapers = diagnostics.describe_plan(self._plan_design, self._labels())
+        self.get_logger().info(f'shaping {channels} with {shapers} at {self._rate_hz:g} Hz, '
+                               f'mode {self._mode}')
 
     def destroy_node(self) -> None:
         """Stop the design worker and the parameter thread, then destroy the node."""
@@ -108,9 +110,11 @@ class ShaperNode(Node):
 
     def _setup(self) -> None:
         given = given_parameters(self)
-        values = {spec.name: declare(self, spec) for spec in NODE_PARAMETERS}
+        values = {spec.name: declare_if_given(self, spec) for spec in NODE_PARAMETERS}
+        modes = tuple(values['modes'] or ())
         # A misspelled parameter never passes silently: refused with the closest name.
-        refuse_unknown_parameters(given, values['channels'], int(values['max_axes']))
+        refuse_unknown_parameters(given, values['channels'], int(values['max_axes']), modes)
+        check_mode_names(modes, values['channels'])
         self._rate_hz = float(values['rate_hz'])
         self._sample_period = 1.0 / self._rate_hz
         self._mode = values['mode']
@@ -136,11 +140,21 @@ class ShaperNode(Node):
                               f'rate_hz={self._rate_hz:g}): {error}') from None
 
         self._channels = self._make_channels(values)
+        # Per-axis values and extra modes: the shaper of every axis of every channel.
+        plan_names = self._declare_plan(values, modes)
         try:
-            self._check_history(self._design)
+            plan = ShapingPlan.from_values(values, [c.name for c in self._channels], modes)
+            self._plan_design = self._design_plan(plan)
+        except ConfigError as error:
+            raise ConfigError(f'cannot build the configured shapers ({config.summary()}'
+                              f'{self._plan_summary(None, values, modes)}, rate_hz='
+                              f'{self._rate_hz:g}): {error}') from None
+        try:
+            self._check_history(self._plan_design)
         except ConfigError as error:
             raise ConfigError(f'cannot run the configured shaper ({self._design.config.summary()}'
                               f'): {error}') from None
+        self._set_channel_shapers(self._plan_design)
 
         # On simulated time the ticks follow /clock. Otherwise they run on the steady clock,
         # so a step of the system clock (NTP, a manual date) neither stalls nor bursts them;
@@ -178,10 +192,11 @@ class ShaperNode(Node):
 
         # Registered last: the declarations above are checked by _setup itself.
         self._changes = ParameterChanges(
-            self, shaper_names=(s.name for s in SHAPER_PARAMETERS),
+            self, shaper_names=[s.name for s in SHAPER_PARAMETERS] + plan_names,
             output_names=(s.name for s in OUTPUT_PARAMETERS), design_of=self._design_of,
             apply_design=self._apply_design, apply_output=self._apply_output,
-            keeps_running=lambda: (f'{self._design.config.summary()} at '
+            keeps_running=lambda: (f'{self._design.config.summary()}'
+                                   f'{self._plan_summary(self._plan_design)} at '
                                    f'rate_hz={self._rate_hz:g}'))
         self._publish_shaper()
 
@@ -225,28 +240,63 @@ class ShaperNode(Node):
         channel.output_topic = channel.publisher.topic_name
         return channel
 
-    def _check_history(self, design: ShaperDesign) -> None:
-        """Raise ConfigError if the streams' histories at ``design``'s span are too large."""
-        self._budget.check_span(design.active_discrete.span,
+    def _declare_plan(self, values, modes) -> List[str]:
+        """Declare the per-axis and extra-mode parameters into ``values``; return their names."""
+        specs = [spec for channel in self._channels for spec in axis_parameters(channel.name)]
+        for mode in modes:
+            specs += mode_parameters(mode)
+        for spec in specs:
+            if spec.kind.endswith('_array'):
+                values[spec.name] = declare_list(self, spec)
+            else:
+                values[spec.name] = declare(self, spec)
+        return [spec.name for spec in specs]
+
+    @staticmethod
+    def _plan_summary(plan_design: Optional[PlanDesign], values=None, modes=()) -> str:
+        """Return '; ' and the per-axis values and extra modes, '' when there are none."""
+        if plan_design is not None:
+            summary = plan_design.plan.summary()
+        else:
+            summary = '; '.join(f'{name}={format_value(value)}' for name, value in values.items()
+                                if '.' in name and name.split('.')[0] in modes
+                                or name.endswith(('.omega_n', '.zeta')) and value)
+        return f'; {summary}' if summary else ''
+
+    def _design_plan(self, plan: ShapingPlan) -> PlanDesign:
+        """Design every axis's shaper; the channels' axes as far as known."""
+        axes = {channel.name: channel.codec.axes for channel in self._channels}
+        return design_plan(plan, axes, self._designs.design, self._sample_period)
+
+    def _check_history(self, plan_design: PlanDesign) -> None:
+        """Raise ConfigError if the streams' histories at the longest span are too large."""
+        self._budget.check_span(plan_design.max_span,
                                 sum(c.values for c in self._channels), self._sample_period)
 
+    def _set_channel_shapers(self, plan_design: PlanDesign) -> None:
+        for channel in self._channels:
+            channel.set_shaper(tuple(d.active_discrete
+                                     for d in plan_design.axis_designs(channel.name)))
+
     # ----------------------------------------------------------------------------------------
-    # Parameters at run time (ParameterChanges): a change is checked by designing it.
+    # Parameters at run time (ParameterChanges): a change is checked by designing it, all
+    # the parameters of one request together (set_parameters_atomically: all or nothing).
 
-    def _design_of(self, changes) -> ShaperDesign:
-        design = self._designs.design(self._design.config._replace(**changes))
-        self._check_history(design)
-        return design
+    def _design_of(self, changes) -> PlanDesign:
+        plan_design = self._design_plan(self._plan_design.plan.replace(changes))
+        self._check_history(plan_design)
+        return plan_design
 
-    def _apply_design(self, design: ShaperDesign) -> None:
-        """Swap ``design`` in bumplessly, before the next sample."""
+    def _apply_design(self, plan_design: PlanDesign) -> None:
+        """Swap ``plan_design`` in bumplessly, before the next sample."""
+        labels = self._labels()
         with self._lock:
-            self._design = design
-            for channel in self._channels:
-                channel.set_shaper(design.active_discrete)
+            self._design = plan_design.primary
+            self._plan_design = plan_design
+            self._set_channel_shapers(plan_design)
         self._publish_shaper()
-        self._log('info', ('retune',), lambda: 'now shaping with '
-                                               f'{diagnostics.describe_design(design)}',
+        self._log('info', ('retune',),
+                  lambda: f'now shaping with {diagnostics.describe_plan(plan_design, labels)}',
                   RETUNE_LOG_PERIOD_S)
 
     def _apply_output(self, name: str, value) -> None:
@@ -267,7 +317,7 @@ class ShaperNode(Node):
                 channel.drop(rejected.reason, rejected.detail)
                 return
             others = sum(c.values for c in self._channels if c is not channel)
-            if not channel.admit(values, self._design.active_discrete, self._budget, others):
+            if not channel.admit(values, channel.axis_shapers, self._budget, others):
                 return
             output = channel.take(values, self._now_ns())
             if output is not None:
@@ -356,9 +406,13 @@ class ShaperNode(Node):
         else:
             self.get_logger().warn(message())
 
+    def _labels(self):
+        return {c.name: diagnostics.axis_labeller(c) for c in self._channels}
+
     def _publish_shaper(self) -> None:
-        self._train_publisher.publish(diagnostics.train_message(self._design))
-        self._taps_publisher.publish(diagnostics.taps_message(self._design))
+        labels = self._labels()
+        self._train_publisher.publish(diagnostics.train_message(self._plan_design, labels))
+        self._taps_publisher.publish(diagnostics.taps_message(self._plan_design, labels))
 
     def _publish_diagnostics(self) -> None:
         name, hardware_id = self.get_name(), self.get_fully_qualified_name()
@@ -376,7 +430,9 @@ class ShaperNode(Node):
         self._diagnostics_publisher.publish(DiagnosticArray(
             header=Header(stamp=self.get_clock().now().to_msg()),
             status=[diagnostics.shaper_status(name, hardware_id, self._design, counters)]
-            + [diagnostics.channel_status(name, hardware_id, c) for c in self._channels]))
+            + [diagnostics.channel_status(name, hardware_id, c,
+                                          self._plan_design.axis_designs(c.name))
+               for c in self._channels]))
 
 
 def main(args=None) -> int:
