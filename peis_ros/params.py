@@ -256,8 +256,19 @@ def _declare_given_value(node, spec: ParameterSpec):
             f'{spec.maximum:g}]: {spec.description}') from None
 
 
+_ARRAY_TYPES = (Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY,
+                Parameter.Type.INTEGER_ARRAY, Parameter.Type.DOUBLE_ARRAY,
+                Parameter.Type.STRING_ARRAY)
+_EMPTY_ARRAY_TYPES = (ParameterType.PARAMETER_DOUBLE_ARRAY, ParameterType.PARAMETER_STRING_ARRAY)
+
+
 def integers_as_doubles(node, parameters: List[Parameter]) -> List[Parameter]:
-    """Return ``parameters`` with an integer sent to a double parameter made a double."""
+    """
+    Return ``parameters`` with an integer sent to a double parameter made a double.
+
+    Integer lists sent to a double-array parameter become doubles, and an empty list of
+    any type sent to a list parameter the empty list of its type.
+    """
     converted = []
     for parameter in parameters:
         if parameter.type_ in (Parameter.Type.INTEGER, Parameter.Type.INTEGER_ARRAY) and \
@@ -271,5 +282,12 @@ def integers_as_doubles(node, parameters: List[Parameter]) -> List[Parameter]:
                     expected == ParameterType.PARAMETER_DOUBLE_ARRAY:
                 parameter = Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY,
                                       [float(v) for v in parameter.value])
+        if parameter.type_ in _ARRAY_TYPES and not len(parameter.value) and \
+                node.has_parameter(parameter.name):
+            # An empty list has no element type: rclpy sends [] as a byte array, ros2 param
+            # set as a bool array. Take it as the empty list of the parameter's type.
+            expected = node.describe_parameter(parameter.name).type
+            if expected in _EMPTY_ARRAY_TYPES and expected != parameter.type_.value:
+                parameter = Parameter(parameter.name, Parameter.Type(expected), [])
         converted.append(parameter)
     return converted

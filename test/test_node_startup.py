@@ -51,6 +51,20 @@ CASES = {
                                  'rate: 50.0',
                                  ["unknown parameters 'rate' (did you mean 'rate_hz'?), "
                                   "'trolly.type' (did you mean 'trolley.type'?)"]),
+    # Per-axis values and extra modes (issue 12).
+    'per_axis_wrong_length': ('channels: [arm]\narm:\n  type: joint_state\n'
+                              '  joints: [a, b, c]\n  omega_n: [18.0, 25.0]',
+                              ['arm.omega_n has 2 values but channel arm has 3 axes']),
+    'mode_without_omega_n': ('modes: [base]\nbase:\n  shaper: zvd',
+                             ['base.omega_n is not set']),
+    'misspelled_mode_parameter': ('modes: [base]\nbase:\n  omega_n: 60.0\n  zta: 0.02',
+                                  ["unknown parameter 'base.zta' (did you mean 'base.zeta'?)"]),
+    'mode_parameters_without_modes': ('base:\n  omega_n: 60.0',
+                                      ["unknown parameter 'base.omega_n'"]),
+    'mode_rate_too_low': ('modes: [base]\nbase:\n  omega_n: 1000.0',
+                          ['mode base', 'sample rate 100 Hz is too low']),
+    'mode_named_like_a_channel': ('modes: [setpoint]\nsetpoint:\n  omega_n: 60.0',
+                                  ["modes: 'setpoint' is also a channel name"]),
 }
 
 
