@@ -281,7 +281,7 @@ def mode_parameters(mode: str) -> Tuple[ParameterSpec, ...]:
     return (
         specs['shaper']._replace(
             name=f'{mode}.shaper', default=MODE_DEFAULTS['shaper'],
-            description=f'Shaper of extra mode {mode} (any of the node\'s shaper choices; '
+            description=f"Shaper of extra mode {mode} (any of the node's shaper choices; "
                         'default zvd).'),
         specs['humps']._replace(name=f'{mode}.humps', default=MODE_DEFAULTS['humps'],
                                 description=f'Humps of extra mode {mode} (pei, default 2).'),

@@ -5,7 +5,10 @@ peis_design: design an input shaper, print or export it, plot it, make the paper
 table, the perturbations, the duration and the insensitivity; ``--rate-hz`` adds the discrete
 taps the node would run and their residual vibration at the design notches; ``--json`` and
 ``--yaml`` (a parameter file for the ``peis_shaper`` node) are for machines; ``--plot`` and
-``--step-plot`` draw the sensitivity curve and step responses. ``peis_design figures OUTDIR``
+``--step-plot`` draw the sensitivity curve and step responses. ``--mode OMEGA_N ZETA [SHAPER]``
+(repeatable) adds an extra mode as the node's ``modes`` do: the combined shaper (the design
+convolved with each mode's) is printed, plotted with one band per mode, and ``--yaml`` writes
+the node's ``modes`` parameters. ``peis_design figures OUTDIR``
 regenerates the comparison figures in the style of Rew, Ha and Kim (Automatica 2013);
 ``peis_design shapers`` lists the registered shapers (:data:`peis_ros.shapers.SHAPERS`);
 ``peis_design auto-table`` prints the table of what ``shaper: auto`` picks (README).
@@ -22,7 +25,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 from peis_ros import cli
 from peis_ros.auto import auto_table, choose_shaper, format_auto_table
-from peis_ros.discrete import DISCRETIZATION_METHODS, discretize, min_sample_rate
+from peis_ros.config import MODE_DEFAULTS, ModeConfig
+from peis_ros.discrete import combine, DISCRETIZATION_METHODS, discretize, min_sample_rate
 # The paper-style figures and the comparisons (peis_ros.figures), re-exported.
 from peis_ros.figures import COMPARED_FAMILIES, comparison_shapers, FIGURES, make_figures
 from peis_ros.sensitivity import residual_vibration, tolerable_band
@@ -405,6 +409,13 @@ def _add_design_arguments(parser) -> None:
     formats.add_argument('--json', action='store_true', help='print the design as JSON')
     formats.add_argument('--yaml', action='store_true',
                          help='print a parameter file for the peis_shaper node')
+    mode.add_argument('--mode', nargs='+', action='append', default=[],
+                      metavar='OMEGA_N ZETA [SHAPER]',
+                      help='an extra mode to cancel too (repeatable): natural frequency in '
+                           f'rad/s, damping ratio and shaper (default {MODE_DEFAULTS["shaper"]}; '
+                           f'humps {MODE_DEFAULTS["humps"]}, vtol {MODE_DEFAULTS["vtol"]}, as '
+                           "the node's <mode>.* defaults). The combined shaper is the design "
+                           "convolved with each mode's, discretized mode by mode")
     output.add_argument('--plot', metavar='FILE.png',
                         help='write the sensitivity curve vs ZVD^k and EI of the same hump '
                              'count, with the vtol line and the insensitivity band')
@@ -500,6 +511,182 @@ def _run_figures(args) -> int:
     return 0
 
 
+def parse_modes(values: Sequence[Sequence[str]]) -> List[ModeConfig]:
+    """Return the ModeConfigs of ``--mode OMEGA_N ZETA [SHAPER]`` arguments (mode1, ...)."""
+    modes = []
+    for index, words in enumerate(values, start=1):
+        if len(words) not in (2, 3):
+            raise DesignError(f'--mode takes OMEGA_N ZETA [SHAPER], got {" ".join(words)!r}')
+        try:
+            omega_n, zeta = float(words[0]), float(words[1])
+        except ValueError:
+            raise DesignError(f'--mode {" ".join(words)}: OMEGA_N and ZETA must be numbers') \
+                from None
+        shaper = words[2] if len(words) == 3 else MODE_DEFAULTS['shaper']
+        if shaper not in DESIGN_SHAPERS:
+            raise DesignError(f'--mode {" ".join(words)}: shaper {shaper!r} is not one of '
+                              f'{", ".join(DESIGN_SHAPERS)}')
+        modes.append(ModeConfig(f'mode{index}', shaper, MODE_DEFAULTS['humps'], zeta, omega_n,
+                                MODE_DEFAULTS['vtol']))
+    return modes
+
+
+def design_modes(modes: Sequence[ModeConfig], design: str = 'exact',
+                 uncertainty: float = DEFAULT_UNCERTAINTY) -> List[ImpulseTrain]:
+    """Return the train of each extra mode (the core's reason as a DesignError)."""
+    trains = []
+    for mode in modes:
+        try:
+            trains.append(make_shaper(mode.shaper, zeta=mode.zeta, omega_n=mode.omega_n,
+                                      vtol=mode.vtol, humps=mode.humps, method=design,
+                                      uncertainty=uncertainty))
+        except ValueError as error:
+            raise DesignError(f'{mode.summary()}: {error}') from None
+    return trains
+
+
+def modes_report(primary: ImpulseTrain, data: Dict, modes: Sequence[ModeConfig],
+                 trains: Sequence[ImpulseTrain]) -> Dict:
+    """
+    Return the combined shaper of the design and the extra ``modes`` (their ``trains``).
+
+    Keys: ``modes`` (each mode's values, train and its residual vibration at its own
+    frequency), ``combined`` (name, duration, impulses, V at every mode) and, with
+    ``rate_hz``, ``combined['discrete']``: the taps discretized mode by mode and their V.
+    """
+    combined = primary
+    for train in trains:
+        combined = combined.convolve(train)
+    every = [('primary', data['zeta'], data['omega_n'])] + [
+        (mode.name, mode.zeta, mode.omega_n) for mode in modes]
+    out = {
+        'modes': [{'name': mode.name, 'shaper': mode.shaper, 'humps': mode.humps,
+                   'zeta': mode.zeta, 'omega_n': mode.omega_n,
+                   'frequency_hz': mode.omega_n / (2.0 * math.pi), 'vtol': mode.vtol,
+                   'label': shaper_label(train), 'duration_s': train.duration}
+                  for mode, train in zip(modes, trains)],
+        'combined': {
+            'name': combined.name, 'duration_s': combined.duration,
+            'impulses': [{'time_s': float(t), 'amplitude': float(a)}
+                         for t, a in zip(combined.times, combined.amplitudes)],
+            'residual': [{'mode': name, 'omega_n': w, 'zeta': z,
+                          'v': float(residual_vibration(combined, z, w))}
+                         for name, z, w in every],
+        },
+    }
+    discrete = data.get('discrete')
+    if discrete is not None:
+        period = 1.0 / discrete['rate_hz']
+        try:
+            taps = combine([primary] + list(trains), period, discrete['discretization'])
+        except ValueError as error:
+            raise DesignError(f'the combined shaper at {discrete["rate_hz"]:g} Hz: {error}') \
+                from None
+        out['combined']['discrete'] = {
+            'span_samples': taps.span, 'duration_s': taps.duration,
+            'taps': [{'sample': int(n), 'time_s': float(t), 'weight': float(w)}
+                     for n, t, w in zip(taps.delays, taps.times, taps.weights)],
+            'residual': [{'mode': name, 'omega_n': w, 'zeta': z,
+                          'v': float(residual_vibration(taps, z, w))} for name, z, w in every],
+        }
+    return out
+
+
+def format_modes_text(data: Dict) -> str:
+    """Return the text of the extra modes and the combined shaper."""
+    lines = ['extra modes:']
+    for mode in data['modes']:
+        lines.append(f"  {mode['name']}: {mode['label']} ({mode['shaper']}), zeta = "
+                     f"{mode['zeta']:g}, omega_n = {mode['omega_n']:.6g} rad/s "
+                     f"({mode['frequency_hz']:.6g} Hz), {mode['duration_s']:.6g} s")
+    combined = data['combined']
+    lines.append(f"combined shaper {combined['name']}: {len(combined['impulses'])} impulses "
+                 f"over {combined['duration_s']:.9f} s")
+    lines.append('      #       time (s)       amplitude')
+    for index, impulse in enumerate(combined['impulses'], start=1):
+        lines.append(f"  {index:5d}  {impulse['time_s']:13.9f}  {impulse['amplitude']:14.10f}")
+    discrete = combined.get('discrete')
+    if discrete is not None:
+        lines.append(f"combined discrete taps, mode by mode: {len(discrete['taps'])} taps over "
+                     f"{discrete['span_samples']} samples ({discrete['duration_s']:.6g} s)")
+        lines.append('      #   sample       time (s)          weight')
+        for index, tap in enumerate(discrete['taps'], start=1):
+            lines.append(f"  {index:5d}  {tap['sample']:7d}  {tap['time_s']:13.9f}  "
+                         f"{tap['weight']:14.10f}")
+    lines.append('residual vibration of the combined shaper at every mode:')
+    lines.append('  mode         omega_n (rad/s)   zeta     continuous V' +
+                 ('      discrete V' if discrete is not None else ''))
+    for index, row in enumerate(combined['residual']):
+        line = (f"  {row['mode']:<12} {row['omega_n']:14.6g}  {row['zeta']:6.3g}  "
+                f"{row['v']:14.3e}")
+        if discrete is not None:
+            line += f"  {discrete['residual'][index]['v']:14.3e}"
+        lines.append(line)
+    return '\n'.join(lines) + '\n'
+
+
+def format_modes_yaml(data: Dict) -> str:
+    """Return the node's ``modes`` parameters (the lines to append to format_yaml's)."""
+    lines = ['    modes: [' + ', '.join(mode['name'] for mode in data['modes']) + ']']
+    for mode in data['modes']:
+        lines += [f"    {mode['name']}:", f"      shaper: {mode['shaper']}",
+                  f"      humps: {int(mode['humps'])}", f"      zeta: {_yaml_float(mode['zeta'])}",
+                  f"      omega_n: {_yaml_float(mode['omega_n'])}",
+                  f"      vtol: {_yaml_float(mode['vtol'])}"]
+    return '\n'.join(lines) + '\n'
+
+
+def write_modes_plot(path: str, combined: ImpulseTrain, data: Dict, *, log: bool = False,
+                     samples: int = 2000) -> str:
+    """
+    Write the combined shaper's residual vibration over frequency, one band per mode.
+
+    Each mode's curve is V with its own damping, drawn around its frequency; the shaded band
+    is where it stays below its vtol (the band of that mode, continuous design).
+    """
+    from peis_ros import plotting
+    every = [('primary', data['label'], data['zeta'], data['omega_n'], data['vtol'])] + [
+        (mode['name'], mode['label'], mode['zeta'], mode['omega_n'], mode['vtol'])
+        for mode in data['modes']]
+    figure = plotting.new_figure(10.5, 4.8)
+    axis = figure.add_subplot()
+    rate = data.get('discrete', {}).get('rate_hz')
+    discrete = None
+    if rate is not None:
+        discrete = combine([combined], 1.0 / rate, data['discrete']['discretization'])
+    lowest = min(w for _, _, _, w, _ in every)
+    highest = max(w for _, _, _, w, _ in every)
+    omegas = np.linspace(0.4 * lowest, 1.6 * highest, samples)
+    for index, (name, label, zeta, omega_n, vtol) in enumerate(every):
+        color = plotting.COLORS[index % len(plotting.COLORS)]
+        values = [residual_vibration(combined, zeta, w) for w in omegas]
+        axis.plot(omegas / (2.0 * math.pi), values, color=color,
+                  label=f'V at zeta = {zeta:g} ({name}: {label}, {omega_n / (2 * math.pi):.4g} Hz)')
+        if discrete is not None:
+            axis.plot(omegas / (2.0 * math.pi),
+                      [residual_vibration(discrete, zeta, w) for w in omegas], color=color,
+                      linestyle='--', linewidth=1.0)
+        band = tolerable_band(combined, zeta, omega_n, vtol)
+        if band is not None:
+            axis.axvspan(band[0] * omega_n / (2.0 * math.pi), band[1] * omega_n / (2.0 * math.pi),
+                         color=color, alpha=0.15)
+        axis.axvline(omega_n / (2.0 * math.pi), color=color, linewidth=0.6, linestyle=':')
+    axis.axhline(data['vtol'], color='#000000', linewidth=0.8, linestyle='-.',
+                 label=f"vtol = {100 * data['vtol']:g} %")
+    if log:
+        axis.set_yscale('log')
+        axis.set_ylim(1e-4, 1.2)
+    else:
+        axis.set_ylim(0.0, 1.05)
+    axis.set_xlabel('frequency (Hz)')
+    axis.set_ylabel('residual vibration V')
+    axis.legend(fontsize=8)
+    axis.grid(True, alpha=0.3)
+    suffix = f' (dashed: discrete, {rate:g} Hz)' if rate is not None else ''
+    figure.suptitle(f"Sensitivity of {data['combined']['name']}: one band per mode{suffix}")
+    return plotting.save(figure, path)
+
+
 def _run_design(args) -> int:
     omega_n = args.omega_n if args.omega_n is not None else 2.0 * math.pi * args.freq_hz
     if not _uses(args.shaper, 'method') and args.design != 'exact':
@@ -518,13 +705,23 @@ def _run_design(args) -> int:
                   discretization=args.discretization,
                   uncertainty=args.uncertainty if _uses(args.shaper, 'uncertainty') else None,
                   choice=choice)
+    modes = parse_modes(args.mode)
+    if modes:
+        trains = design_modes(modes, args.design, args.uncertainty)
+        data.update(modes_report(train, data, modes, trains))
     if args.json:
         sys.stdout.write(json.dumps(data, indent=2) + '\n')
     elif args.yaml:
-        sys.stdout.write(format_yaml(data))
+        sys.stdout.write(format_yaml(data) + (format_modes_yaml(data) if modes else ''))
     else:
-        sys.stdout.write(format_text(data))
-    if args.plot:
+        sys.stdout.write(format_text(data) + (format_modes_text(data) if modes else ''))
+    if args.plot and modes:
+        combined = train
+        for other in trains:
+            combined = combined.convolve(other)
+        print(f'wrote {write_modes_plot(args.plot, combined, data, log=args.log)}',
+              file=sys.stderr)
+    elif args.plot:
         print(f'wrote {write_sensitivity_plot(args.plot, train, data, log=args.log)}',
               file=sys.stderr)
     if args.step_plot:

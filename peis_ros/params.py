@@ -17,13 +17,13 @@ from typing import List, Tuple
 from peis_ros import compat, config
 from peis_ros.channels import CHANNEL_TYPES
 # Re-exported: the node and its tests import the configuration through this module.
-from peis_ros.config import build_shaper, check_value, ConfigError, design_train  # noqa: F401
+from peis_ros.config import build_shaper, check_mode_names, check_value  # noqa: F401
+from peis_ros.config import ConfigError, design_plan, design_train  # noqa: F401
 from peis_ros.config import DISCRETIZATIONS, EXECUTORS, MAX_SPAN_SAMPLES, MODES  # noqa: F401
-from peis_ros.config import INTERFACES, known_parameter_names  # noqa: F401
-from peis_ros.config import realize, RELIABILITIES, ShaperConfig, ShaperDesign  # noqa: F401
-from peis_ros.config import unknown_parameters_error, VELOCITY_TYPES  # noqa: F401
-from peis_ros.config import check_mode_names, design_plan, ModeConfig, PlanDesign  # noqa: F401
-from peis_ros.config import ShapingPlan  # noqa: F401
+from peis_ros.config import INTERFACES, known_parameter_names, ModeConfig  # noqa: F401
+from peis_ros.config import PlanDesign, realize, RELIABILITIES, ShaperConfig  # noqa: F401
+from peis_ros.config import ShaperDesign, ShapingPlan, unknown_parameters_error  # noqa: F401
+from peis_ros.config import VELOCITY_TYPES  # noqa: F401
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException

@@ -25,12 +25,12 @@ from peis_ros.channels import InputRejected, make_codec
 from peis_ros.compat import guard_clock_subscription
 from peis_ros.design_worker import DesignCache, DesignWorker
 from peis_ros.parameter_host import ParameterChanges, ParameterHost
-from peis_ros.params import channel_parameters, check_channel_name, ConfigError, declare
-from peis_ros.params import declare_if_given, declare_interface, format_value, given_parameters
-from peis_ros.params import NODE_PARAMETERS, OUTPUT_PARAMETERS, refuse_unknown_parameters
-from peis_ros.params import axis_parameters, check_mode_names, declare_list, design_plan
-from peis_ros.params import mode_parameters, PlanDesign, ShapingPlan
-from peis_ros.params import SHAPER_PARAMETERS, ShaperConfig
+from peis_ros.params import axis_parameters, channel_parameters, check_channel_name
+from peis_ros.params import check_mode_names, ConfigError, declare, declare_if_given
+from peis_ros.params import declare_interface, declare_list, design_plan, format_value
+from peis_ros.params import given_parameters, mode_parameters, NODE_PARAMETERS
+from peis_ros.params import OUTPUT_PARAMETERS, PlanDesign, refuse_unknown_parameters
+from peis_ros.params import SHAPER_PARAMETERS, ShaperConfig, ShapingPlan
 from peis_ros.runtime import Channel, make_channel, MemoryBudget, Throttle, TickCounter
 from peis_ros.spinning import spin
 import rclpy

@@ -14,7 +14,8 @@ import sys
 
 import numpy as np
 from peis_ros import design, shapers
-from peis_ros.discrete import discretize
+from peis_ros.discrete import combine, discretize
+from peis_ros.config import known_parameter_names, ShapingPlan
 from peis_ros.params import build_shaper, NODE_PARAMETERS, SHAPER_PARAMETERS, ShaperConfig
 from peis_ros.sensitivity import insensitivity, residual_vibration
 from peis_ros.shapers import make_shaper, pei_parameters
@@ -268,3 +269,63 @@ def test_shapers_subcommand_lists_the_registry_and_docs_hold_it(capsys):
     # The CLI's choices and the node's parameter are the registry's.
     assert set(design.DESIGN_SHAPERS) | {'none'} == set(shapers.SHAPER_NAMES)
     assert SHAPER_PARAMETERS[0].choices == shapers.SHAPER_NAMES
+
+
+# ----------------------------------------------------------------------------------------------
+# --mode: extra modes, as the node's `modes` (issue 12).
+
+MODE_ARGS = ['--zeta', '0.04', '--omega-n', '18.85', '--shaper', 'pei', '--humps', '2',
+             '--rate-hz', '500', '--mode', '62.83', '0.02', 'zvd', '--mode', '100.0', '0.01']
+
+
+def _combined(rate_hz=500.0):
+    primary = make_shaper('pei', zeta=0.04, omega_n=18.85, humps=2, vtol=0.05)
+    modes = [make_shaper('zvd', zeta=0.02, omega_n=62.83), make_shaper('zvd', zeta=0.01,
+                                                                      omega_n=100.0)]
+    return primary.convolve(modes[0]).convolve(modes[1]), combine([primary] + modes,
+                                                                  1.0 / rate_hz)
+
+
+def test_modes_print_the_combined_train_taps_and_residuals(capsys):
+    status, out, _ = run_cli(capsys, *MODE_ARGS)
+    assert status == 0
+    train, taps = _combined()
+    assert f'combined shaper {train.name}: {len(train)} impulses' in out
+    impulses = rows_after(out, f'combined shaper {train.name}', 3)
+    np.testing.assert_allclose([r[1] for r in impulses], train.times, atol=1e-9)
+    np.testing.assert_allclose([r[2] for r in impulses], train.amplitudes, atol=1e-10)
+    rows = rows_after(out, 'combined discrete taps', 4)
+    assert len(rows) == len(taps)
+    np.testing.assert_array_equal([int(r[1]) for r in rows], taps.delays)
+    np.testing.assert_allclose([r[3] for r in rows], taps.weights, atol=1e-10)
+    residual = [line.split() for line in out.split('at every mode:\n')[1].splitlines()[1:]]
+    assert [r[0] for r in residual] == ['primary', 'mode1', 'mode2']
+    for row in residual:
+        assert float(row[3]) < 1e-12 and float(row[4]) < 1e-12, row
+
+
+def test_modes_yaml_is_the_nodes_description(capsys):
+    """--yaml with --mode: only node parameters, and the node's plan gives the same taps."""
+    status, out, _ = run_cli(capsys, *MODE_ARGS, '--yaml')
+    assert status == 0
+    parameters = yaml.safe_load(out)['/**']['ros__parameters']
+    assert parameters['modes'] == ['mode1', 'mode2']
+    flat = {k: v for k, v in parameters.items() if not isinstance(v, dict)}
+    for mode in parameters['modes']:
+        flat.update({f'{mode}.{k}': v for k, v in parameters[mode].items()})
+    assert set(flat) <= set(known_parameter_names(['setpoint'], 256, parameters['modes']))
+    plan = ShapingPlan.from_values(flat, ['setpoint'], parameters['modes'])
+    [shaper] = plan.axis_shapers('setpoint', 1, 1.0 / flat['rate_hz'])
+    assert shaper == _combined()[1]
+
+
+def test_modes_plot_and_bad_mode(capsys, tmp_path):
+    path = tmp_path / 'modes.png'
+    status, _, err = run_cli(capsys, *MODE_ARGS, '--plot', str(path))
+    assert status == 0 and path.read_bytes()[:8] == PNG_SIGNATURE, err
+    status, _, err = run_cli(capsys, *BASE, '--mode', '62.83')
+    assert status == 2 and '--mode takes OMEGA_N ZETA [SHAPER]' in err
+    status, _, err = run_cli(capsys, *BASE, '--mode', '62.83', '0.02', 'zvdx')
+    assert status == 2 and "shaper 'zvdx' is not one of" in err
+    status, _, err = run_cli(capsys, *BASE, '--rate-hz', '100', '--mode', '1000', '0.02')
+    assert status == 2 and 'too low' in err

@@ -11,18 +11,17 @@ import cmath
 import math
 
 import numpy as np
-from peis_ros.config import ConfigError, design_plan, known_parameter_names, ShapingPlan
-from peis_ros.config import build_shaper, unknown_parameters_error
+from peis_ros.config import build_shaper, ConfigError, design_plan, known_parameter_names
+from peis_ros.config import ShapingPlan, unknown_parameters_error
 from peis_ros.discrete import combine, discretize
 from peis_ros.plant import ModalPlant, Mode
 from peis_ros.shapers import make_shaper
-from peis_ros.streaming import StreamingShaper, shape_signal
+from peis_ros.streaming import shape_signal, StreamingShaper
 import pytest
 
 RATE_HZ = 500.0
 TS = 1.0 / RATE_HZ
 JOINT_OMEGA_N = (18.85, 25.13, 37.70)
-BASE = dict(shaper='zvd', omega_n=62.83, zeta=0.02)
 # The example of the issue (config/arm_per_joint_modes.yaml), as parameter values.
 EXAMPLE = {'rate_hz': RATE_HZ, 'shaper': 'pei', 'humps': 2, 'vtol': 0.05,
            'arm.omega_n': list(JOINT_OMEGA_N), 'arm.zeta': [0.04],
