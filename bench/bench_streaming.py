@@ -16,7 +16,11 @@ Targets (issue 3): flat in span (20000 samples <= 1.3 x 2000), >= 4x faster than
 at 20000 samples x 6 axes, <= 10 us per step for 6 axes. Offline ``shape_signal`` throughput
 is compared with ``scipy.signal.oaconvolve`` of the dense kernel.
 
-Usage: python bench/bench_streaming.py [--repeat N] [--batch-seconds S]
+Per-axis shapers (issue 12): 6 axes each with its own PEI-IS2 x ZVD (6 different mode pairs)
+against the same 6 axes sharing one PEI-IS2 x ZVD, at spans of about 300, 2000 and 20000
+samples at 1 kHz. Targets: per-axis <= 2x shared, and flat in span (20000 <= 1.3 x 2000).
+
+Usage: python bench/bench_streaming.py [--repeat N] [--batch-seconds S] [--only per-axis]
 """
 
 import argparse
@@ -27,7 +31,7 @@ import statistics
 import time
 
 import numpy as np
-from peis_ros.discrete import discretize
+from peis_ros.discrete import combine, discretize
 from peis_ros.shapers import pei, zvd
 from peis_ros.streaming import shape_signal, StreamingShaper
 import scipy
@@ -191,6 +195,61 @@ def other_states_table(repeat, batch_seconds):
     return lines
 
 
+# Per-axis benchmark: the primary mode of each of 6 axes, relative to the first, and the extra
+# mode (a ZVD at 3.3 times the primary frequency, like a pedestal under an arm's joints).
+AXIS_FREQUENCY_FACTORS = (1.0, 1.07, 1.15, 1.24, 1.33, 1.42)
+EXTRA_MODE_FACTOR = 3.3
+PER_AXIS_SPANS = (300, 2000, 20000)
+
+
+def pei2_zvd_shapers(span):
+    """Return 6 different PEI-IS2 x ZVD shapers at 1 kHz, the first spanning about ``span``."""
+    # PEI-IS2: 3 half damped periods; ZVD of a mode EXTRA_MODE_FACTOR times faster: 2 of its.
+    periods = 3.0 + 2.0 / EXTRA_MODE_FACTOR
+    mode_hz = periods / (2.0 * span * SAMPLE_PERIOD * math.sqrt(1.0 - ZETA ** 2))
+    shapers = []
+    for factor in AXIS_FREQUENCY_FACTORS:
+        omega_n = 2.0 * math.pi * mode_hz * factor
+        shapers.append(combine([pei(2, 0.05, zeta=ZETA, omega_n=omega_n),
+                                zvd(1, zeta=0.02, omega_n=EXTRA_MODE_FACTOR * omega_n)],
+                               SAMPLE_PERIOD))
+    return shapers
+
+
+def per_axis_table(repeat, batch_seconds):
+    """Step cost of 6 axes with 6 different shapers vs 6 axes sharing one (moving input)."""
+    n_axes = len(AXIS_FREQUENCY_FACTORS)
+    rng = np.random.default_rng(3)
+    walk = np.cumsum(rng.normal(size=(20000, n_axes)), axis=0)
+    shapers = {span: pei2_zvd_shapers(span) for span in PER_AXIS_SPANS}
+    times = {(span, kind): [] for span in PER_AXIS_SPANS for kind in ('shared', 'per_axis')}
+    for _ in range(repeat):
+        for span in PER_AXIS_SPANS:
+            for kind in ('shared', 'per_axis'):
+                shaper = shapers[span] if kind == 'per_axis' else shapers[span][0]
+                stream = StreamingShaper(shaper, SAMPLE_PERIOD, n_axes, initial=0.0)
+                times[span, kind].append(time_batch(stream.step, walk, batch_seconds))
+    results = {key: statistics.median(value) * 1e6 for key, value in times.items()}
+    lines = ['| span (samples) | taps per shaper | taps, all axes | shared, 6 axes (us) | '
+             '6 shapers, 6 axes (us) | 6 shapers / shared |',
+             '|---:|---:|---:|---:|---:|---:|']
+    for span in PER_AXIS_SPANS:
+        group = shapers[span]
+        union = sum(len(s) for s in group)
+        taps = f'{min(len(s) for s in group)}-{max(len(s) for s in group)}'
+        ratio = results[span, 'per_axis'] / results[span, 'shared']
+        lines.append(f'| {max(s.span for s in group)} | {taps} | {union} | '
+                     f'{results[span, "shared"]:.2f} | {results[span, "per_axis"]:.2f} | '
+                     f'{ratio:.2f} |')
+    worst = max(results[span, 'per_axis'] / results[span, 'shared'] for span in PER_AXIS_SPANS)
+    flat = results[20000, 'per_axis'] / results[2000, 'per_axis']
+    lines += ['', f'- 6 different shapers / one shared, worst span: {worst:.2f} (target <= 2): '
+                  f'{"met" if worst <= 2 else "NOT met"}',
+              f'- flat in span, 6 shapers: step at span 20000 / span 2000 = {flat:.2f} '
+              f'(target <= 1.3): {"met" if flat <= 1.3 else "NOT met"}']
+    return lines
+
+
 def offline_table(repeat):
     """shape_signal throughput against scipy.signal.oaconvolve, in axis-samples per second."""
     n_samples, n_axes = 200_000, 6
@@ -230,11 +289,18 @@ def main():
     parser.add_argument('--repeat', type=int, default=5, help='repeats per measurement')
     parser.add_argument('--batch-seconds', type=float, default=0.05,
                         help='approximate duration of one timed batch (s)')
+    parser.add_argument('--only', choices=('per-axis',),
+                        help='run only this table (per-axis: 6 axes with 6 shapers)')
     args = parser.parse_args()
     print('# Streaming shaper benchmark')
     print()
     print(machine())
     print()
+    if args.only == 'per-axis':
+        print('## Per-axis shapers: 6 axes, 6 different PEI-IS2 x ZVD vs one shared, 1 kHz')
+        print()
+        print('\n'.join(per_axis_table(args.repeat, args.batch_seconds)))
+        return
     print('## Per-step cost (moving input), PEI-IS3 exact at 1 kHz')
     print()
     lines, results = per_step_table(args.repeat, args.batch_seconds)
@@ -259,6 +325,10 @@ def main():
     print('## Step cost by state')
     print()
     print('\n'.join(other_states_table(args.repeat, args.batch_seconds)))
+    print()
+    print('## Per-axis shapers: 6 axes, 6 different PEI-IS2 x ZVD vs one shared, 1 kHz')
+    print()
+    print('\n'.join(per_axis_table(args.repeat, args.batch_seconds)))
     print()
     print('## Offline shaping, 200000 samples x 6 axes')
     print()

@@ -31,10 +31,12 @@ span of its own, then is dropped. While the input holds at rest a step is a byte
 
 Axes with shapers of their own
 ------------------------------
-Each axis may have its own shaper (a 6-joint arm has six modes). A segment then holds the
-union of the axes' tap delays and a weight per tap and axis (zero where an axis has no tap):
-one gather and one multiply-and-sum for all axes, so axes that share a shaper share the
-gather, and six different shapers cost about what one does (bench/bench_streaming.py). A
+Each axis may have its own shaper (a 6-joint arm has six modes). A segment then holds every
+axis's taps one after the other (the window row, the axis and the weight of each): one flat
+gather, one multiply and one sum per axis (``np.add.reduceat``) for all axes, a fixed number
+of numpy calls however many shapers there are; when all axes share one shaper the segment
+keeps the shared path (one gather of whole rows, one dot). Six different shapers cost at most
+twice one shared (bench/bench_streaming.py, docs/benchmarks_streaming.md). A
 retune of some axes starts a new segment for all; for the axes whose shaper did not change
 the old and the new segment carry the same weights, so their increments are delivered
 exactly as before (their output is unchanged; the replaced segment ends one span later).
@@ -107,36 +109,56 @@ class _Segment:
     """
 
     __slots__ = ('weights', 'span', 'view_index', 'begin', 'end', 'index', 'gathered',
-                 'per_axis', 'product')
+                 'per_axis', 'product', 'columns', 'flat_index', 'starts', 'rows')
 
     def __init__(self, shapers: tuple, begin: Optional[int], n_axes: int):
         distinct = {id(shaper): shaper for shaper in shapers}
-        if len(distinct) == 1:
-            shaper = shapers[0]
-            self.per_axis = False
-            self.weights = shaper.weights
-            delays = shaper.delays
-        else:
-            # The union of the axes' delays; an axis's weight is 0 at the delays it lacks.
-            self.per_axis = True
-            delays = np.unique(np.concatenate([s.delays for s in distinct.values()]))
-            self.weights = np.zeros((delays.size, n_axes))
-            for axis, shaper in enumerate(shapers):
-                self.weights[np.searchsorted(delays, shaper.delays), axis] = shaper.weights
-        self.span = int(delays[-1])
-        # Row of input k - n_i in the window history[base - span:base + 1] (base: row of k).
-        self.view_index = self.span - delays
         self.begin = begin
         self.end = None
-        self.index = np.empty(delays.size, np.int64)
-        self.gathered = np.empty((delays.size, n_axes))
-        self.product = np.empty((delays.size, n_axes)) if self.per_axis else None
+        self.span = max(shaper.span for shaper in distinct.values())
+        self.per_axis = len(distinct) > 1
+        if not self.per_axis:
+            shaper = shapers[0]
+            self.weights = shaper.weights
+            # Row of input k - n_i in the window history[base - span:base + 1] (base: row
+            # of k).
+            self.view_index = shaper.span - shaper.delays
+            self.index = np.empty(len(shaper), np.int64)
+            self.gathered = np.empty((len(shaper), n_axes))
+            return
+        # Every axis's taps, axis after axis: the window's row of each tap (view_index), its
+        # column (the axis) and weight; one flat gather for all, one sum per axis.
+        self.view_index = np.concatenate([self.span - s.delays for s in shapers])
+        self.columns = np.concatenate([np.full(len(s), axis, np.int64)
+                                       for axis, s in enumerate(shapers)])
+        self.weights = np.concatenate([s.weights for s in shapers])
+        self.starts = np.cumsum([0] + [len(s) for s in shapers[:-1]])
+        self.flat_index = self.view_index * n_axes + self.columns
+        self.rows = np.empty(self.view_index.size, np.int64)
+        self.index = np.empty(self.view_index.size, np.int64)
+        self.gathered = np.empty(self.view_index.size)
+        self.product = np.empty(self.view_index.size)
 
-    def deliver(self, gathered: np.ndarray) -> np.ndarray:
-        """Return the weighted sum over taps of ``gathered`` (taps x axes), per axis."""
-        if self.per_axis:
-            return np.multiply(self.weights, gathered, out=self.product).sum(axis=0)
-        return self.weights.dot(gathered)
+    def deliver(self, window: np.ndarray, low: Optional[int] = None,
+                high: Optional[int] = None) -> np.ndarray:
+        """
+        Return sum_i c_i u[k - n_i] per axis, rows clipped to [low, high] (per-axis path).
+
+        ``window``: the history rows ``base - span .. base`` (contiguous, span + 1 rows).
+        """
+        if high is None and low is None:
+            index = self.flat_index
+        else:
+            rows = self.view_index
+            if high is not None:
+                rows = np.minimum(rows, high, out=self.rows)
+            if low is not None:
+                rows = np.maximum(rows, low, out=self.rows)
+            index = np.multiply(rows, window.shape[1], out=self.index)
+            index += self.columns
+        gathered = window.reshape(-1).take(index, out=self.gathered, mode='clip')
+        return np.add.reduceat(np.multiply(self.weights, gathered, out=self.product),
+                               self.starts)
 
 
 class StreamingShaper:
@@ -455,14 +477,18 @@ class StreamingShaper:
         begin = current.begin
         if begin is not None and k - begin >= span:
             current.begin = begin = None
-        if begin is None:
+        if current.per_axis:
+            output = current.deliver(history[base - span:base + 1],
+                                     None if begin is None else span - (k - begin))
+        elif begin is None:
             index = current.view_index
         else:
             # The active shaper started at begin + 1: older increments are not its own.
             index = np.maximum(current.view_index, span - (k - begin), out=current.index)
-        gathered = history[base - span:base + 1].take(index, axis=0, out=current.gathered,
-                                                      mode='clip')
-        output = current.deliver(gathered)
+        if not current.per_axis:
+            gathered = history[base - span:base + 1].take(index, axis=0, out=current.gathered,
+                                                          mode='clip')
+            output = current.weights.dot(gathered)
         if self._old:
             self._old_segments(k, history, base, output)
         self._output = output
@@ -478,13 +504,20 @@ class StreamingShaper:
             keep.append(segment)
             # Inputs begin + 1 .. end are this segment's: clip the taps' inputs to that range
             # (np.minimum and np.maximum: np.clip costs several times more on small arrays).
-            index = np.minimum(segment.view_index, span - (k - segment.end), out=segment.index)
+            low = None
             if segment.begin is not None and k - segment.begin < span:
-                np.maximum(index, span - (k - segment.begin), out=index)
-            gathered = history[base - span:base + 1].take(index, axis=0, out=segment.gathered,
-                                                          mode='clip')
+                low = span - (k - segment.begin)
+            window = history[base - span:base + 1]
             # sum_i c_i (u[end] - u[...]) is still to come from it (weights sum to 1).
-            output += segment.deliver(gathered)
+            if segment.per_axis:
+                output += segment.deliver(window, low, span - (k - segment.end))
+            else:
+                index = np.minimum(segment.view_index, span - (k - segment.end),
+                                   out=segment.index)
+                if low is not None:
+                    np.maximum(index, low, out=index)
+                gathered = window.take(index, axis=0, out=segment.gathered, mode='clip')
+                output += segment.weights.dot(gathered)
             output -= history[base - (k - segment.end)]
         if len(keep) != len(self._old):
             self._old[:] = keep

@@ -190,3 +190,24 @@ def test_mode_and_axis_parameters_are_known_and_misspellings_refused():
     # A mode's parameters without the mode in `modes` are unknown.
     assert 'base.omega_n' in unknown_parameters_error(
         ['base.omega_n'], known_parameter_names(['arm'], 256))
+
+
+def test_random_retunes_between_shared_and_per_axis_equal_one_stream_per_axis():
+    """Each axis of one stream equals a one-axis stream switched at the same samples."""
+    rng = np.random.default_rng(7)
+    joints = _joint_shapers()
+    choices = [joints, joints[0], [joints[2], joints[0], joints[1]],
+               discretize(make_shaper('zv', zeta=0.1, omega_n=40.0), TS)]
+    signal = np.cumsum(rng.normal(size=(1500, 3)) * (rng.random((1500, 1)) < 0.3), axis=0)
+    stream = StreamingShaper(joints, TS, n_axes=3)
+    alone = [StreamingShaper(joints[axis], TS) for axis in range(3)]
+    outputs, expected = [], []
+    for k, row in enumerate(signal):
+        if k and k % 97 == 0:
+            choice = choices[rng.integers(len(choices))]
+            stream.set_shaper(choice)
+            for axis in range(3):
+                alone[axis].set_shaper(choice[axis] if isinstance(choice, list) else choice)
+        outputs.append(stream.step(row))
+        expected.append([alone[axis].step(row[axis]) for axis in range(3)])
+    np.testing.assert_allclose(outputs, expected, rtol=0, atol=1e-9)
