@@ -23,6 +23,11 @@ It prints a table of the residual vibration per mode (the oscillation amplitude 
 position once each command has come to rest, raw vs shaped) next to the design's prediction
 (the discrete shaper's residual vibration at the mode's frequency), and writes a plot of the
 commands and the plant responses. ``--short`` is the CI mode.
+
+``--two-modes`` gives the node an extra mode (``modes: [second]``, a ZVD at
+SECOND_MODE_FACTOR times the design frequency, as the node's ``<mode>.*`` parameters) and
+the plant a second mode there (at the same frequency errors): the shaper is the design
+convolved with the second mode's, and a table per mode shows both are left quiet.
 """
 
 import argparse
@@ -38,7 +43,7 @@ from peis_ros.config import ConfigError
 # The ROS graph of the demo (peis_ros.demo_graph); DemoError and Lockstep re-exported.
 from peis_ros.demo_graph import CHECKOUT, DemoError, domain_id, Lockstep, LOCKSTEP_TOLERANCE
 from peis_ros.demo_graph import PROG, run_graph
-from peis_ros.design import format_yaml, report, shaper_label
+from peis_ros.design import format_modes_yaml, format_yaml, modes_report, report, shaper_label
 from peis_ros.plant import Mode, vibration_amplitude
 from peis_ros.sensitivity import residual_vibration
 from peis_ros.shapers import HUMP_COUNTS, SHAPER_NAMES
@@ -59,6 +64,9 @@ MOVE_TARGETS = (1.0, 0.4, 1.2, -0.2, 0.6, 0.0)
 RAMP_S = 0.2
 # Two command samples closer than this (position units) are equal: the command is at rest.
 REST_TOLERANCE = 1e-9
+# --two-modes: the second mode, relative to the design's (frequency), and its damping.
+SECOND_MODE_FACTOR = 4.0
+SECOND_MODE_ZETA = 0.02
 
 
 # --------------------------------------------------------------------------------------------
@@ -257,23 +265,30 @@ def _parser() -> argparse.ArgumentParser:
                         help='the adaptive demo instead: peis_identifier retunes the shaper '
                              'live (plant at 2.5 Hz, shaper starting at 2.0 Hz; see '
                              'peis_ros.adapt_demo --help)')
+    parser.add_argument('--two-modes', action='store_true',
+                        help=f'a second plant mode at {SECOND_MODE_FACTOR:g}x the design '
+                             "frequency, cancelled by the node's extra mode (modes: [second], "
+                             'a ZVD): one table per mode')
     parser.add_argument('--config',
                         help="the node's parameter file (default: the installed package's "
                              "config/peis_shaper.yaml, or the checkout's)")
     return parser
 
 
-def _format_table(label, config, rows, errors, predicted, moves) -> str:
+def _format_table(label, config, rows, errors, predicted, moves, mode=None) -> str:
+    zeta, omega_n = (config.zeta, config.omega_n) if mode is None else (mode.zeta,
+                                                                        mode.omega_n)
+    which = '' if mode is None else f'{mode.name} mode: '
     lines = [
-        f'Residual vibration after {moves} moves: {label} for zeta = {config.zeta:g}, '
-        f'omega_n = {config.omega_n:.4g} rad/s ({config.omega_n / (2 * math.pi):.4g} Hz), '
+        f'Residual vibration after {moves} moves, {which}{label} for zeta = {zeta:g}, '
+        f'omega_n = {omega_n:.4g} rad/s ({omega_n / (2 * math.pi):.4g} Hz), '
         f'{config.rate_hz:g} Hz',
         '(oscillation amplitude about the final position once the command rests, in position '
         "units; predicted = the discrete design's V)",
         '  freq error   mode (Hz)   raw amplitude   shaped amplitude   shaped/raw   predicted',
     ]
     for error, row, prediction in zip(errors, rows, predicted):
-        frequency = config.omega_n * (1.0 + error / 100.0) / (2.0 * math.pi)
+        frequency = omega_n * (1.0 + error / 100.0) / (2.0 * math.pi)
         lines.append(f'  {error:+8.1f} %  {frequency:9.4f}   {row["raw"]:13.6f}   '
                      f'{row["shaped"]:16.6f}   {100 * row["ratio"]:8.3f} %   '
                      f'{100 * prediction:7.3f} %')
@@ -289,21 +304,37 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
     config_path = os.path.abspath(args.config or default_config())
     config = load_config(config_path, {'shaper': args.shaper, 'humps': args.humps,
                                        'vtol': args.vtol})
+    sample_period = 1.0 / config.rate_hz
+    extra = []
+    if args.two_modes:
+        extra = [node_config.ModeConfig('second', 'zvd', 2, SECOND_MODE_ZETA,
+                                        SECOND_MODE_FACTOR * config.omega_n, 0.05)]
     try:
-        design = node_config.build_shaper(config.shaper_config, 1.0 / config.rate_hz)
+        # The shaper of the node's channel, as the node designs it (per mode, combined).
+        plan = node_config.ShapingPlan(config.shaper_config, modes=tuple(extra))
+        [design] = node_config.design_plan(
+            plan, {'demo': 1}, lambda c: node_config.build_shaper(c, sample_period),
+            sample_period).axis_designs('demo')
     except ConfigError as error:
         raise DemoError(str(error)) from None
+    primary_train = design.designs[0].train
     train, discrete = design.train, design.active_discrete
-    label = shaper_label(train)
+    label = shaper_label(primary_train) + ''.join(
+        f' x {shaper_label(d.train)}' for d in design.designs[1:])
     duration = SHORT_DURATION_S if args.short else (args.duration or DEFAULT_DURATION_S)
     schedule = build_schedule(duration, config.rate_hz, discrete.duration, args.short)
-    modes = [Mode(config.omega_n * (1.0 + e / 100.0), config.zeta) for e in errors]
-    predicted = [float(residual_vibration(discrete, config.zeta, mode.omega_n))
+    # Plant modes: each mode at every frequency error (the primary's first).
+    tables = [node_config.ModeConfig('primary', config.shaper, config.humps, config.zeta,
+                                     config.omega_n, config.vtol)] + extra
+    modes = [Mode(m.omega_n * (1.0 + e / 100.0), m.zeta) for m in tables for e in errors]
+    predicted = [float(residual_vibration(discrete, mode.zeta, mode.omega_n))
                  for mode in modes]
 
     taps = f'{len(discrete)} tap' + ('s' if len(discrete) != 1 else '')
     print(f'[{PROG}] {label} ({taps}, {discrete.duration:.3f} s) for a '
-          f'{config.omega_n / (2 * math.pi):.4g} Hz mode (zeta = {config.zeta:g}); plant modes '
+          f'{config.omega_n / (2 * math.pi):.4g} Hz mode (zeta = {config.zeta:g})'
+          + ''.join(f' and a {m.omega_n / (2 * math.pi):.4g} Hz mode (zeta = {m.zeta:g})'
+                    for m in extra) + '; plant modes '
           f'at {", ".join(f"{e:+g} %" for e in errors)}; {len(schedule["moves"])} moves over '
           f'{schedule["duration_s"]:.1f} s', file=sys.stderr)
     # Before rclpy is imported (in _run_graph) and for the node's process: DDS discovery
@@ -314,11 +345,15 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
                    ROS_DOMAIN_ID=str(ros_domain), PYTHONUNBUFFERED='1')
         # The chosen shaper as peis_design writes it for the node: the later file wins.
         overrides = os.path.join(tmp, 'design.yaml')
+        data = report(primary_train, shaper=config.shaper, zeta=config.zeta,
+                      omega_n=config.omega_n, vtol=config.vtol, humps=config.humps,
+                      method=config.design, discretization=config.discretization)
+        text = format_yaml(data)
+        if extra:
+            text += format_modes_yaml(modes_report(
+                primary_train, data, extra, [d.train for d in design.designs[1:]]))
         with open(overrides, 'w') as stream:
-            stream.write(format_yaml(report(
-                train, shaper=config.shaper, zeta=config.zeta, omega_n=config.omega_n,
-                vtol=config.vtol, humps=config.humps, method=config.design,
-                discretization=config.discretization)))
+            stream.write(text)
         node_args = [sys.executable, '-m', 'peis_ros.shaper_node', '--ros-args',
                      '--params-file', config_path, '--params-file', overrides,
                      '-p', 'publish_when_settled:=true']
@@ -330,7 +365,12 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
     deviation = float(np.max(np.abs(np.asarray(expected).ravel() - shaped)))
     rows = residual_table(modes, raw, shaped, (record['raw_position'], record['raw_velocity']),
                           (record['shaped_position'], record['shaped_velocity']))
-    print(_format_table(label, config, rows, errors, predicted, len(schedule['moves'])))
+    for index, mode in enumerate(tables):
+        part = slice(index * len(errors), (index + 1) * len(errors))
+        if index:
+            print()
+        print(_format_table(label, config, rows[part], errors, predicted[part],
+                            len(schedule['moves']), mode if extra else None))
     verdict = 'equal' if deviation <= LOCKSTEP_TOLERANCE else 'NOT EQUAL'
     print(f'node output vs core shape_signal of the raw setpoints its ticks used: max '
           f'|difference| = {deviation:.2e} ({verdict}); {record["held_over"]} of {raw.size} '
@@ -339,10 +379,11 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
     if not args.no_plot:
         from peis_ros import plotting
         t = np.arange(raw.size) / config.rate_hz
-        cases = [(f'mode at {config.omega_n * (1 + e / 100) / (2 * math.pi):.3g} Hz '
+        cases = [(f'mode at {mode.omega_n / (2 * math.pi):.3g} Hz '
                   f'(frequency error {e:+g} %): residual {100 * row["ratio"]:.2f} % of raw',
                   record['raw_position'][:, m] - raw, record['shaped_position'][:, m] - shaped)
-                 for m, (e, row) in enumerate(zip(errors, rows))]
+                 for m, (e, row, mode) in enumerate(zip(errors * len(tables), rows, modes))
+                 if not extra or e == 0.0]
         rest = [(t[rows[0]['raw_rest']], 'raw command at rest'),
                 (t[rows[0]['shaped_rest']], 'shaped command at rest')]
         figure = plotting.demo_figure(

@@ -134,3 +134,37 @@ def test_lockstep_recognizes_ticks_that_held_the_previous_setpoint():
     # Every raw setpoint was used, in order, and nothing else.
     changes = [v for i, v in enumerate(truth) if i == 0 or v != truth[i - 1]]
     assert changes == [v for i, v in enumerate(raw) if i == 0 or v != raw[i - 1]]
+
+
+def test_two_modes_demo_leaves_both_modes_quiet(ros_domain_id, tmp_path):
+    """``--two-modes``: a table per mode, each equal to the combined shaper's V there."""
+    from peis_ros.discrete import combine
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+    done = subprocess.run(
+        [sys.executable, '-m', 'peis_ros.demo', '--short', '--two-modes', '--no-plot'],
+        capture_output=True, text=True, timeout=120, env=env, cwd=REPO)
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = [ROW.match(line) for line in done.stdout.splitlines()]
+    rows = [[float(v) for v in match.groups()] for match in rows if match]
+    assert len(rows) == 10, done.stdout
+    with open(CONFIG) as stream:
+        parameters = yaml.safe_load(stream)['/**']['ros__parameters']
+    period = 1.0 / parameters['rate_hz']
+    primary = make_shaper(parameters['shaper'], zeta=parameters['zeta'],
+                          omega_n=parameters['omega_n'], vtol=parameters['vtol'],
+                          humps=parameters['humps'])
+    second_omega_n = demo.SECOND_MODE_FACTOR * parameters['omega_n']
+    second = make_shaper('zvd', zeta=demo.SECOND_MODE_ZETA, omega_n=second_omega_n)
+    shaper = combine([primary, second], period)
+    plant = [(parameters['zeta'], parameters['omega_n'])] * 5 + \
+        [(demo.SECOND_MODE_ZETA, second_omega_n)] * 5
+    for (error, hz, raw, shaped, ratio_percent, _), (zeta, omega_n) in zip(rows, plant):
+        assert hz == pytest.approx(omega_n * (1 + error / 100) / (2 * math.pi), abs=1e-4)
+        expected = residual_vibration(shaper, zeta, omega_n * (1.0 + error / 100.0))
+        assert raw > 0.05, error
+        assert ratio_percent / 100.0 <= FACTOR * expected + MARGIN, (error, expected)
+    # Quiet at both design frequencies.
+    assert rows[2][4] / 100.0 < MARGIN and rows[7][4] / 100.0 < MARGIN
+    assert 'second mode: PEI-IS2 x ZVD' in done.stdout
+    assert re.search(r'node output vs core shape_signal .* \(equal\)', done.stdout), done.stdout
