@@ -29,7 +29,7 @@ def test_colcon_installs_executable_configs_and_launch_file(install):
     for executable in ('peis_shaper', 'peis_identify', 'peis_identifier'):
         assert (install / 'peis_ros' / 'lib' / 'peis_ros' / executable).is_file(), executable
     for config in ('peis_shaper.yaml', 'arm_joint_state.yaml', 'crane_twist_stamped.yaml',
-                   'peis_identifier.yaml'):
+                   'peis_identifier.yaml', 'arm_per_joint_modes.yaml'):
         assert (share / 'config' / config).is_file()
     for launch in ('peis_shaper.launch.py', 'peis_adaptive.launch.py'):
         assert (share / 'launch' / launch).is_file()

@@ -231,3 +231,41 @@ def test_mode_and_axis_parameters_are_declared_and_typed(node):
     assert not any(descriptors[n].read_only for n in names if n != 'modes')
     values = node.graph.get_parameters(['modes', 'base.channels', 'base.shaper'])
     assert values == {'modes': ['base'], 'base.channels': [], 'base.shaper': 'zvd'}
+
+
+class AsWritten:
+    """The node on the shipped file exactly as written (timer mode, 500 Hz)."""
+
+    def __init__(self, process, graph):
+        from sensor_msgs.msg import JointState
+        self.process = process
+        self.graph = graph
+        self.outputs = graph.subscribe(JointState, '/arm_shaped')
+        graph.wait_for_publisher('/arm_shaped')
+        self.publisher = graph.publisher(JointState, '/arm')
+
+
+def test_example_yaml_runs_as_written():
+    """Timer mode at 500 Hz: each joint's step response is its own combined shaper's."""
+    from ros_helpers import build_message, read_message
+    with running_node(['--params-file', CONFIG], AsWritten) as node:
+        assert 'shaping arm (joint_state: /arm -> /arm_shaped) with pei2*zvd' in \
+            node.process.output()
+        rng = np.random.default_rng(8)
+        start = rng.uniform(-1.0, 1.0, 3)
+        node.publisher.publish(build_message('joint_state', start, JOINTS, [2, 0, 1]))
+        node.graph.spin_until(lambda: len(node.outputs) >= 5, 10.0, 'outputs')
+        assert list(node.outputs[-1].name) == JOINTS
+        np.testing.assert_array_equal(read_message('joint_state', node.outputs[-1]), start)
+        target = start + rng.uniform(-0.5, 0.5, 3)
+        count = len(node.outputs)
+        span = max(s.span for s in START)
+        node.publisher.publish(build_message('joint_state', target, JOINTS, [1, 2, 0]))
+        node.graph.spin_until(lambda: len(node.outputs) >= count + span + 20, 10.0, 'the step')
+        outputs = np.array([read_message('joint_state', m) for m in node.outputs[count:]])
+        first = next(k for k, row in enumerate(outputs) if not np.array_equal(row, start))
+        moved = outputs[first:first + span + 5]
+        stream = StreamingShaper(START, TS, n_axes=3, initial=start)
+        expected = np.array([stream.step(target) for _ in range(len(moved))])
+        np.testing.assert_allclose(moved, expected, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(moved[-1], target)
