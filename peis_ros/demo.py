@@ -318,7 +318,7 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
     except ConfigError as error:
         raise DemoError(str(error)) from None
     primary_train = design.designs[0].train
-    train, discrete = design.train, design.active_discrete
+    discrete = design.active_discrete
     label = shaper_label(primary_train) + ''.join(
         f' x {shaper_label(d.train)}' for d in design.designs[1:])
     duration = SHORT_DURATION_S if args.short else (args.duration or DEFAULT_DURATION_S)

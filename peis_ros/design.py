@@ -661,7 +661,8 @@ def write_modes_plot(path: str, combined: ImpulseTrain, data: Dict, *, log: bool
         color = plotting.COLORS[index % len(plotting.COLORS)]
         values = [residual_vibration(combined, zeta, w) for w in omegas]
         axis.plot(omegas / (2.0 * math.pi), values, color=color,
-                  label=f'V at zeta = {zeta:g} ({name}: {label}, {omega_n / (2 * math.pi):.4g} Hz)')
+                  label=f'V at zeta = {zeta:g} ({name}: {label}, '
+                        f'{omega_n / (2 * math.pi):.4g} Hz)')
         if discrete is not None:
             axis.plot(omegas / (2.0 * math.pi),
                       [residual_vibration(discrete, zeta, w) for w in omegas], color=color,

@@ -14,8 +14,8 @@ import sys
 
 import numpy as np
 from peis_ros import design, shapers
-from peis_ros.discrete import combine, discretize
 from peis_ros.config import known_parameter_names, ShapingPlan
+from peis_ros.discrete import combine, discretize
 from peis_ros.params import build_shaper, NODE_PARAMETERS, SHAPER_PARAMETERS, ShaperConfig
 from peis_ros.sensitivity import insensitivity, residual_vibration
 from peis_ros.shapers import make_shaper, pei_parameters
@@ -280,10 +280,10 @@ MODE_ARGS = ['--zeta', '0.04', '--omega-n', '18.85', '--shaper', 'pei', '--humps
 
 def _combined(rate_hz=500.0):
     primary = make_shaper('pei', zeta=0.04, omega_n=18.85, humps=2, vtol=0.05)
-    modes = [make_shaper('zvd', zeta=0.02, omega_n=62.83), make_shaper('zvd', zeta=0.01,
-                                                                      omega_n=100.0)]
-    return primary.convolve(modes[0]).convolve(modes[1]), combine([primary] + modes,
-                                                                  1.0 / rate_hz)
+    modes = [make_shaper('zvd', zeta=0.02, omega_n=62.83),
+             make_shaper('zvd', zeta=0.01, omega_n=100.0)]
+    train = primary.convolve(modes[0]).convolve(modes[1])
+    return train, combine([primary] + modes, 1.0 / rate_hz)
 
 
 def test_modes_print_the_combined_train_taps_and_residuals(capsys):

@@ -247,10 +247,10 @@ class AsWritten:
 
 def test_example_yaml_runs_as_written():
     """Timer mode at 500 Hz: each joint's step response is its own combined shaper's."""
-    from ros_helpers import build_message, read_message
+    from ros_helpers import build_message, read_message, wait_for_output
     with running_node(['--params-file', CONFIG], AsWritten) as node:
-        assert 'shaping arm (joint_state: /arm -> /arm_shaped) with pei2*zvd' in \
-            node.process.output()
+        wait_for_output(node.process, 'shaping arm (joint_state: /arm -> /arm_shaped) with '
+                                      'pei2*zvd')
         rng = np.random.default_rng(8)
         start = rng.uniform(-1.0, 1.0, 3)
         node.publisher.publish(build_message('joint_state', start, JOINTS, [2, 0, 1]))

@@ -151,3 +151,31 @@ def test_ctrl_c_of_ros2_run_exits_cleanly(colcon_install, ros_domain_id):
         wait_for_output(node, 'shaping ')
         # NodeProcess.stop: SIGINT to the process group (ros2 run and the node), as Ctrl-C.
         _stop(node)
+
+
+def test_per_axis_and_mode_parameters_with_ros2_param(colcon_install, ros_domain_id):
+    """config/arm_per_joint_modes.yaml: ros2 param set of a per-joint list and a mode."""
+    env = workspace_env(colcon_install, ros_domain_id)
+    config = _config(colcon_install, 'arm_per_joint_modes.yaml')
+    with _run(colcon_install, ros_domain_id, ['--params-file', config]) as node:
+        wait_for_output(node, 'shaping ')
+        done = ros2(['param', 'set', '/peis_shaper', 'arm.omega_n', '[18.8, 26.0, 31.4]']
+                    + NO_DAEMON, env)
+        assert done.stdout.strip() == 'Set parameter successful', done.stdout + done.stderr
+        # Integers for a double list, and the empty list (the node-wide zeta again).
+        done = ros2(['param', 'set', '/peis_shaper', 'arm.zeta', '[0]'] + NO_DAEMON, env)
+        assert done.stdout.strip() == 'Set parameter successful', done.stdout + done.stderr
+        done = ros2(['param', 'set', '/peis_shaper', 'arm.zeta', '[]'] + NO_DAEMON, env)
+        assert done.stdout.strip() == 'Set parameter successful', done.stdout + done.stderr
+        done = ros2(['param', 'set', '/peis_shaper', 'base.omega_n', '60.0'] + NO_DAEMON, env)
+        assert done.stdout.strip() == 'Set parameter successful', done.stdout + done.stderr
+        done = ros2(['param', 'set', '/peis_shaper', 'arm.omega_n', '[18.0, 25.0]']
+                    + NO_DAEMON, env)
+        refusal = done.stdout + done.stderr
+        assert refusal.startswith('Setting parameter failed: arm.omega_n=[18.0, 25.0]: '
+                                  'arm.omega_n has 2 values but channel arm has 3 axes'), refusal
+        dumped = _dump(env)
+        assert dumped['arm.omega_n'] == [18.8, 26.0, 31.4], dumped
+        assert dumped['arm.zeta'] == [] and dumped['base.omega_n'] == 60.0, dumped
+        assert dumped['modes'] == ['base'], dumped
+        _stop(node)
