@@ -28,6 +28,18 @@ tap and segment, cost O(taps x axes) independent of the span. Once the last chan
 input is one span old nothing is pending and the output is the input itself, bit for bit (no
 running sum, so no round-off to accumulate). A replaced shaper's segment stays active for one
 span of its own, then is dropped. While the input holds at rest a step is a byte comparison.
+
+Axes with shapers of their own
+------------------------------
+Each axis may have its own shaper (a 6-joint arm has six modes). A segment then holds every
+axis's taps one after the other (the window row, the axis and the weight of each): one flat
+gather, one multiply and one sum per axis (``np.add.reduceat``) for all axes, a fixed number
+of numpy calls however many shapers there are; when all axes share one shaper the segment
+keeps the shared path (one gather of whole rows, one dot). Six different shapers cost at most
+twice one shared (bench/bench_streaming.py, docs/benchmarks_streaming.md). A
+retune of some axes starts a new segment for all; for the axes whose shaper did not change
+the old and the new segment carry the same weights, so their increments are delivered
+exactly as before (their output is unchanged; the replaced segment ends one span later).
 """
 
 import math
@@ -40,7 +52,7 @@ from peis_ros.discrete import _check_sample_period, DiscreteShaper, DISCRETIZATI
     discretize
 from peis_ros.shapers import ImpulseTrain
 
-__all__ = ['StreamingShaper', 'shape_signal']
+__all__ = ['StreamingShaper', 'shape_signal', 'per_axis_shapers']
 
 # Rows of the offline path processed at once: keeps the per-tap temporaries in cache.
 _BLOCK_ROWS = 8192
@@ -67,6 +79,25 @@ def _as_discrete(shaper, sample_period: float, method: str) -> DiscreteShaper:
     raise ValueError(f'shaper must be an ImpulseTrain or a DiscreteShaper, got {type(shaper)}')
 
 
+def per_axis_shapers(shaper, n_axes: int, sample_period: float,
+                     method: str = 'exact') -> tuple:
+    """
+    Return the discrete shaper of each of ``n_axes`` axes.
+
+    ``shaper`` is one ImpulseTrain or DiscreteShaper for every axis, or a list (or tuple) of
+    them with one per axis. Shapers equal to each other come back as one object (the axes
+    share it).
+    """
+    if isinstance(shaper, (list, tuple)):
+        if len(shaper) != n_axes:
+            raise ValueError(f'{len(shaper)} shapers given for {n_axes} axes: give one shaper, '
+                             'or one per axis')
+        distinct = {}
+        return tuple(distinct.setdefault(one, one) for one in
+                     (_as_discrete(s, sample_period, method) for s in shaper))
+    return (_as_discrete(shaper, sample_period, method),) * n_axes
+
+
 class _Segment:
     """
     One shaper's share of the pending increments: the inputs after ``begin`` up to ``end``.
@@ -77,17 +108,57 @@ class _Segment:
     allocates (almost) nothing.
     """
 
-    __slots__ = ('weights', 'span', 'view_index', 'begin', 'end', 'index', 'gathered')
+    __slots__ = ('weights', 'span', 'view_index', 'begin', 'end', 'index', 'gathered',
+                 'per_axis', 'product', 'columns', 'flat_index', 'starts', 'rows')
 
-    def __init__(self, shaper: DiscreteShaper, begin: Optional[int], n_axes: int):
-        self.weights = shaper.weights
-        self.span = shaper.span
-        # Row of input k - n_i in the window history[base - span:base + 1] (base: row of k).
-        self.view_index = shaper.span - shaper.delays
+    def __init__(self, shapers: tuple, begin: Optional[int], n_axes: int):
+        distinct = {id(shaper): shaper for shaper in shapers}
         self.begin = begin
         self.end = None
-        self.index = np.empty(len(shaper), np.int64)
-        self.gathered = np.empty((len(shaper), n_axes))
+        self.span = max(shaper.span for shaper in distinct.values())
+        self.per_axis = len(distinct) > 1
+        if not self.per_axis:
+            shaper = shapers[0]
+            self.weights = shaper.weights
+            # Row of input k - n_i in the window history[base - span:base + 1] (base: row
+            # of k).
+            self.view_index = shaper.span - shaper.delays
+            self.index = np.empty(len(shaper), np.int64)
+            self.gathered = np.empty((len(shaper), n_axes))
+            return
+        # Every axis's taps, axis after axis: the window's row of each tap (view_index), its
+        # column (the axis) and weight; one flat gather for all, one sum per axis.
+        self.view_index = np.concatenate([self.span - s.delays for s in shapers])
+        self.columns = np.concatenate([np.full(len(s), axis, np.int64)
+                                       for axis, s in enumerate(shapers)])
+        self.weights = np.concatenate([s.weights for s in shapers])
+        self.starts = np.cumsum([0] + [len(s) for s in shapers[:-1]])
+        self.flat_index = self.view_index * n_axes + self.columns
+        self.rows = np.empty(self.view_index.size, np.int64)
+        self.index = np.empty(self.view_index.size, np.int64)
+        self.gathered = np.empty(self.view_index.size)
+        self.product = np.empty(self.view_index.size)
+
+    def deliver(self, window: np.ndarray, low: Optional[int] = None,
+                high: Optional[int] = None) -> np.ndarray:
+        """
+        Return sum_i c_i u[k - n_i] per axis, rows clipped to [low, high] (per-axis path).
+
+        ``window``: the history rows ``base - span .. base`` (contiguous, span + 1 rows).
+        """
+        if high is None and low is None:
+            index = self.flat_index
+        else:
+            rows = self.view_index
+            if high is not None:
+                rows = np.minimum(rows, high, out=self.rows)
+            if low is not None:
+                rows = np.maximum(rows, low, out=self.rows)
+            index = np.multiply(rows, window.shape[1], out=self.index)
+            index += self.columns
+        gathered = window.reshape(-1).take(index, out=self.gathered, mode='clip')
+        return np.add.reduceat(np.multiply(self.weights, gathered, out=self.product),
+                               self.starts)
 
 
 class StreamingShaper:
@@ -96,9 +167,10 @@ class StreamingShaper:
 
     Parameters
     ----------
-    shaper : ImpulseTrain or DiscreteShaper
-        The shaper. An ImpulseTrain is discretized with ``discretization``; a DiscreteShaper
-        must have been made for ``sample_period``.
+    shaper : ImpulseTrain or DiscreteShaper, or a list of them
+        The shaper, or one per axis. An ImpulseTrain is discretized with ``discretization``;
+        a DiscreteShaper must have been made for ``sample_period``. Several modes on one
+        axis: :func:`peis_ros.discrete.combine`.
     sample_period : float
         Sample period Ts (s) of the stream.
     n_axes : int
@@ -136,7 +208,7 @@ class StreamingShaper:
         self._sample_period = sample_period
         self._method = method
         self._n_axes = int(n_axes)
-        self._shaper = _as_discrete(shaper, sample_period, method)
+        self._set_shapers(per_axis_shapers(shaper, self._n_axes, sample_period, method))
         value = None if initial is None else self._value(initial, 'initial')
         self._shape = (self._n_axes,)
         self._scalar = np.empty(1)
@@ -152,9 +224,19 @@ class StreamingShaper:
     # Properties.
 
     @property
-    def shaper(self) -> DiscreteShaper:
-        """Return the active discrete shaper."""
+    def shaper(self) -> Optional[DiscreteShaper]:
+        """Return the active discrete shaper of every axis; None when the axes' differ."""
         return self._shaper
+
+    @property
+    def shapers(self) -> tuple:
+        """Return the active discrete shaper of each axis."""
+        return self._shapers
+
+    def _set_shapers(self, shapers: tuple) -> None:
+        self._shapers = shapers
+        self._shaper = shapers[0] if all(s is shapers[0] for s in shapers) else None
+        self._span = max(s.span for s in set(shapers))
 
     @property
     def n_axes(self) -> int:
@@ -240,31 +322,33 @@ class StreamingShaper:
         Increments already received finish with the old weights, new ones use the new: the
         output does not move at the switch. ``DiscreteShaper.identity`` (or
         ``ImpulseTrain.identity()``) is bypass. Setting the active shaper again does nothing.
+        With one shaper per axis, each axis goes on bumplessly from its own previous shaper
+        and the axes whose shaper is unchanged go on exactly as before.
 
         Parameters
         ----------
-        shaper : ImpulseTrain or DiscreteShaper
-            The new shaper; an ImpulseTrain is discretized with this object's method, a
-            DiscreteShaper must match ``sample_period``.
+        shaper : ImpulseTrain or DiscreteShaper, or a list of them
+            The new shaper, or one per axis; an ImpulseTrain is discretized with this
+            object's method, a DiscreteShaper must match ``sample_period``.
 
         """
-        new = _as_discrete(shaper, self._sample_period, self._method)
-        if new == self._shaper:
+        new = per_axis_shapers(shaper, self._n_axes, self._sample_period, self._method)
+        if new == self._shapers:
             return
         if self.settled:
             # Nothing pending: start afresh at rest at the last input (ring sized for new).
-            self._shaper = new
+            self._set_shapers(new)
             if self._started:
                 self._rest(self._last_input(), keep_index=True)
             else:
                 self._wait_for_first_sample()
             return
-        self._grow(max([new.span, self._current.span] + [s.span for s in self._old]))
+        self._set_shapers(new)
+        self._grow(max([self._span, self._current.span] + [s.span for s in self._old]))
         last = self._step_index - 1
         self._current.end = last
         self._old.append(self._current)
         self._current = _Segment(new, last, self._n_axes)
-        self._shaper = new
 
     def reset(self, value) -> None:
         """Forget everything and rest at ``value`` (a scalar, or an array of ``n_axes``)."""
@@ -294,7 +378,7 @@ class StreamingShaper:
 
     def _rest(self, value: np.ndarray, keep_index: bool = False) -> None:
         """Rest at ``value``: every remembered input equals it, nothing pending."""
-        rows = self._shaper.span + 1
+        rows = self._span + 1
         # The ring is stored twice over (rows j and j + rows hold the same input) so that the
         # inputs a step needs are one contiguous window: a gather with fixed indices.
         self._rows = rows
@@ -304,7 +388,7 @@ class StreamingShaper:
             self._step_index = 0  # index k of the next input
         self._due = self._step_index - 1  # nothing pending once input _due is processed
         self._last_change = self._step_index - rows  # the ring is full of the current input
-        self._current = _Segment(self._shaper, None, self._n_axes)
+        self._current = _Segment(self._shapers, None, self._n_axes)
         self._old: List[_Segment] = []
         self._input_bytes = value.tobytes()
         self._input_values = value.tolist() if self._few else None
@@ -393,14 +477,18 @@ class StreamingShaper:
         begin = current.begin
         if begin is not None and k - begin >= span:
             current.begin = begin = None
-        if begin is None:
+        if current.per_axis:
+            output = current.deliver(history[base - span:base + 1],
+                                     None if begin is None else span - (k - begin))
+        elif begin is None:
             index = current.view_index
         else:
             # The active shaper started at begin + 1: older increments are not its own.
             index = np.maximum(current.view_index, span - (k - begin), out=current.index)
-        gathered = history[base - span:base + 1].take(index, axis=0, out=current.gathered,
-                                                      mode='clip')
-        output = current.weights.dot(gathered)
+        if not current.per_axis:
+            gathered = history[base - span:base + 1].take(index, axis=0, out=current.gathered,
+                                                          mode='clip')
+            output = current.weights.dot(gathered)
         if self._old:
             self._old_segments(k, history, base, output)
         self._output = output
@@ -416,13 +504,20 @@ class StreamingShaper:
             keep.append(segment)
             # Inputs begin + 1 .. end are this segment's: clip the taps' inputs to that range
             # (np.minimum and np.maximum: np.clip costs several times more on small arrays).
-            index = np.minimum(segment.view_index, span - (k - segment.end), out=segment.index)
+            low = None
             if segment.begin is not None and k - segment.begin < span:
-                np.maximum(index, span - (k - segment.begin), out=index)
-            gathered = history[base - span:base + 1].take(index, axis=0, out=segment.gathered,
-                                                          mode='clip')
+                low = span - (k - segment.begin)
+            window = history[base - span:base + 1]
             # sum_i c_i (u[end] - u[...]) is still to come from it (weights sum to 1).
-            output += segment.weights.dot(gathered)
+            if segment.per_axis:
+                output += segment.deliver(window, low, span - (k - segment.end))
+            else:
+                index = np.minimum(segment.view_index, span - (k - segment.end),
+                                   out=segment.index)
+                if low is not None:
+                    np.maximum(index, low, out=index)
+                gathered = window.take(index, axis=0, out=segment.gathered, mode='clip')
+                output += segment.weights.dot(gathered)
             output -= history[base - (k - segment.end)]
         if len(keep) != len(self._old):
             self._old[:] = keep
@@ -435,8 +530,10 @@ def shape_signal(shaper, signal, sample_period: float, initial=None,
 
     Parameters
     ----------
-    shaper : ImpulseTrain or DiscreteShaper
-        The shaper (an ImpulseTrain is discretized with ``discretization``).
+    shaper : ImpulseTrain or DiscreteShaper, or a list of them
+        The shaper (an ImpulseTrain is discretized with ``discretization``), or one per
+        column of ``signal``. Several modes: :func:`peis_ros.discrete.combine`, or
+        :meth:`peis_ros.config.ShapingPlan.axis_shapers` for the node's description.
     signal : array_like
         Samples, shape ``(N,)`` or ``(N, n_axes)``.
     sample_period : float
@@ -460,7 +557,6 @@ def shape_signal(shaper, signal, sample_period: float, initial=None,
     """
     sample_period = _check_sample_period(sample_period)
     method = _check_method(discretization)
-    discrete = _as_discrete(shaper, sample_period, method)
     try:
         x = np.array(signal, dtype=np.float64)
     except (TypeError, ValueError):
@@ -480,9 +576,17 @@ def shape_signal(shaper, signal, sample_period: float, initial=None,
             rest = np.full(x.shape[1], float(rest))
         if rest.shape != (x.shape[1],) or not np.all(np.isfinite(rest)):
             raise ValueError(f'initial must be a finite scalar or have shape ({x.shape[1]},)')
-    for delays, weights in discrete.stages:
-        x = _fir_stage(x, rest, delays, weights)
-    return x.reshape(-1) if flat else x
+    shapers = per_axis_shapers(shaper, x.shape[1], sample_period, method)
+    columns = {}
+    for axis, one in enumerate(shapers):
+        columns.setdefault(id(one), (one, []))[1].append(axis)
+    out = np.empty_like(x)
+    for one, axes in columns.values():
+        part = x[:, axes] if len(columns) > 1 else x
+        for delays, weights in one.stages:
+            part = _fir_stage(part, rest[axes], delays, weights)
+        out[:, axes] = part
+    return out.reshape(-1) if flat else out
 
 
 def _fir_stage(x: np.ndarray, rest: np.ndarray, delays: np.ndarray,
