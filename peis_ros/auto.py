@@ -187,22 +187,15 @@ def _choose(zeta, omega_n, vtol, uncertainty, include_si):
                                      vtol, band))
     if include_si:
         meeting = sorted((e for e in evaluations if e.meets), key=lambda e: e.duration)
-        # SI is a local optimization: started from the best registry shaper and on its own
-        # it can end in different optima (scipy 1.11 vs newer), so both are tried and the
-        # shorter one that meets the band is the SI candidate.
-        tried, errors = [], []
-        for starts in ([e.train for e in meeting[:1]], []) if meeting else ([],):
-            try:
-                train = si_shaper(zeta, omega_n, vtol, uncertainty, starts)
-            except ValueError as error:
-                errors.append(str(error))
-                continue
-            tried.append(_evaluate('si', 'SI', train, zeta, omega_n, vtol, band))
-        if tried:
-            evaluations.append(min(tried, key=lambda e: (not e.meets, e.duration)))
-        else:
+        # The SI design starts from its own LP search and, besides, from the best registry
+        # shaper (refined where it is shorter; kept as a candidate): never longer than
+        # either, and the same design as SI alone wherever the registry is not shorter.
+        try:
+            train = si_shaper(zeta, omega_n, vtol, uncertainty, [e.train for e in meeting[:1]])
+            evaluations.append(_evaluate('si', 'SI', train, zeta, omega_n, vtol, band))
+        except ValueError as error:
             evaluations.append(Evaluation('si', 'SI', None, math.inf, math.inf, False,
-                                          errors[0]))
+                                          str(error)))
     ranked = sorted(evaluations, key=lambda e: (not e.meets, e.duration, e.worst))
     # Durations equal to within _TIE_RTOL: the larger margin first.
     best = ranked[0]

@@ -26,6 +26,7 @@ import math
 from typing import NamedTuple, Sequence, Tuple
 
 import numpy as np
+from peis_ros.si_refine import RefineFailed, refine_train
 from scipy import optimize
 from threadpoolctl import ThreadpoolController
 
@@ -48,7 +49,10 @@ _LP_SAMPLES = 30
 _NLP_SAMPLES = 30
 _CHECK_SAMPLES = 2001
 # Bisection steps on the LP's duration (the refinement makes the result grid-independent).
-_BISECTIONS = 3
+# LP search: at most this many LPs, stopping once the optimum is within _LP_WINDOW x vtol
+# (the refinement converges from there).
+_LP_TRIES = 6
+_LP_WINDOW = (0.75, 1.1)
 _RTOL = 1e-6
 
 
@@ -273,6 +277,75 @@ def design_si(zeta: float, vtol: float, lo: float, hi: float,
         return _design_si(zeta, vtol, lo, hi, starts)
 
 
+def _duration_guess(vtol, lo, hi):
+    """
+    First duration (rad) the LP search tries: a rough fit of SI durations (undamped).
+
+    Only where the search starts (the secant on the LP optimum takes it from there):
+    about (0.57 + 1.57 ln(hi / lo)) periods at vtol 5 %, longer for smaller vtol.
+    """
+    scale = (vtol / 0.05)
+    periods = 0.57 * scale ** -0.09 + 1.57 * scale ** -0.25 * math.log(hi / lo)
+    return 2.0 * math.pi * max(periods, 0.45)
+
+
+def _lp_search(zeta, vtol, lo, hi, upper):
+    """
+    LP designs near the shortest feasible grid duration: feasible ones first (shortest first).
+
+    A secant on log(LP optimum / vtol) over the duration, from ``upper`` (a known feasible
+    duration: a start that meets the band) or :func:`_duration_guess`, until the optimum is
+    within _LP_WINDOW (times vtol) or _LP_TRIES LPs were solved. Returns a list of
+    (duration, optimum, grid amplitudes, grid times).
+    """
+    ratios = np.linspace(lo, hi, _LP_SAMPLES)
+    longest = SI_MAX_PERIODS * 2.0 * math.pi
+    duration = min(0.97 * upper if upper else _duration_guess(vtol, lo, hi), longest)
+    tried = []
+    target = math.log(0.95 * vtol)
+    for _ in range(_LP_TRIES):
+        found = _lp(zeta, duration, ratios)
+        value = found[0] if found is not None else math.inf
+        if found is not None:
+            tried.append((duration, value, found[1], found[2]))
+        if _LP_WINDOW[0] * vtol <= value <= _LP_WINDOW[1] * vtol:
+            break
+        feasible = [item for item in tried if item[1] <= vtol]
+        infeasible = [item for item in tried if item[1] > vtol]
+        if feasible and infeasible:
+            high = min(feasible, key=lambda item: item[0])
+            below = [item for item in infeasible if item[0] < high[0]]
+            if not below:
+                break
+            low = max(below, key=lambda item: item[0])
+            if high[0] - low[0] < 1e-3 * high[0]:
+                break
+            x = (math.log(low[1]) - target) / (math.log(low[1]) - math.log(high[1]))
+            duration = low[0] + min(max(x, 0.1), 0.9) * (high[0] - low[0])
+        elif len(tried) >= 2:
+            (t0, v0, _, _), (t1, v1, _, _) = sorted(tried, key=lambda item: item[0])[-2:] \
+                if not feasible else sorted(tried, key=lambda item: item[0])[:2]
+            slope = (math.log(v1) - math.log(v0)) / (t1 - t0) if t1 != t0 else 0.0
+            anchor = (t1, v1) if not feasible else (t0, v0)
+            step = (target - math.log(anchor[1])) / slope if slope < 0.0 else math.nan
+            factor = 1.0 + step / anchor[0] if math.isfinite(step) else math.nan
+            factor = 1.3 if not feasible and not factor > 1.0 else factor
+            factor = 0.85 if feasible and not factor < 1.0 else factor
+            duration = anchor[0] * min(max(factor, 0.7), 1.5)
+        elif feasible:
+            duration *= 0.85
+        else:
+            duration *= 1.25
+        if duration > longest:
+            if any(item[0] >= longest for item in tried):
+                break
+            duration = longest
+    if not any(item[1] <= _LP_WINDOW[1] * vtol for item in tried):
+        return []
+    # Nearest the target optimum first.
+    return sorted(tried, key=lambda item: abs(math.log(item[1]) - target))
+
+
 def _design_si(zeta, vtol, lo, hi, starts):
     if not SI_MIN_RATIO <= lo < hi <= SI_MAX_RATIO:
         raise ValueError(f'the SI band [{lo:g}, {hi:g}] omega_n must satisfy {SI_MIN_RATIO:g} '
@@ -280,62 +353,73 @@ def _design_si(zeta, vtol, lo, hi, starts):
     if hi / lo > SI_MAX_BAND_RATIO:
         raise ValueError(f'the SI band [{lo:g}, {hi:g}] omega_n is wider than hi/lo = '
                          f'{SI_MAX_BAND_RATIO:g}, the widest this design searches')
-    lp_ratios = np.linspace(lo, hi, _LP_SAMPLES)
-    period = 2.0 * math.pi
-    longest = SI_MAX_PERIODS * period
     starts = [(np.asarray(a, float), np.asarray(t, float)) for a, t in starts]
-    best = None
-    # Shortest feasible grid duration: bracketed by the shortest start that meets the band
-    # (its duration is feasible), else by doubling from about a ZV shaper's half period;
-    # then bisected.
-    meeting = [t[-1] for a, t in starts if _verified_worst(a, t, zeta, lo, hi)
-               <= vtol * (1.0 + _RTOL)]
-    duration = min(meeting) if meeting else 0.9 * math.pi
-    while True:
-        found = _lp(zeta, duration, lp_ratios)
-        if found is not None and found[0] <= vtol:
-            best = (duration, found)
-            break
-        if duration >= longest:
-            break
-        duration = min(2.0 * duration, longest)
-    if best is None and not meeting:
+    # A start that meets the band stays a candidate: SI is never longer than it.
+    meeting = [(a, t) for a, t in starts
+               if _verified_worst(a, t, zeta, lo, hi) <= vtol * (1.0 + _RTOL)]
+    # The search ignores the starts, so a design with starts is never longer than one without.
+    grid = _lp_search(zeta, vtol, lo, hi, None)
+    if not grid and not meeting:
         raise ValueError(f'no SI shaper keeps V <= {vtol:g} on [{lo:g}, {hi:g}] omega_n '
                          f'within {SI_MAX_PERIODS:g} periods; raise vtol or narrow the band')
-    if best is not None:
-        low, high = 0.5 * best[0], best[0]
-        for _ in range(_BISECTIONS):
-            middle = 0.5 * (low + high)
-            found = _lp(zeta, middle, lp_ratios)
-            if found is not None and found[0] <= vtol:
-                high, best = middle, (middle, found)
-            else:
-                low = middle
-    candidates = ([_merge_grid(best[1][1], best[1][2])] if best is not None else []) + starts
     results = []
-    for amplitudes, times in candidates:
-        if results and min(item[0] for item in results) < float(times[-1]):
-            # A start (a registry shaper) longer than the refined grid design already found:
-            # refining it is the expensive step and only needed where it is the shorter one.
-            continue
-        tries = [(amplitudes, times)]
-        refined = _refine(zeta, vtol, amplitudes, times, lo, hi)
-        if refined is not None:
-            tries.insert(0, refined)
-            if _verified_worst(*refined, zeta, lo, hi) > vtol * (1.0 + _RTOL):
-                # Not converged onto the band yet: one more refinement from where it ended.
-                again = _refine(zeta, vtol, *refined, lo, hi)
-                if again is not None:
-                    tries.insert(0, again)
-        for a, t in tries:
-            worst = _verified_worst(a, t, zeta, lo, hi)
-            if worst <= vtol * (1.0 + _RTOL) and np.all(a > 0.0):
-                results.append((float(t[-1]), worst, a, t))
+
+    def verified(a, t):
+        worst = _verified_worst(a, t, zeta, lo, hi)
+        if worst <= vtol * (1.0 + _RTOL) and np.all(a > 0.0):
+            results.append((float(t[-1]), worst, a, t))
+            return True
+        return False
+
+    # The exact refinement from the LP design nearest the shortest feasible duration (then
+    # from the next one).
+    for _, _, grid_a, grid_t in grid[:2]:
+        try:
+            if verified(*refine_train(zeta, vtol, *_merge_grid(grid_a, grid_t), lo, hi)):
                 break
+        except RefineFailed:
+            continue
+    shortest = min((item[0] for item in results), default=math.inf)
+    for a, t in meeting:
+        # A start shorter than what the LP led to: refined itself (it stays a candidate).
+        if float(t[-1]) < shortest:
+            try:
+                verified(*refine_train(zeta, vtol, a, t, lo, hi))
+            except RefineFailed:
+                pass
+            results.append((float(t[-1]), _verified_worst(a, t, zeta, lo, hi), a, t))
+    if not results and grid:
+        # Neither converged: the general nonlinear program (SLSQP) from the LP design.
+        _fallback(zeta, vtol, lo, hi, _merge_grid(grid[0][2], grid[0][3]), verified)
+    if not results and grid:
+        # Last resort: a grid design itself, at a duration where it verifies between its
+        # samples (longer than the optimum, but a shaper that meets the band).
+        ratios = np.linspace(lo, hi, _LP_SAMPLES)
+        feasible = max(item[0] for item in grid)
+        for factor in (1.0, 1.05, 1.1, 1.2, 1.35, 1.5):
+            duration = min(factor * feasible, SI_MAX_PERIODS * 2.0 * math.pi)
+            found = _lp(zeta, duration, ratios)
+            if found is not None and found[0] <= vtol:
+                keep = found[1] > 1e-12
+                a, t = found[1][keep], found[2][keep]
+                if verified(a / a.sum(), t - t[0]):
+                    break
     if not results:
-        # The grid design itself, one grid step longer, always verifies on the LP samples;
-        # between samples it may not: report honestly.
         raise ValueError(f'the SI design for [{lo:g}, {hi:g}] omega_n at vtol={vtol:g} did '
                          'not verify between its samples; try a slightly larger vtol')
     duration, worst, a, t = min(results, key=lambda item: (item[0], item[1]))
     return SIDesign(a, t, worst)
+
+
+def _fallback(zeta, vtol, lo, hi, start, verified):
+    """SLSQP refinement (twice if the first ends off the band); the grid design last."""
+    refined = _refine(zeta, vtol, *start, lo, hi)
+    tries = [start]
+    if refined is not None:
+        tries.insert(0, refined)
+        again = _refine(zeta, vtol, *refined, lo, hi)
+        if again is not None:
+            tries.insert(0, again)
+    for a, t in tries:
+        if verified(a, t):
+            return

@@ -3,7 +3,7 @@
 import math
 
 import numpy as np
-from peis_ros import auto, ei_exact, sensitivity, shapers
+from peis_ros import auto, ei_exact, sensitivity, shapers, si, si_refine
 import pytest
 
 WN = 2.0 * math.pi * 3.0
@@ -191,6 +191,60 @@ def test_si_meets_its_band_and_is_no_longer_than_any_registry_shaper(zeta, u):
         worst, _ = sensitivity.worst_vibration(other, zeta, WN, 1 - u, 1 + u)
         if worst <= vtol * (1 + 1e-6):
             assert train.duration <= other.duration * (1 + 1e-9), label
+
+
+def test_si_designs_where_it_did_not_verify_before():
+    # This design raised 'did not verify between its samples' (SLSQP ended off the band and the
+    # grid design exceeded vtol between its LP samples): it now meets the band on a fine grid
+    # and is no longer than any registry shaper that does.
+    zeta, vtol, u = 0.07, 0.04, 0.2
+    train = auto.si_shaper(zeta, WN, vtol, u)
+    assert np.all(train.amplitudes > 0)
+    r = np.linspace(1 - u, 1 + u, 20001)
+    assert np.max(sensitivity.sensitivity_curve(train, zeta, WN, r)) <= vtol * (1 + 1e-6)
+    for label, other in registry_trains(zeta, vtol):
+        worst, _ = sensitivity.worst_vibration(other, zeta, WN, 1 - u, 1 + u)
+        if worst <= vtol * (1 + 1e-6):
+            assert train.duration <= other.duration * (1 + 1e-9), label
+
+
+@pytest.mark.parametrize('zeta, u', [(0.0, 0.1), (0.06, 0.378), (0.0, 0.5)])
+def test_si_refinement_is_exact_and_a_pure_function(zeta, u):
+    # The refined design touches vtol at its active band maxima to solver precision, and the
+    # same arguments give the same train bit for bit.
+    vtol = 0.05
+    first = si.design_si(zeta, vtol, 1 - u, 1 + u)
+    again = si.design_si(zeta, vtol, 1 - u, 1 + u)
+    assert np.array_equal(first.times, again.times)
+    assert np.array_equal(first.amplitudes, again.amplitudes)
+    points, values, _ = si_refine.band_maxima(zeta, first.amplitudes, first.times, 1 - u, 1 + u)
+    assert np.max(values) <= vtol * (1 + 1e-9)
+    touching = values[values > 0.99 * vtol]
+    assert touching.size >= 2
+    np.testing.assert_allclose(touching, vtol, rtol=1e-9)
+
+
+def test_si_refine_derivatives_match_finite_differences():
+    rng = np.random.default_rng(3)
+    n, zeta = 4, 0.13
+    z0 = np.concatenate((rng.uniform(0.1, 0.3, n - 1), np.sort(rng.uniform(0.5, 8.0, n - 1)),
+                         [0.93]))
+
+    def at(z):
+        a = np.concatenate((z[:n - 1], [1.0 - z[:n - 1].sum()]))
+        t = np.concatenate(([0.0], z[n - 1:2 * n - 2]))
+        c, g, h = si_refine._derivatives(zeta, a, t, np.array([z[-1]]))
+        return c[0], g[0], h[0], a, t
+
+    c, g, h, a, t = at(z0)
+    assert c == pytest.approx(math.log(si_refine._vibration(zeta, a, t, [z0[-1]])[0]),
+                              abs=1e-13)
+    step = 1e-6
+    eye = np.eye(z0.size)
+    g_num = [(at(z0 + step * e)[0] - at(z0 - step * e)[0]) / (2 * step) for e in eye]
+    h_num = [(at(z0 + step * e)[1] - at(z0 - step * e)[1]) / (2 * step) for e in eye]
+    np.testing.assert_allclose(g, g_num, atol=1e-7)
+    np.testing.assert_allclose(h, h_num, atol=1e-6)
 
 
 def test_si_limits_are_clear_errors():
