@@ -26,7 +26,7 @@ import math
 from typing import NamedTuple, Sequence, Tuple
 
 import numpy as np
-from peis_ros.si_refine import RefineFailed, refine_train
+from peis_ros.si_refine import refine_train, RefineFailed
 from scipy import optimize
 from threadpoolctl import ThreadpoolController
 

@@ -1,5 +1,5 @@
 """
-Exact refinement of a specified-insensitivity (SI) train: the shortest duration to solver precision.
+Exact refinement of a specified-insensitivity (SI) train: shortest duration, solver precision.
 
 Pure numpy, no ROS; dimensionless as in :mod:`peis_ros.si` (time ``tau = t omega_n``,
 frequency ``r = omega / omega_n``). The problem: minimize ``tau_N`` over the amplitudes
@@ -75,7 +75,7 @@ def _vibration(zeta, a, t, r):
                          axis=1))
 
 
-def band_maxima(zeta, a, t, lo, hi):
+def band_maxima(zeta, a, t, lo, hi, newton=8):
     """
     Return the band's local maxima of V: frequencies, values, interior flags.
 
@@ -88,7 +88,7 @@ def band_maxima(zeta, a, t, lo, hi):
     v = _vibration(zeta, a, t, r)
     i = np.flatnonzero((v[1:-1] >= v[:-2]) & (v[1:-1] > v[2:])) + 1
     left, right, p = r[i - 1], r[i + 1], r[i].copy()
-    for _ in range(8):
+    for _ in range(newton):
         _, c1, c2 = _r_derivatives(zeta, a, t, p)
         concave = c2 < 0.0
         p = np.clip(p + np.where(concave, -c1 / np.where(concave, c2, -1.0), 0.0), left, right)
@@ -164,7 +164,7 @@ def _locate(zeta, a, t, p, lo, hi):
         concave = c2 < 0.0
         step = np.clip(np.where(concave, -c1 / np.where(concave, c2, -1.0), 0.0), -0.02, 0.02)
         p = np.clip(p + step, lo, hi)
-        if np.all(np.abs(step) < 1e-15):
+        if np.all(np.abs(step) < 1e-13):
             break
     return p
 
@@ -188,7 +188,7 @@ def _constraints(zeta, log_vtol, y, n, points, interior, lo, hi):
 
 
 def _trust_region_solve(b, g, radius):
-    """argmin g.w + w.b.w / 2 over |w| <= radius (eigen-decomposition, secular equation)."""
+    """Return argmin g.w + w.b.w / 2 over |w| <= radius (eigen-decomposition, secular equation)."""
     if g.size == 0:
         return g
     lam, q = np.linalg.eigh(b)
@@ -198,20 +198,24 @@ def _trust_region_solve(b, g, radius):
         if np.linalg.norm(w) <= radius:
             return q @ w
     low = max(0.0, -lam[0]) + 1e-12 * max(1.0, abs(lam[-1]))
-    if np.linalg.norm(gq / (lam + low)) < radius:
+    g2 = gq * gq
+    if math.sqrt(float(np.sum(g2 / (lam + low) ** 2))) < radius:
         # The hard case: the rest of the radius along the lowest eigenvector.
         w = -gq / (lam + low)
         w[0] = 0.0
         w[0] = math.sqrt(max(radius * radius - float(w @ w), 0.0))
         return q @ w
-    high = low + np.linalg.norm(g) / radius + abs(lam[-1])
-    for _ in range(60):
-        middle = 0.5 * (low + high)
-        if np.linalg.norm(gq / (lam + middle)) > radius:
-            low = middle
-        else:
-            high = middle
-    return q @ (-gq / (lam + high))
+    # Newton on 1 / |w(x)| = 1 / radius from the left (More and Sorensen): monotone.
+    x = low
+    for _ in range(30):
+        inverse = lam + x
+        norm2 = float(np.sum(g2 / inverse ** 2))
+        norm = math.sqrt(norm2)
+        step = (norm - radius) / radius * norm2 / float(np.sum(g2 / inverse ** 3))
+        x += step
+        if abs(step) <= 1e-12 * max(x, 1e-300):
+            break
+    return q @ (-gq / (lam + x))
 
 
 def _kkt_newton(zeta, log_vtol, a, t, points, interior, mu, iterations=40):
@@ -342,8 +346,8 @@ def _sqp(zeta, log_vtol, a, t, points, interior, lo, hi, iterations=150):
         ratio = -1.0
         if _admissible(an, tn):
             cn, gn, hn, pn = _constraints(zeta, log_vtol, yn, n, points, interior, lo, hi)
-            actual = (y[-1] + penalty * np.sum(np.abs(c))) - (yn[-1] + penalty
-                                                               * np.sum(np.abs(cn)))
+            merit = y[-1] + penalty * np.sum(np.abs(c))
+            actual = merit - (yn[-1] + penalty * np.sum(np.abs(cn)))
             ratio = actual / predicted if predicted > 0.0 else -1.0
         step = np.linalg.norm(d)
         if ratio > 0.75 and step > 0.9 * radius:
@@ -353,7 +357,7 @@ def _sqp(zeta, log_vtol, a, t, points, interior, lo, hi, iterations=150):
         if ratio > 0.1:
             y, c, g, h, points = yn, cn, gn, hn, pn
             # A maximum outside the working set that rises above vtol joins it.
-            cand, values, flags = band_maxima(zeta, an, tn, lo, hi)
+            cand, values, flags = band_maxima(zeta, an, tn, lo, hi, newton=3)
             new = [i for i in range(cand.size) if values[i] > vtol * _JOIN_FACTOR
                    and np.min(np.abs(points - cand[i])) > 1e-3]
             if new and points.size + len(new) <= ny:
@@ -367,14 +371,14 @@ def _sqp(zeta, log_vtol, a, t, points, interior, lo, hi, iterations=150):
 
 
 def _start_set(values, n):
-    """Indices of the band maxima the working set starts with (the highest first)."""
+    """Return the indices of the band maxima the working set starts with (the highest first)."""
     order = np.argsort(-values, kind='stable')
     chosen = [i for i in order if values[i] >= _START_FRACTION * values[order[0]]]
     return np.array(chosen[:2 * n - 2], dtype=int)
 
 
 def _one_impulse_less(a, t):
-    """The train without its vanishing impulse (or with its closest two merged), or None."""
+    """Return the train without its vanishing impulse (or its closest two merged), or None."""
     if a.size <= 2:
         return None
     smallest = int(np.argmin(a))
@@ -395,7 +399,7 @@ def _one_impulse_less(a, t):
 
 def refine_train(zeta, vtol, amplitudes, times, lo, hi, rounds=12):
     """
-    Return the locally shortest train near the start (amplitudes, times) with V <= vtol on the band.
+    Return the locally shortest train near the start (amplitudes, times) with V <= vtol.
 
     Raises RefineFailed where it does not converge from this start. The result's every band
     maximum is <= vtol (1 + 1e-9), its active ones equal vtol to ~1e-12.
