@@ -8,14 +8,17 @@ Pure numpy/scipy, no ROS (Singhose, Derezinski and Singer 1996; formulation in
 1. For a fixed duration T, impulses on a time grid over [0, T]: minimizing the largest V over
    band samples is a linear program once ``|c| <= v`` is replaced by ``Re(c e^{j theta}) <= v``
    for ``DIRECTIONS`` angles (it under-reads |c| by at most cos(pi / DIRECTIONS)).
-2. Bisection on T for the shortest grid design whose LP optimum is <= vtol.
-3. Continuous refinement: the grid impulses (neighbouring grid points merged) are the start of
-   a nonlinear program, minimize t_N subject to V <= vtol at the band samples and at every
-   local maximum of V on the band (found again after each round), amplitudes >= 0, sum 1,
-   times ordered (SLSQP with analytic gradients). The result is checked on a fine grid of the
-   band: V <= vtol (1 + 1e-6) everywhere.
-Further starts (e.g. a known shaper that meets the band) can be given; the shortest verified
-design wins.
+2. A secant on T (from a rough duration guess) for a grid design whose LP optimum is near vtol
+   (at most _LP_TRIES LPs).
+3. Exact refinement (:mod:`peis_ros.si_refine`): from the merged grid impulses, a trust-region
+   SQP and Newton on the KKT conditions of the band's active maxima minimize t_N with
+   V <= vtol on the band, to solver precision. Where it does not converge, the nonlinear
+   program by SLSQP (the band samples and maxima as constraints), and last the grid design
+   itself at a duration where it verifies. The result is checked on a fine grid of the band:
+   V <= vtol (1 + 1e-6) everywhere.
+Further starts (e.g. a known shaper that meets the band) can be given: each is a candidate and,
+where shorter than the refined grid design, is refined itself; the shortest verified design
+wins. The search ignores the starts, so a design with starts is never longer than one without.
 
 Limits: the band must lie in [SI_MIN_RATIO, SI_MAX_RATIO] omega_n with hi / lo <=
 SI_MAX_BAND_RATIO; durations up to SI_MAX_PERIODS undamped periods are searched; beyond, a
