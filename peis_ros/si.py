@@ -382,36 +382,43 @@ def _design_si(zeta, vtol, lo, hi, starts):
                 break
         except RefineFailed:
             continue
+    for _, _, grid_a, grid_t in grid[:2]:
+        if results:
+            break
+        # Neither converged: the general nonlinear program (SLSQP) from the LP designs.
+        _fallback(zeta, vtol, lo, hi, _merge_grid(grid_a, grid_t), verified)
+    exact = bool(results)
+    if not results and grid:
+        _grid_design(zeta, vtol, lo, hi, grid, verified)
     shortest = min((item[0] for item in results), default=math.inf)
     for a, t in meeting:
-        # A start shorter than what the LP led to: refined itself (it stays a candidate).
-        if float(t[-1]) < shortest:
+        # A start shorter than what the LP led to (or than the grid design, where no
+        # refinement converged): refined itself (it stays a candidate).
+        if float(t[-1]) < shortest or not exact:
             try:
                 verified(*refine_train(zeta, vtol, a, t, lo, hi))
             except RefineFailed:
-                pass
+                _fallback(zeta, vtol, lo, hi, (a, t), verified)
             results.append((float(t[-1]), _verified_worst(a, t, zeta, lo, hi), a, t))
-    if not results and grid:
-        # Neither converged: the general nonlinear program (SLSQP) from the LP design.
-        _fallback(zeta, vtol, lo, hi, _merge_grid(grid[0][2], grid[0][3]), verified)
-    if not results and grid:
-        # Last resort: a grid design itself, at a duration where it verifies between its
-        # samples (longer than the optimum, but a shaper that meets the band).
-        ratios = np.linspace(lo, hi, _LP_SAMPLES)
-        feasible = max(item[0] for item in grid)
-        for factor in (1.0, 1.05, 1.1, 1.2, 1.35, 1.5):
-            duration = min(factor * feasible, SI_MAX_PERIODS * 2.0 * math.pi)
-            found = _lp(zeta, duration, ratios)
-            if found is not None and found[0] <= vtol:
-                keep = found[1] > 1e-12
-                a, t = found[1][keep], found[2][keep]
-                if verified(a / a.sum(), t - t[0]):
-                    break
     if not results:
         raise ValueError(f'the SI design for [{lo:g}, {hi:g}] omega_n at vtol={vtol:g} did '
                          'not verify between its samples; try a slightly larger vtol')
     duration, worst, a, t = min(results, key=lambda item: (item[0], item[1]))
     return SIDesign(a, t, worst)
+
+
+def _grid_design(zeta, vtol, lo, hi, grid, verified):
+    """Last resort: a grid design itself, at a duration where it verifies between its samples."""
+    ratios = np.linspace(lo, hi, _LP_SAMPLES)
+    feasible = max(item[0] for item in grid)
+    for factor in (1.0, 1.05, 1.1, 1.2, 1.35, 1.5):
+        duration = min(factor * feasible, SI_MAX_PERIODS * 2.0 * math.pi)
+        found = _lp(zeta, duration, ratios)
+        if found is not None and found[0] <= vtol:
+            keep = found[1] > 1e-12
+            a, t = found[1][keep], found[2][keep]
+            if verified(a / a.sum(), t - t[0]):
+                return
 
 
 def _fallback(zeta, vtol, lo, hi, start, verified):

@@ -283,7 +283,7 @@ def _kkt_newton(zeta, log_vtol, a, t, points, interior, mu, iterations=40):
     raise RefineFailed('KKT Newton did not converge')
 
 
-def _sqp(zeta, log_vtol, a, t, points, interior, lo, hi, iterations=150):
+def _sqp(zeta, log_vtol, a, t, points, interior, lo, hi, iterations=80):
     """
     Trust-region SQP on the working set; (a, t, points, mu, interior) near the KKT point.
 
