@@ -14,6 +14,11 @@ Sections (``--only`` picks some):
   Target: added p50 <= 50 us, added p99 <= 200 us over the passthrough.
 - cpu: timer mode at 1 kHz, 6 and 100 axes, inputs at 100 Hz (a random walk: the shaper is
   always moving); process CPU (utime + stime of every thread). Target: <= 1.25 x passthrough.
+- workloads: what users run with the default configuration (rate_hz 1000, QoS depth 10):
+  timer mode fed at 100 Hz and at 1 kHz, message mode fed at 1 kHz; 6 and 100 axes; the
+  passthrough, the shaper with the default executor and with events, alternating per round:
+  CPU against the passthrough's, added p50/p99 latency (message mode), loss, missed ticks.
+  Targets (issue 15): CPU <= 1.1 x, added p50 <= 30 us, zero loss.
 - capacity: message mode, rising input rates then bisection: the highest with zero loss
   (node-side counts on /diagnostics: every message sent received and republished; QoS depth
   10, the default). Target: >= 80 % of the passthrough's.
@@ -28,6 +33,12 @@ Sections (``--only`` picks some):
   (BENCH_RETUNE=cached or none swaps the cycle for cached values or no design at all, and
   BENCH_IDLE_LOAD=20/100 runs an idle-priority CPU burner, busy 20 ms of every 100, through
   the section: the diagnosis in docs/benchmarks.md.)
+- params: missed ticks per parameter call at 1 kHz (timer mode, TwistStamped, as in timer):
+  runs of ``--params-seconds`` without calls and with a call every 100 ms of each kind
+  (rqt_reconfigure's list + describe + get; a set that designs nothing; the retune cycle;
+  a zeta slider, a fresh solve each time), this
+  tree's node and ``--baseline``'s alternating, ``--rounds`` rounds; the excess over the run
+  without calls of the same round and node, per call. Target: <= 0.1 per call.
 - shutdown: SIGINT and SIGTERM under 1 kHz traffic, per executor: time to exit, exit code,
   traceback or not.
 
@@ -65,11 +76,13 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+import rclpy.task
 from std_msgs.msg import Float64MultiArray
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PASSTHROUGH = os.path.join(REPO, 'bench', 'passthrough_node.py')
-SECTIONS = ('latency', 'cpu', 'capacity', 'axes', 'timer', 'shutdown')
+SECTIONS = ('latency', 'cpu', 'workloads', 'capacity', 'axes', 'timer', 'params',
+            'shutdown')
 EXECUTOR_OPTIONS = ('events',)
 TARGETS = {'passthrough': 'passthrough', 'shaper': 'peis_shaper'}
 
@@ -600,6 +613,127 @@ def cpu_table(rows, input_hz):
 
 
 # ----------------------------------------------------------------------------------------------
+# Workloads: what users run, the default configuration against the passthrough.
+
+# (mode, input rate Hz): into the node at rate_hz 1000.
+WORKLOADS = (('timer', 100.0), ('timer', 1000.0), ('message', 1000.0))
+WORKLOAD_RUNS = (('passthrough', 'single_threaded'), ('shaper', 'single_threaded'),
+                 ('shaper', 'events'))
+
+
+def workload_trial(driver, domain_id, kind, executor, mode, input_hz, n_axes, seconds):
+    """
+    Return CPU, latency, loss and missed ticks of one run of a workload (rate_hz 1000).
+
+    QoS depth 10 (the default). The latency (message mode only: the k-th output answers
+    the k-th input) is per message; lost: inputs the node did not receive, or (message mode)
+    did not republish, from its own counts on /diagnostics.
+    """
+    prefix = f'/wl_{kind}_{executor}_{mode}'
+    if kind == 'shaper':
+        target = Target('shaper', domain_id, shaper_args(mode, 1000.0, executor=executor,
+                                                         prefix=prefix))
+    else:
+        target = Target('passthrough', domain_id, passthrough_args(prefix),
+                        passthrough_options(mode, 1000.0))
+    with target:
+        stream = driver.stream(Float64MultiArray, prefix, depth=10)
+        driver.connect(stream, target)
+        warm = int(2.0 * input_hz)
+        count = warm + int(seconds * input_hz)
+        make = array_messages(random_walk(min(count, 20000), n_axes, seed=n_axes))
+        marks = {'t_warm': time.perf_counter() + 2.0}
+
+        def mark(now):
+            if 'start' not in marks and now >= marks['t_warm']:
+                marks['start'] = (now, target.cpu_seconds())
+
+        before = driver.fresh_status(target.status_name, target=target)
+        stream.clear()
+        send = driver.drive(stream, input_hz, count, make, every=mark)
+        end = (time.perf_counter(), target.cpu_seconds())
+        start = marks.get('start', end)
+        if mode == 'message':
+            with contextlib.suppress(RuntimeError):
+                driver.spin_until(lambda: len(stream.times) >= count, 2.0, 'outputs')
+        driver.spin(0.3)
+        after = driver.fresh_status(target.status_name, target=target)
+        ticks = driver.fresh_status(target.tick_status_name, target=target)
+        received = int(after['received']) - int(before['received'])
+        published = int(after['published']) - int(before['published'])
+        lost = count - (min(received, published) if mode == 'message' else received)
+        latency = (math.nan,) * 3
+        if mode == 'message' and len(stream.times) == count:
+            got = np.array(stream.times, dtype=np.int64)
+            latency = percentiles((got[warm:] - send[warm:]) * 1e-3)
+        wall = end[0] - start[0]
+        result = {'kind': kind, 'executor': executor, 'mode': mode, 'input_hz': input_hz,
+                  'axes': n_axes, 'cpu': (end[1] - start[1]) / wall if wall > 0 else math.nan,
+                  'latency_us': latency, 'lost': lost,
+                  'missed_ticks': int(ticks.get('missed_ticks', 0)) if mode == 'timer' else 0,
+                  'alive': target.running(), 'load': load()}
+    _wait_exit_free(driver, stream)
+    return result
+
+
+def bench_workloads(driver, domain_id, args):
+    """Every workload, passthrough and shaper runs alternating per round; return rows."""
+    rows = []
+    for mode, input_hz in WORKLOADS:
+        for n_axes in (6, 100):
+            runs = {run: [] for run in WORKLOAD_RUNS}
+            for round_index in range(args.rounds):
+                order = WORKLOAD_RUNS if round_index % 2 == 0 else WORKLOAD_RUNS[::-1]
+                for kind, executor in order:
+                    runs[(kind, executor)].append(workload_trial(
+                        driver, domain_id, kind, executor, mode, input_hz, n_axes,
+                        args.workload_seconds))
+            row = {'mode': mode, 'input_hz': input_hz, 'axes': n_axes,
+                   'runs': {f'{k}/{e}': v for (k, e), v in runs.items()}}
+            rows.append(row)
+            print(f'  workload {mode} {input_hz:g} Hz {n_axes} axes: ' + ', '.join(
+                f'{name} cpu {[round(100 * r["cpu"], 1) for r in v]} lost '
+                f'{[r["lost"] for r in v]} p50 '
+                f'{[format(r["latency_us"][0], ".0f") for r in v]}'
+                for name, v in row['runs'].items() if v), flush=True)
+    return rows
+
+
+def workloads_table(rows, seconds):
+    """Return the Markdown lines of the workload results (ratios against the passthrough)."""
+    lines = ['| mode | input | axes | node | executor | CPU (% of a core) | / passthrough '
+             '| p50 / p99 latency (us) | added p50 / p99 (us) | lost | missed ticks | '
+             'targets (CPU <= 1.1, added p50 <= 30 us, no loss) |',
+             '|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---|']
+    for row in rows:
+        base = row['runs']['passthrough/single_threaded']
+        base_cpu = float(np.median([r['cpu'] for r in base]))
+        base_lat = [float(np.median([r['latency_us'][i] for r in base])) for i in (0, 1)]
+        for name, runs in row['runs'].items():
+            kind, executor = name.split('/')
+            cpu = float(np.median([r['cpu'] for r in runs]))
+            lat = [float(np.median([r['latency_us'][i] for r in runs])) for i in (0, 1)]
+            lost = sum(r['lost'] for r in runs)
+            missed = sum(r['missed_ticks'] for r in runs)
+            message = row['mode'] == 'message'
+            added = [lat[i] - base_lat[i] for i in (0, 1)]
+            ok = cpu / base_cpu <= 1.1 and lost == 0 and (not message or added[0] <= 30.0)
+            lines.append(
+                f'| {row["mode"]} | {row["input_hz"]:g} Hz | {row["axes"]} | {kind} | '
+                f'{executor} | {100 * cpu:.1f} | {cpu / base_cpu:.2f} | '
+                + (f'{lat[0]:.0f} / {lat[1]:.0f} | ' if message else '- | ')
+                + (f'{added[0]:+.0f} / {added[1]:+.0f} | ' if message and kind == 'shaper'
+                   else '- | ')
+                + f'{lost} | {missed} | '
+                + ('- |' if kind == 'passthrough' else f'{verdict(ok)} |'))
+    lines.append('')
+    lines.append(f'rate_hz 1000, QoS depth 10 (the defaults); runs of {seconds:g} s after 2 s '
+                 'of warm-up, medians over the rounds (the three nodes alternate, reversed '
+                 'every other round); lost and missed are sums.')
+    return lines
+
+
+# ----------------------------------------------------------------------------------------------
 # Capacity.
 
 def capacity_trial(driver, stream, target, rate_hz, seconds):
@@ -755,15 +889,36 @@ def axes_table(result, seconds, input_hz):
 # ----------------------------------------------------------------------------------------------
 # Timer quality.
 
-def retune_cycle(rng):
+def read_all(client):
+    """List, describe and get every parameter of the node (rqt_reconfigure); a future."""
+    done = rclpy.task.Future()
+
+    def described(future, names):
+        got = client.get_parameters(names)
+        got.add_done_callback(lambda f: done.set_result(f.result()))
+
+    def listed(future):
+        names = list(future.result().result.names)
+        client.describe_parameters(names).add_done_callback(
+            lambda f, names=names: described(f, names))
+    client.list_parameters().add_done_callback(listed)
+    return done
+
+
+def retune_cycle(rng, kind=None):
     """Return the parameter changes of the retune cycle, fresh values every call."""
     step = [0]
-    kind = os.environ.get('BENCH_RETUNE', 'fresh')
+    kind = kind or os.environ.get('BENCH_RETUNE', 'fresh')
     if kind == 'cached':
         def cached_change():
             step[0] += 1
             return [Parameter('omega_n', value=10.0 + step[0] % 4)]
         return cached_change
+    if kind == 'zeta':
+        def slider():  # a zeta slider: a fresh solve of the PEI-IS2 perturbations each time
+            step[0] += 1
+            return [Parameter('zeta', value=float(rng.uniform(0.04, 0.06)))]
+        return slider
     if kind == 'none':
         def no_design():
             step[0] += 1
@@ -785,8 +940,15 @@ def retune_cycle(rng):
     return next_change
 
 
-def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, label=None):
-    """Return the tick statistics of a 1 kHz timer run of ``seconds``."""
+def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, label=None,
+                calls=None):
+    """
+    Return the tick statistics of a 1 kHz timer run of ``seconds``.
+
+    ``retune``: a parameter call every 100 ms, the retune cycle (retune_cycle: BENCH_RETUNE,
+    or ``calls``); ``calls='read'`` makes it what rqt_reconfigure does on opening the node
+    (list, describe and get all parameters), no change.
+    """
     rate_hz = 1000.0
     period_ns = 1e9 / rate_hz
     with timer_target(kind, domain_id, 'twist_stamped', rate_hz, executor,
@@ -803,7 +965,7 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
         if retune:
             client = AsyncParameterClient(driver.node, 'peis_shaper')
             driver.spin_until(client.services_are_ready, 15.0, 'parameter services', target)
-            changes = retune_cycle(np.random.default_rng(11))
+            changes = retune_cycle(np.random.default_rng(11), calls)
             next_time = [time.perf_counter() + 0.1]
 
             def done(future, sent):
@@ -811,7 +973,7 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
                 result = future.result()
                 if result is None:
                     return
-                if all(r.successful for r in result.results):
+                if calls == 'read' or all(r.successful for r in result.results):
                     retunes['accepted'] += 1
                 else:
                     retunes['refused'] += 1
@@ -820,7 +982,8 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
                 if now >= next_time[0]:
                     next_time[0] += 0.1
                     sent = time.perf_counter()
-                    future = client.set_parameters(changes())
+                    future = read_all(client) if calls == 'read' else \
+                        client.set_parameters(changes())
                     future.add_done_callback(lambda f, sent=sent: done(f, sent))
                     retunes['sent'] += 1
 
@@ -873,6 +1036,66 @@ def bench_timer(driver, domain_id, args):
                                         args.option_seconds, retune, root=root,
                                         label=f'shaper @ {args.baseline}'))
     return rows
+
+
+PARAMETER_CALLS = ('read', 'none', 'fresh', 'zeta')
+
+
+def bench_params(driver, domain_id, args):
+    """
+    Missed ticks per parameter call: this tree's shaper and ``--baseline``'s, alternating.
+
+    Per round and per node: a run without calls, then one run per kind of PARAMETER_CALLS
+    (a call every 100 ms): 'read' (list + describe + get, what rqt_reconfigure does),
+    'none' (a set that designs nothing: publish_when_settled), 'fresh' (the retune cycle,
+    fresh designs). The excess missed ticks over the run without calls, per call, is the
+    cost of the calls (the table).
+    """
+    nodes = [(None, 'shaper')]
+    with contextlib.ExitStack() as stack:
+        if args.baseline:
+            root = stack.enter_context(tempfile.TemporaryDirectory(prefix='peis_baseline_'))
+            export_tree(args.baseline, root)
+            nodes.append((root, f'shaper @ {args.baseline}'))
+        rows = []
+        for round_index in range(args.rounds):
+            for calls in (None,) + PARAMETER_CALLS:
+                for root, label in nodes:
+                    row = timer_trial(driver, domain_id, 'shaper', 'single_threaded',
+                                      args.params_seconds, calls is not None, root=root,
+                                      label=label, calls=calls)
+                    row.update(calls=calls or '-', round=round_index)
+                    rows.append(row)
+    return rows
+
+
+def params_table(rows):
+    """Return the Markdown lines of the missed ticks per parameter call."""
+    lines = ['| node | calls every 100 ms | runs | calls sent / answered | missed ticks '
+             '(stamps), sum | excess over no calls, per call | call round trip p50 / max '
+             '(ms) | load |',
+             '|---|---|---:|---|---:|---:|---|---:|']
+    for label in dict.fromkeys(row['kind'] for row in rows):
+        mine = [row for row in rows if row['kind'] == label]
+        quiet = {row['round']: row['missed_stamps'] for row in mine if row['calls'] == '-'}
+        for calls in ('-',) + PARAMETER_CALLS:
+            runs = [row for row in mine if row['calls'] == calls]
+            if not runs:
+                continue
+            missed = sum(row['missed_stamps'] for row in runs)
+            sent = sum(row['retunes']['sent'] for row in runs)
+            answered = sum(row['retunes']['accepted'] + row['retunes']['refused']
+                           for row in runs)
+            excess = sum(row['missed_stamps'] - quiet.get(row['round'], 0) for row in runs)
+            per_call = f'{excess / sent:+.3f}' if sent else '-'
+            trips = [row['retune_round_trip_ms'] for row in runs if row['retune']]
+            trip = (f'{np.median([t[0] for t in trips]):.1f} / {max(t[2] for t in trips):.1f}'
+                    if trips else '-')
+            loads = ', '.join(f'{row["load"]:.1f}' for row in runs)
+            lines.append(f'| {label} | {calls} | {len(runs)} | '
+                         f'{sent} / {answered if sent else "-"} | {missed} | {per_call} | '
+                         f'{trip} | {loads} |')
+    return lines
 
 
 def export_tree(ref, directory):
@@ -1006,12 +1229,15 @@ def main():
     parser.add_argument('--latency-rounds', type=int, default=3)
     parser.add_argument('--latency-seconds', type=float, default=5.0)
     parser.add_argument('--cpu-seconds', type=float, default=8.0)
+    parser.add_argument('--workload-seconds', type=float, default=8.0)
     parser.add_argument('--capacity-seconds', type=float, default=2.0)
     parser.add_argument('--capacity-refine', type=int, default=3)
     parser.add_argument('--axes-seconds', type=float, default=3.0)
     parser.add_argument('--timer-seconds', type=float, default=60.0)
     parser.add_argument('--option-seconds', type=float, default=20.0,
                         help='timer runs of the executor options and the passthrough')
+    parser.add_argument('--params-seconds', type=float, default=10.0,
+                        help='timer runs of the params section')
     parser.add_argument('--shutdown-repeat', type=int, default=2)
     parser.add_argument('--baseline', metavar='GIT_REF',
                         help='also time the shaper of this commit (git archive) in the timer '
@@ -1024,9 +1250,10 @@ def main():
     args = parser.parse_args()
     if args.quick:
         args.rounds, args.latency_seconds, args.cpu_seconds = 1, 1.0, 2.0
+        args.workload_seconds = 2.0
         args.latency_rounds = 1
         args.capacity_seconds, args.capacity_refine, args.axes_seconds = 1.0, 0, 1.0
-        args.timer_seconds = args.option_seconds = 3.0
+        args.timer_seconds = args.option_seconds = args.params_seconds = 3.0
         args.shutdown_repeat = 1
     facts = machine()
     started = time.perf_counter()
@@ -1045,6 +1272,10 @@ def main():
             if 'cpu' in args.only:
                 rows = results['cpu'] = bench_cpu(driver, domain_id, args)
                 tables.append(('CPU, timer mode at 1 kHz', cpu_table(rows, args.input_hz)))
+            if 'workloads' in args.only:
+                rows = results['workloads'] = bench_workloads(driver, domain_id, args)
+                tables.append(('Workloads at 1 kHz, default configuration against the '
+                               'passthrough', workloads_table(rows, args.workload_seconds)))
             if 'capacity' in args.only:
                 result = results['capacity'] = bench_capacity(driver, domain_id, args)
                 tables.append(('Capacity: highest input rate with zero loss',
@@ -1057,6 +1288,9 @@ def main():
                 with idle_load(os.environ.get('BENCH_IDLE_LOAD', '')):
                     rows = results['timer'] = bench_timer(driver, domain_id, args)
                 tables.append(('Timer quality at 1 kHz', timer_table(rows)))
+            if 'params' in args.only:
+                rows = results['params'] = bench_params(driver, domain_id, args)
+                tables.append(('Missed ticks per parameter call at 1 kHz', params_table(rows)))
             if 'shutdown' in args.only:
                 rows = results['shutdown'] = bench_shutdown(driver, domain_id, args)
                 tables.append(('Shutdown under 1 kHz traffic', shutdown_table(rows)))
