@@ -20,7 +20,7 @@ import statistics
 import time
 
 import numpy as np
-from peis_ros import sensitivity, shapers
+from peis_ros import pei, sensitivity, shapers
 from scipy import optimize
 
 WN = 2.0 * math.pi * 5.0
@@ -29,10 +29,19 @@ WN = 2.0 * math.pi * 5.0
 PEI3_UNLOADED_S = 3.3e-3
 
 
+def cold():
+    """Forget the exact PEI perturbations solved so far (pei caches them per design)."""
+    solve = getattr(pei, '_solve_exact', None)
+    if hasattr(solve, 'cache_clear'):
+        solve.cache_clear()
+
+
 def timed(fn, repeat):
-    """Return the list of wall times (s) of ``repeat`` calls of fn."""
+    """Return the list of wall times (s) of ``repeat`` calls of fn, each a design from cold."""
     out = []
     for _ in range(repeat):
+        # Every call designs: a cache hit of an earlier repeat would time a table look-up.
+        cold()
         t0 = time.perf_counter()
         fn()
         out.append(time.perf_counter() - t0)
