@@ -80,7 +80,7 @@ figures: $(STAMP)
 # Mutation testing of the pure core and the codecs (mutmut, configured in setup.cfg), one
 # module at a time; results are cached in mutants/ (a rerun only runs what changed). Long: see
 # docs/mutation.md. MUTATION_MODULES=streaming narrows it.
-MUTATION_MODULES ?= streaming channels discrete plant sensitivity shapers
+MUTATION_MODULES ?= sensitivity discrete channels impulse_train pei shapers plant streaming
 mutation: $(STAMP)
 	$(PY) -m pip install --disable-pip-version-check -q -r requirements-mutation.txt
 	for module in $(MUTATION_MODULES); do \

@@ -12,8 +12,9 @@ import re
 import subprocess
 import sys
 
+from figure_checks import assert_curves_drawn
 import numpy as np
-from peis_ros import demo
+from peis_ros import demo, plotting
 from peis_ros.discrete import discretize
 from peis_ros.sensitivity import residual_vibration
 from peis_ros.shapers import make_shaper
@@ -75,7 +76,9 @@ def test_short_demo_reduces_vibration_as_designed(ros_domain_id, tmp_path):
     # At the design frequency the mode is left still.
     assert rows[2][4] / 100.0 < MARGIN
     assert re.search(r'node output vs core shape_signal .* \(equal\)', done.stdout), done.stdout
-    assert output.read_bytes().startswith(b'\x89PNG\r\n\x1a\n')
+    # The figure shows the shaped setpoint (COLORS[0]) and the shaped deflection (COLORS[1])
+    # as curves, not only a PNG header (test_plotting checks demo_figure's data).
+    assert_curves_drawn(output, plotting.COLORS[:2], 150)
     # The progress line went to stderr, the table to stdout.
     assert '[peis_demo]' in done.stderr and '[peis_demo] t =' not in done.stdout
 

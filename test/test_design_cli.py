@@ -12,8 +12,9 @@ import re
 import subprocess
 import sys
 
+from figure_checks import assert_curves_drawn, colour_pixels, line_colours
 import numpy as np
-from peis_ros import design, shapers
+from peis_ros import design, figures, plotting, shapers
 from peis_ros.discrete import discretize
 from peis_ros.params import build_shaper, NODE_PARAMETERS, SHAPER_PARAMETERS, ShaperConfig
 from peis_ros.sensitivity import insensitivity, residual_vibration
@@ -23,7 +24,8 @@ import yaml
 
 ZETA, OMEGA_N, VTOL = 0.1, 62.83, 0.05
 BASE = ['--zeta', str(ZETA), '--omega-n', str(OMEGA_N), '--vtol', str(VTOL)]
-PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
+# Pixels of its colour a curve leaves at plotting.DPI (test_plotting.py measured them).
+CURVE_PIXELS = 150
 
 
 def run_cli(capsys, *args):
@@ -164,7 +166,7 @@ def test_yaml_is_a_parameter_file_for_the_node(capsys, args):
 
 
 def test_plots_are_written(capsys, tmp_path):
-    """--plot (linear and log) and --step-plot write non-empty PNG files."""
+    """--plot (linear and log) and --step-plot draw every curve they name."""
     sensitivity = tmp_path / 'plots' / 'sensitivity.png'
     log = tmp_path / 'log.png'
     steps = tmp_path / 'steps.png'
@@ -177,21 +179,57 @@ def test_plots_are_written(capsys, tmp_path):
     assert status == 0, first
     status, _, second = run_cli(capsys, *BASE, '--shaper', 'ei', '--plot', str(log), '--log')
     assert status == 0, second
-    for path in (sensitivity, log, steps):
-        data = path.read_bytes()
-        assert data.startswith(PNG_SIGNATURE)
-        assert len(data) > 10_000
+    # The curves by their colours (plotting.COLORS in drawing order; the discrete realization
+    # dashed in the design's colour): PEI-IS2, its 200 Hz taps, ZVDD, 2H-EI; the steps of
+    # PEI-IS2, ZVDD and 2H-EI; 2H-EI, ZVDD and PEI-IS2 on the log plot. A missing curve
+    # leaves its colour absent (a legend swatch is far below CURVE_PIXELS).
+    colours = plotting.COLORS
+    for path, drawn in ((sensitivity, [colours[0], colours[2], colours[3]]),
+                        (steps, colours[:3]), (log, colours[:3])):
+        assert_curves_drawn(path, drawn, CURVE_PIXELS)
         assert f'wrote {path}' in first + second
+    # Nothing else in the palette (the discrete curve is not drawn in a colour of its own).
+    assert colour_pixels(sensitivity, colours[1]) < CURVE_PIXELS / 2
 
 
-def test_figures_subcommand_writes_every_figure(capsys, tmp_path):
-    """``figures OUTDIR --quick`` writes all the paper-style figures."""
+def test_figures_subcommand_writes_every_figure(capsys, tmp_path, monkeypatch):
+    """``figures OUTDIR --quick`` writes all the paper-style figures, each with its curves."""
+    saved = {}
+    save = plotting.save
+
+    def recording_save(figure, path, *args, **kwargs):
+        saved[os.path.basename(path)] = figure
+        return save(figure, path, *args, **kwargs)
+
+    monkeypatch.setattr(plotting, 'save', recording_save)
     status, out, err = run_cli(capsys, 'figures', str(tmp_path / 'figs'), '--quick')
     assert status == 0, err
+    assert sorted(saved) == sorted(design.FIGURES)
+    # Curves with data per axis: several eps (FIGURE_TOLERANCES) per sensitivity figure; ZVD^k,
+    # EI and PEI-IS per insensitivity sweep; per step row the unshaped step and those three,
+    # their three residuals in the zoom; continuous, exact, linear and round at each rate.
+    several = len(figures.FIGURE_TOLERANCES)
+    expected = {**{f'sensitivity_pei{h}.png': [several] for h in (1, 2, 3)},
+                **{f'insensitivity_{h}hump.png': [3] for h in (1, 2, 3)},
+                **{f'step_{h}hump.png': [4, 3] * 3 for h in (1, 2, 3)},
+                'discrete_pei3.png': [4, 4]}
     for name in design.FIGURES:
         path = tmp_path / 'figs' / name
-        assert path.read_bytes().startswith(PNG_SIGNATURE), name
         assert f'wrote {path}' in out
+        figure = saved[name]
+        curves = [[line for line in axis.get_lines() if len(line.get_xdata()) > 2]
+                  for axis in figure.axes]
+        assert [len(lines) for lines in curves] == expected[name], name
+        for lines in curves:
+            for line in lines:
+                # Drawn: finite (NaN only where a shaper is undefined, on the sweeps).
+                finite = np.isfinite(np.asarray(line.get_ydata(), dtype=float))
+                assert finite.mean() >= (0.5 if 'insensitivity' in name else 1.0), \
+                    (name, line.get_label())
+        coloured = [colour for colour in line_colours(figure) if colour in
+                    {c.lower() for c in plotting.COLORS}]
+        # --quick renders at 50 dpi: a quarter of the pixels.
+        assert_curves_drawn(path, coloured, CURVE_PIXELS / 6)
 
 
 @pytest.mark.parametrize('args, reason', [

@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 
+from figure_checks import assert_curves_drawn
 import numpy as np
 from peis_ros import identify_cli
 from peis_ros.identify import damped_sinusoids
@@ -62,7 +63,8 @@ def test_yaml_is_a_shaper_parameter_file_for_the_strongest_mode(two_mode_csv, tm
     assert parameters['omega_n'] == pytest.approx(2 * math.pi * 3.0, rel=0.005)
     assert parameters['zeta'] == pytest.approx(0.02, rel=0.15)
     assert '7.5' in done.stdout  # the other mode, as a comment
-    assert (tmp_path / 'fit.png').read_bytes().startswith(b'\x89PNG')
+    # The fitted model (dashed, matplotlib's first colour) is drawn, not only a PNG header.
+    assert_curves_drawn(tmp_path / 'fit.png', ['C0'], 150)
     from peis_ros.params import SHAPER_PARAMETERS, check_value
     specs = {spec.name: spec for spec in SHAPER_PARAMETERS}
     for name, value in parameters.items():

@@ -8,6 +8,7 @@ as it was.
 """
 
 import math
+import time
 import zlib
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -92,20 +93,30 @@ def test_every_channel_type_equals_core_shape_signal(node, channel, kind):
         np.testing.assert_array_equal(outputs[0], full[0])
 
 
+def _stamp_ns(header):
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
 def test_joint_state_keeps_names_and_updates_stamps(node):
-    driver = node.drivers['joints']
-    if driver.rest is None:
-        driver.drive_settled(np.zeros((1, driver.n_axes)), node.hold)
-    last = driver.received[-1]
+    # The node stamps its outputs with its clock (ROS time = the system time, no sim time):
+    # each stamp lies between the publish of its input and its receipt here, and the stamps of
+    # a sequence increase. (Inputs carry no stamp: an echoed or a zero stamp fails.)
+    for name in ('joints', 'stamped'):
+        driver = node.drivers[name]
+        rest = driver.rest if driver.rest is not None else np.zeros(driver.n_axes)
+        start = len(driver.received)
+        before_ns = time.time_ns()
+        driver.drive_settled(rest[np.newaxis, :], 2)
+        after_ns = time.time_ns()
+        stamps = [_stamp_ns(message.header) for message in driver.received[start:]]
+        assert len(stamps) == 3, name
+        assert before_ns <= stamps[0] and stamps[-1] <= after_ns, (name, before_ns, stamps,
+                                                                   after_ns)
+        assert stamps == sorted(stamps), name
+        assert driver.received[-1].header.frame_id == 'base'
+    last = node.drivers['joints'].received[-1]
     assert list(last.name) == JOINTS  # the configured order, whatever the input order
-    assert last.header.frame_id == 'base'
-    assert last.header.stamp.sec > 0
     assert len(last.effort) == 0
-    stamped = node.drivers['stamped']
-    if stamped.rest is None:
-        stamped.drive_settled(np.zeros((1, 6)), node.hold)
-    assert stamped.received[-1].header.frame_id == 'base'
-    assert stamped.received[-1].header.stamp.sec > 0
 
 
 def _joint_state(names, positions, velocities=()):

@@ -56,8 +56,18 @@ def _assert_shaped_from_zero(outputs, parameters, command):
     return held
 
 
+def _missed_ticks(node):
+    """Return the node's missed ticks since it started (its next /diagnostics report)."""
+    count = len(node['diagnostics'])
+    node['graph'].spin_until(lambda: len(node['diagnostics']) > count, 5.0, '/diagnostics')
+    shaper = node['diagnostics'][-1].status[0]
+    assert shaper.name.endswith('shaper'), shaper.name
+    return int({kv.key: kv.value for kv in shaper.values}['missed_ticks'])
+
+
 def _crane_harness(process, graph):
-    harness = {'graph': graph, 'out': graph.subscribe(TwistStamped, '/cmd_vel_shaped')}
+    harness = {'graph': graph, 'out': graph.subscribe(TwistStamped, '/cmd_vel_shaped'),
+               'diagnostics': graph.subscribe(DiagnosticArray, '/diagnostics')}
     graph.wait_for_publisher('/cmd_vel_shaped')
     harness['in'] = graph.publisher(TwistStamped, '/cmd_vel')
     harness['parameters'] = graph.shaper_parameters()
@@ -74,8 +84,11 @@ def test_crane_first_velocity_command_is_shaped_from_zero():
         # PEI-IS3's first impulse at zeta=0 is about 0.16: the first command is ~0.08 m/s.
         assert 0.0 < outputs[0][0] < 0.25, outputs[0]
         held = _assert_shaped_from_zero(outputs, node['parameters'], command)
-        # input_timeout_s=0.5 at 50 Hz: about 25 ticks of the command, then a shaped stop.
-        assert 15 <= held <= 45, held
+        # input_timeout_s=0.5 at 50 Hz: about 25 ticks of the command, then a shaped stop;
+        # fewer by the ticks a loaded machine made the node miss (the timeout runs on the
+        # clock).
+        missed = _missed_ticks(node)
+        assert 15 - missed <= held <= 45, (held, missed)
         [describe] = graph.call(graph.parameters().describe_parameters(
             ['trolley.interface'])).descriptors
         assert describe.read_only
@@ -116,7 +129,9 @@ def test_velocity_array_starts_at_zero_and_stops_shaped_position_holds(two_chann
                      'outputs')
     outputs = np.array([m.data for m in node['speed']])
     held = _assert_shaped_from_zero(outputs, node['parameters'], speed)
-    assert 20 <= held <= 50, held  # input_timeout_s=0.3 at 100 Hz
+    # input_timeout_s=0.3 at 100 Hz, less the ticks missed on a loaded machine.
+    missed = _missed_ticks(node)
+    assert 20 - missed <= held <= 50, (held, missed)
     np.testing.assert_array_equal(outputs[-1], np.zeros(2))
     for msg in node['place']:
         np.testing.assert_array_equal(msg.data, place)

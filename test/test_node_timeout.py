@@ -70,6 +70,23 @@ def _channel_status(node, channel):
     raise AssertionError(f'no status of channel {channel}')
 
 
+def _missed_ticks(node):
+    """Return the node's missed ticks since it started (its next /diagnostics report)."""
+    count = len(node['diagnostics'])
+    node['graph'].spin_until(lambda: len(node['diagnostics']) > count, 5.0, '/diagnostics')
+    shaper = node['diagnostics'][-1].status[0]
+    assert shaper.name.endswith('shaper'), shaper.name
+    return int({kv.key: kv.value for kv in shaper.values}['missed_ticks'])
+
+
+def _spin_until_stopped(node, ticks=20):
+    """Spin until the last ``ticks`` velocity outputs are all zero (the shaped stop ended)."""
+    def stopped():
+        last = node['vel'][-ticks:]
+        return len(last) == ticks and not any(np.any(_twist_values(m)) for m in last)
+    node['graph'].spin_until(stopped, 20.0, 'the shaped stop')
+
+
 def test_quiet_velocity_source_is_stopped_shaped_and_positions_hold(node):
     graph = node['graph']
     command = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.5])
@@ -77,7 +94,9 @@ def test_quiet_velocity_source_is_stopped_shaped_and_positions_hold(node):
     node['pos_in'].publish(build_message('float64_multi_array', position))
     node['vel_in'].publish(build_message('twist', command))
     graph.spin_until(lambda: len(node['vel']) > 0 and len(node['pos']) > 0, 10.0, 'outputs')
-    graph.spin(TIMEOUT_S + 0.5)
+    # Until the shaped stop has come and stayed a few ticks (not a fixed time: a loaded
+    # machine runs fewer ticks in it).
+    _spin_until_stopped(node)
     outputs = np.array([_twist_values(m) for m in node['vel']])
     # A velocity channel rests at zero: the command is shaped from 0 (the first output is
     # the first impulse's share of it, not a jump to it), held, then stopped shaped.
@@ -88,8 +107,12 @@ def test_quiet_velocity_source_is_stopped_shaped_and_positions_hold(node):
     assert np.all(np.abs(outputs[0][moving]) < 0.9 * np.abs(command[moving])), outputs[0]
     held = int(np.argmax(np.any(np.abs(outputs - rise) > 1e-12, axis=1)))
     assert held > 0, 'the velocity never left the shaped command'
-    # Held for the timeout, give or take a few ticks of scheduling.
-    assert 0.7 * TIMEOUT_S * RATE_HZ <= held <= 1.6 * TIMEOUT_S * RATE_HZ, held
+    # Held for the timeout, give or take a few ticks of scheduling: at most its ticks and one
+    # (ticks are never closer than a period), at least those less the ticks the node missed
+    # (a loaded machine; the timeout runs on the clock, not on ticks).
+    missed = _missed_ticks(node)
+    assert 0.7 * TIMEOUT_S * RATE_HZ - missed <= held <= 1.6 * TIMEOUT_S * RATE_HZ, \
+        (held, missed)
     signal = np.vstack([np.repeat([command], held, axis=0), np.zeros((len(outputs) - held, 6))])
     expected = oracle(node['parameters'], signal, initial=zeros)
     np.testing.assert_allclose(outputs, expected, rtol=0, atol=1e-12)
@@ -106,7 +129,7 @@ def test_quiet_velocity_source_is_stopped_shaped_and_positions_hold(node):
     node['vel_in'].publish(build_message('twist', again))
     graph.spin_until(lambda: np.array_equal(_twist_values(node['vel'][-1]), again), 5.0,
                      'the new command')
-    graph.spin(TIMEOUT_S + 0.5)
+    _spin_until_stopped(node)
     np.testing.assert_array_equal(_twist_values(node['vel'][-1]), np.zeros(6))
     assert _channel_status(node, 'vel')['input_timeouts'] == '2'
 
@@ -121,9 +144,11 @@ def test_zero_turns_the_timeout_off(node):
         graph.spin_until(lambda: np.array_equal(_twist_values(node['vel'][-1]), command), 5.0,
                          'the command')
         count = len(node['vel'])
-        graph.spin(2 * TIMEOUT_S + 0.2)
+        # Twice the timeout's ticks (counted, not timed: more time if the machine is loaded).
+        graph.spin_until(lambda: len(node['vel']) > count + 2 * TIMEOUT_S * RATE_HZ, 20.0,
+                         'ticks for twice the timeout')
         later = [_twist_values(m) for m in node['vel'][count:]]
-        assert len(later) > TIMEOUT_S * RATE_HZ
+        assert len(later) > 2 * TIMEOUT_S * RATE_HZ
         np.testing.assert_array_equal(later, [command] * len(later))
     finally:
         graph.set_parameters([Parameter('input_timeout_s', value=TIMEOUT_S)])

@@ -171,10 +171,37 @@ class TestDefaultConfigTimerMode:
         node['start'] = target
 
     def test_keeps_publishing_at_rate_when_settled(self, node):
+        """
+        Settled, the node goes on publishing the held input at rate_hz, one message a tick.
+
+        Counted by the node between two /diagnostics reports, timed by their stamps (the node's
+        clock), so a loaded machine's late deliveries cannot blur the count: every tick
+        published, and the ticks with those the node reports missed fill the interval at
+        100 Hz. Missed ticks are load, up to a bound: a node that misses half its ticks (a
+        timer at half the rate, say) fails.
+        """
+        graph = node['graph']
+
+        def report(after):
+            graph.spin_until(lambda: len(node['diagnostics']) > after, 5.0, '/diagnostics')
+            message = node['diagnostics'][-1]
+            shaper, channel = ({kv.key: kv.value for kv in status.values}
+                               for status in message.status[:2])
+            stamp = message.header.stamp
+            return (stamp.sec + 1e-9 * stamp.nanosec, int(shaper['ticks']),
+                    int(shaper['missed_ticks']), int(channel['published']))
+
         count = len(node['outputs'])
-        node['graph'].spin(1.0)
-        published = len(node['outputs']) - count
-        assert 70 <= published <= 130, published
+        start_s, ticks_0, missed_0, published_0 = report(len(node['diagnostics']))
+        end_s, ticks_1, missed_1, published_1 = report(len(node['diagnostics']) + 1)
+        ticks, missed = ticks_1 - ticks_0, missed_1 - missed_0
+        slots = 100.0 * (end_s - start_s)
+        assert slots > 150.0  # two report periods
+        # Each count is read when its report is made: a tick may fall between two reads.
+        assert abs((published_1 - published_0) - ticks) <= 1, (published_1 - published_0, ticks)
+        assert abs(ticks + missed - slots) <= 3.0, (ticks, missed, slots)
+        assert missed <= 0.5 * slots, (missed, slots)
+        assert len(node['outputs']) > count
         np.testing.assert_array_equal(node['outputs'][-1].data, node['start'])
 
     def test_publish_when_settled_false_publishes_only_moves(self, node):
@@ -203,29 +230,50 @@ class TestDefaultConfigTimerMode:
             graph.set_parameters([Parameter('publish_when_settled', value=True)])
 
     def test_diagnostics_count_timer_overruns(self, node):
-        """A node stopped for 0.3 s (30 periods at 100 Hz) counts one late tick, 29 missed."""
+        """
+        A node stopped for 0.3 s (30 periods at 100 Hz) counts a late tick and ~29 missed.
+
+        The bounds hold on a loaded machine: the stop is timed here (the node is stopped at
+        least from SIGSTOP's return to SIGCONT, at most from before SIGSTOP to after SIGCONT's
+        return), and what the load makes the node miss anyway is measured over as many
+        reports just before (the baseline), allowed twice (load varies from window to window).
+        A count of one per stop, or of every tick twice, still fails on a quiet machine.
+        """
         graph = node['graph']
+        rate_hz = 100.0
 
         def shaper_values(after: int):
             graph.spin_until(lambda: len(node['diagnostics']) > after, 5.0, '/diagnostics')
             status = node['diagnostics'][-1].status[0]
             return {kv.key: kv.value for kv in status.values}
 
-        before = shaper_values(len(node['diagnostics']))
-        assert before['mode'] == 'timer'
+        def missed(values):
+            return int(values['missed_ticks'])
+
+        first = shaper_values(len(node['diagnostics']))
+        assert first['mode'] == 'timer'
+        # The measured window below spans two to three reports: the baseline spans three.
+        before = shaper_values(len(node['diagnostics']) + 2)
+        background = missed(before) - missed(first)
         count = len(node['diagnostics'])
         pid = node['process'].process.pid
+        outer_start = time.monotonic()
         os.kill(pid, signal.SIGSTOP)
+        inner_start = time.monotonic()
         try:
             time.sleep(0.3)
         finally:
+            inner_end = time.monotonic()
             os.kill(pid, signal.SIGCONT)
+            outer_end = time.monotonic()
         # The first report after the stop may have been due during it: take the second.
         after = shaper_values(count + 1)
         overruns = int(after['timer_overruns']) - int(before['timer_overruns'])
-        missed = int(after['missed_ticks']) - int(before['missed_ticks'])
+        counted = missed(after) - missed(before)
+        low = int((inner_end - inner_start) * rate_hz) - 2
+        high = int((outer_end - outer_start) * rate_hz) + 2 * background + 3
         assert overruns >= 1
-        assert 24 <= missed <= 36, missed
+        assert low <= counted <= high, (counted, low, high, background)
         assert int(after['ticks']) > int(before['ticks'])
 
 

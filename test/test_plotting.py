@@ -4,15 +4,18 @@ import math
 import subprocess
 import sys
 
+from figure_checks import assert_curves_drawn, colour_pixels, line_colours
 import numpy as np
 from peis_ros import plotting
 from peis_ros.discrete import discretize
-from peis_ros.sensitivity import sensitivity_curve
-from peis_ros.shapers import make_shaper
+from peis_ros.sensitivity import sensitivity_curve, step_response
+from peis_ros.shapers import ImpulseTrain, make_shaper
 import pytest
 
-PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 ZETA, OMEGA_N = 0.05, 2.0 * math.pi
+# Pixels of its colour a curve across the axes leaves at plotting.DPI (measured: 400-8000; a
+# legend swatch alone: < 60).
+CURVE_PIXELS = 150
 
 
 def shapers():
@@ -35,10 +38,22 @@ def test_sensitivity_figure_draws_every_curve_the_vtol_line_and_the_band(tmp_pat
                                sensitivity_curve(shapers()[0][1], ZETA, OMEGA_N, ratios))
     assert any('insensitivity' in text.get_text() for text in axis.get_legend().get_texts())
     assert 'rad/s' in axis.get_xlabel()
+    for line, (_, shaper) in zip(axis.get_lines(), shapers()):
+        np.testing.assert_allclose(line.get_ydata(),
+                                   sensitivity_curve(shaper, ZETA, OMEGA_N, ratios))
+        np.testing.assert_array_equal(line.get_xdata(), ratios)
+    assert len(line_colours(figure)) == 3
     with pytest.raises(FileNotFoundError):
         plotting.save(figure, str(tmp_path / 'a' / 'sensitivity.png'))
     path = plotting.save(figure, str(tmp_path / 'a' / 'sensitivity.png'), make_dirs=True)
-    assert open(path, 'rb').read(8) == PNG_SIGNATURE
+    # The PNG shows every curve: each one's colour covers a curve's worth of pixels...
+    assert_curves_drawn(path, line_colours(figure), CURVE_PIXELS)
+    # ...which a curve drawn empty (its legend entry left) does not.
+    axis.get_lines()[2].set_ydata(np.full(len(ratios), math.nan))
+    plotting.save(figure, str(tmp_path / 'empty.png'))
+    assert colour_pixels(tmp_path / 'empty.png', plotting.COLORS[2]) < CURVE_PIXELS / 2
+    with pytest.raises(AssertionError, match='curves missing'):
+        assert_curves_drawn(tmp_path / 'empty.png', [plotting.COLORS[2]], CURVE_PIXELS)
 
 
 def test_log_scale_clips_notches_to_the_floor():
@@ -51,30 +66,65 @@ def test_log_scale_clips_notches_to_the_floor():
 
 
 def test_step_figure_has_a_row_per_frequency_ratio(tmp_path):
-    """Step responses: one row (response, zoom) per ratio, time axis in s."""
-    figure = plotting.step_figure(shapers(), ZETA, OMEGA_N, (0.7, 1.0, 1.3), duration=4.0,
+    """Step responses: one row (response, zoom) per ratio, the core's responses, time in s."""
+    ratios = (0.7, 1.0, 1.3)
+    figure = plotting.step_figure(shapers(), ZETA, OMEGA_N, ratios, duration=4.0,
                                   samples=200)
     assert len(figure.axes) == 6
     assert figure.axes[-2].get_xlabel().startswith('time (s)')
-    labels = [line.get_label() for line in figure.axes[0].get_lines()]
-    assert labels[:2] == ['unshaped', 'PEI-IS2']
-    plotting.save(figure, str(tmp_path / 'steps.png'))
-    assert (tmp_path / 'steps.png').stat().st_size > 10_000
+    t = np.linspace(0.0, 4.0, 200)
+    late = t >= max(shaper.times[-1] for _, shaper in shapers())
+    curves = [('unshaped', ImpulseTrain.identity())] + shapers()
+    for row, ratio in enumerate(ratios):
+        axis, zoom = figure.axes[2 * row], figure.axes[2 * row + 1]
+        lines = [line for line in axis.get_lines() if len(line.get_xdata()) > 2]
+        assert [line.get_label() for line in lines] == [label for label, _ in curves]
+        for line, (label, shaper) in zip(lines, curves):
+            expected = step_response(shaper, ZETA, OMEGA_N, t, ratio)
+            np.testing.assert_allclose(line.get_ydata(), expected, err_msg=label)
+        # The zoom: every shaped residual y - 1 after the last impulse (not the unshaped one).
+        zoomed = [line for line in zoom.get_lines() if len(line.get_xdata()) > 2]
+        assert len(zoomed) == len(shapers())
+        for line, (label, shaper) in zip(zoomed, shapers()):
+            np.testing.assert_allclose(
+                line.get_ydata(), step_response(shaper, ZETA, OMEGA_N, t, ratio)[late] - 1.0,
+                atol=1e-15, err_msg=label)
+    path = plotting.save(figure, str(tmp_path / 'steps.png'))
+    assert_curves_drawn(path, line_colours(figure), CURVE_PIXELS)
 
 
 def test_insensitivity_and_demo_figures_save(tmp_path):
-    """The insensitivity sweep (NaN allowed) and the demo figure save as PNG."""
-    figure = plotting.insensitivity_figure([0.0, 0.05, 0.1], [('a', [0.5, 0.6, math.nan])],
+    """The insensitivity sweep (NaN allowed) and the demo figure: their data, drawn."""
+    zetas, values = [0.0, 0.05, 0.1], [0.5, 0.6, math.nan]
+    figure = plotting.insensitivity_figure(zetas, [('a', values), ('b', [0.4, 0.3, 0.2])],
                                            vtol=0.05, title='sweep')
+    lines = figure.axes[0].get_lines()
+    assert [line.get_label() for line in lines] == ['a', 'b']
+    np.testing.assert_array_equal(lines[0].get_ydata(), values)  # NaN kept: a gap
+    np.testing.assert_array_equal(lines[1].get_xdata(), zetas)
     plotting.save(figure, str(tmp_path / 'sweep.png'))
+    # Three points, two segments: fewer pixels than a dense curve.
+    assert_curves_drawn(tmp_path / 'sweep.png', plotting.COLORS[:2], CURVE_PIXELS / 3)
     t = np.arange(100) / 100.0
     raw = (t > 0.2).astype(float)
-    figure = plotting.demo_figure(t, raw, raw, [('mode', np.sin(t), 0.1 * np.sin(t))],
+    shaped = np.clip((t - 0.2) / 0.3, 0.0, 1.0)
+    deflection_raw, deflection_shaped = np.sin(6 * t), 0.1 * np.sin(6 * t)
+    figure = plotting.demo_figure(t, raw, shaped, [('mode', deflection_raw, deflection_shaped)],
                                   marks=[(0.2, 'rest')])
     assert len(figure.axes) == 2
+    commands, mode = figure.axes
+    curves = [line for line in commands.get_lines() if len(line.get_xdata()) > 2]
+    np.testing.assert_array_equal(curves[0].get_ydata(), raw)
+    np.testing.assert_array_equal(curves[1].get_ydata(), shaped)
+    curves = [line for line in mode.get_lines() if len(line.get_xdata()) > 2]
+    np.testing.assert_array_equal(curves[0].get_ydata(), deflection_raw)
+    np.testing.assert_array_equal(curves[1].get_ydata(), deflection_shaped)
+    assert [line.get_xdata()[0] for line in mode.get_lines() if line.get_linestyle() == ':'
+            and len(line.get_xdata()) == 2] == [0.2]
     plotting.save(figure, str(tmp_path / 'demo.png'))
-    for name in ('sweep.png', 'demo.png'):
-        assert (tmp_path / name).read_bytes().startswith(PNG_SIGNATURE)
+    # The coloured curves by their pixels (the grey ones share their greys with antialiased
+    # text: their data is checked above).
+    assert_curves_drawn(tmp_path / 'demo.png', plotting.COLORS[:2], CURVE_PIXELS)
 
 
 def test_plotting_never_imports_pyplot():

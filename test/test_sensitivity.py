@@ -274,3 +274,49 @@ def test_bad_mode_arguments():
         sensitivity.sensitivity_curve(train, 0.1, -1.0, [1.0])
     with pytest.raises(ValueError, match='vtol'):
         sensitivity.insensitivity(train, 0.1, WN, 0.0)
+
+
+def test_tolerable_bands_hump_margin_splits_or_ends_the_band():
+    # Killed mutants of the band walk (docs/mutation.md): a hump up to (1 + hump_margin) vtol
+    # (0.25: 1.25 vtol) splits the band, a higher one ends it; the margin is the default.
+    zeta, vtol = 0.0, 0.05
+    design = shapers.pei_parameters(zeta, vtol, 1)
+    low = shapers.pei_from_perturbations(1, design.eps * 1.05, zeta=zeta, omega_n=WN)
+    high = shapers.pei_from_perturbations(1, design.eps * 1.3, zeta=zeta, omega_n=WN)
+    assert 1.0 < sensitivity.residual_vibration(low, zeta, WN) / vtol < 1.25
+    assert 1.25 < sensitivity.residual_vibration(high, zeta, WN) / vtol < 2.25
+    assert len(sensitivity.tolerable_bands(low, zeta, WN, vtol)) == 2
+    [band] = sensitivity.tolerable_bands(high, zeta, WN, vtol)
+    assert band[1] < 1.0  # the lower one (the first notch's), the part above 1 cut off
+    assert len(sensitivity.tolerable_bands(high, zeta, WN, vtol, hump_margin=1.0)) == 2
+
+
+@pytest.mark.parametrize('zeta, omega_n, vtol, message', [
+    (0.0, -1.0, 0.05, 'omega_n=-1.0 rad/s must be finite and > 0'),
+    (0.0, math.nan, 0.05, 'omega_n=nan rad/s'),
+    (1.0, WN, 0.05, r'zeta=1.0 must be in \[0, 1\)'),
+    (0.0, WN, 0.0, r'vtol=0.0 must be in \(0, 1\)'),
+    (0.0, WN, 1.0, r'vtol=1.0 must be in \(0, 1\)'),
+])
+def test_tolerable_bands_refuse_bad_mode_and_vtol(zeta, omega_n, vtol, message):
+    with pytest.raises(ValueError, match=message):
+        sensitivity.tolerable_bands(shapers.zv(zeta=0.0, omega_n=WN), zeta, omega_n, vtol)
+
+
+def test_tolerable_bands_stop_at_max_ratio():
+    # A band reaching max_ratio ends at the walk's last point below it (1 + 50 steps of 1e-3
+    # here), its lower edge as without the limit; beyond 2000 steps the walk goes on.
+    zvdd = shapers.zvd(2, zeta=0.0, omega_n=WN)
+    [(lo, hi)] = sensitivity.tolerable_bands(zvdd, 0.0, WN, 0.05)
+    assert hi > 1.2
+    [(lo_limited, hi_limited)] = sensitivity.tolerable_bands(zvdd, 0.0, WN, 0.05,
+                                                             max_ratio=1.0505)
+    assert lo_limited == pytest.approx(lo, abs=1e-12)
+    assert hi_limited == pytest.approx(1.05, abs=1e-12)
+    # A walk of more than 2000 steps, past humps below (1 + hump_margin) vtol: undamped ZV's
+    # V(r) = |cos(pi r / 2)| never exceeds 1.0098 vtol at vtol = 0.99, so the walk runs from
+    # 1e-6 to max_ratio; the bands are where |cos| <= 0.99, in closed form.
+    zv = shapers.zv(zeta=0.0, omega_n=WN)
+    edge = 2.0 / math.pi * math.acos(0.99)
+    bands = sensitivity.tolerable_bands(zv, 0.0, WN, 0.99, hump_margin=0.02, max_ratio=3.5)
+    np.testing.assert_allclose(bands, [(edge, 2.0 - edge), (2.0 + edge, 3.5)], rtol=1e-9)

@@ -8,10 +8,13 @@ SetParameters service (what ``ros2 param set`` calls), bypass and diagnostics.
 """
 
 import os
+import time
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from peis_ros.discrete import discretize
+from peis_ros.runtime import RATE_WINDOW
+from peis_ros.shaper_node import WARN_THROTTLE_S
 from peis_ros.shapers import ImpulseTrain, make_shaper
 from peis_ros.streaming import StreamingShaper
 import pytest
@@ -161,9 +164,31 @@ def test_output_equals_core_shape_signal(node, kind):
 
 
 def test_arrival_rate_mismatch_is_warned(node):
-    # The tests publish in bursts, far above rate_hz.
-    node.graph.spin_until(lambda: 'messages arrive at' in node.process.output(), 5.0,
-                          'the arrival-rate warning')
+    # This test's own bursts (each message published as soon as the previous output came,
+    # far above rate_hz): warned on /diagnostics (not throttled) and in the log. The log
+    # warning is throttled (WARN_THROTTLE_S): bursts go on until one is logged after the first
+    # burst, so a warning an earlier test caused cannot pass for this one.
+    rest = node.channel.rest if node.channel.rest is not None else np.zeros(N_AXES)
+    diagnostics = node.graph.subscribe(DiagnosticArray, '/diagnostics')
+    logged = len(node.process.output())
+    deadline = time.monotonic() + WARN_THROTTLE_S + 15.0
+
+    def warned():
+        channels = [status for message in diagnostics for status in message.status
+                    if status.name == 'peis_shaper: channel setpoint']
+        return channels and 'messages arrive at' in channels[-1].message and \
+            'messages arrive at' in node.process.output()[logged:]
+
+    node.channel.drive_settled(rest[np.newaxis, :], 2 * RATE_WINDOW)
+    while not warned():
+        assert time.monotonic() < deadline, 'no arrival-rate warning: ' + \
+            node.process.output()[logged:][-2000:]
+        node.channel.drive_settled(rest[np.newaxis, :], RATE_WINDOW)
+        node.graph.spin(0.2)
+    channels = [status for message in diagnostics for status in message.status
+                if status.name == 'peis_shaper: channel setpoint']
+    assert channels[-1].level == DiagnosticStatus.WARN
+    assert 'rate_hz is 100' in channels[-1].message
 
 
 # ----------------------------------------------------------------------------------------------
@@ -421,8 +446,13 @@ def test_bypass_is_bumpless(node, name, bypass):
 # Diagnostics.
 
 def test_diagnostics_report_shaper_and_channel(node):
+    subscribed_ns = time.time_ns()
     received = node.graph.subscribe(DiagnosticArray, '/diagnostics')
     node.graph.spin_until(lambda: received, 5.0, '/diagnostics')
+    # Stamped by the node's clock (its ROS time is the system time) when published: after the
+    # subscription (a volatile topic delivers nothing older), before now.
+    stamp = received[-1].header.stamp
+    assert subscribed_ns <= stamp.sec * 1_000_000_000 + stamp.nanosec <= time.time_ns()
     shaper, channel = received[-1].status
     assert shaper.name == 'peis_shaper: shaper'
     values = {kv.key: kv.value for kv in shaper.values}
