@@ -33,6 +33,10 @@ CONFIG_DIR = os.path.join(REPO, 'config')
 SHAPER_PARAMETER_NAMES = ('shaper', 'humps', 'zeta', 'omega_n', 'vtol', 'design',
                           'discretization', 'enabled', 'uncertainty')
 # Reliable and deep enough that a burst of test messages is never thinned out.
+# How long to wait for a node's start-up (imports, its first design, DDS discovery): seconds
+# on a quiet machine, more than 15 s with two busy loops beside the suite on 2 cores. A wait,
+# not a speed check (bench/ measures speed): waiting longer loses nothing.
+STARTUP_TIMEOUT_S = 60.0
 DEEP_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
                       reliability=ReliabilityPolicy.RELIABLE)
 
@@ -157,14 +161,15 @@ class Graph:
         self.node.create_subscription(msg_type, topic, received.append, qos)
         return received
 
-    def publisher(self, msg_type, topic, qos=DEEP_QOS, subscribers=1, timeout=15.0):
+    def publisher(self, msg_type, topic, qos=DEEP_QOS, subscribers=1,
+                  timeout=STARTUP_TIMEOUT_S):
         """Return a publisher on ``topic`` once ``subscribers`` subscriptions matched it."""
         publisher = self.node.create_publisher(msg_type, topic, qos)
         self.spin_until(lambda: publisher.get_subscription_count() >= subscribers, timeout,
                         f'a subscriber on {topic}')
         return publisher
 
-    def wait_for_publisher(self, topic, timeout=15.0):
+    def wait_for_publisher(self, topic, timeout=STARTUP_TIMEOUT_S):
         """Wait until something publishes on ``topic`` (a matched subscription)."""
         self.spin_until(lambda: self.node.count_publishers(topic) >= 1, timeout,
                         f'a publisher on {topic}')
@@ -173,7 +178,8 @@ class Graph:
         """Return the AsyncParameterClient of ``node_name``, its services ready."""
         if node_name not in self._clients:
             client = AsyncParameterClient(self.node, node_name)
-            self.spin_until(client.services_are_ready, 15.0, f'parameter services of {node_name}')
+            self.spin_until(client.services_are_ready, STARTUP_TIMEOUT_S,
+                            f'parameter services of {node_name}')
             self._clients[node_name] = client
         return self._clients[node_name]
 

@@ -323,17 +323,33 @@ def test_identity_is_one_tap():
 def test_hand_made_taps_are_checked_and_normalized():
     d = DiscreteShaper([0, 3, 7], [0.25, 0.5, 0.25 + 1e-12], 0.01)
     assert math.fsum(d.weights) == 1.0 and d.method == 'custom' and d.source is None
-    for delays, weights, match in [([1, 3], [0.5, 0.5], 'first delay'),
-                                   ([0, 3, 3], [0.2, 0.3, 0.5], 'increasing'),
-                                   ([0, 2.5], [0.5, 0.5], 'whole'),
-                                   ([0, 2], [0.5, 0.6], 'sum to 1'),
-                                   ([0, 2], [0.5, math.nan], 'finite'),
-                                   ([0, 2], [1.0], 'equal length'),
-                                   ([], [], 'non-empty')]:
-        with pytest.raises(ValueError, match=match):
+    # Integer weights are taken as float64; a scalar delay and weight as one tap.
+    assert DiscreteShaper([0, 2], [0, 1], 0.01).weights.dtype == np.float64
+    assert len(DiscreteShaper(0, 1.0, 0.01)) == 1
+    lengths = 'delays and weights must be non-empty 1-D arrays of equal length'
+    # The whole message (killed mutants: docs/mutation.md).
+    for delays, weights, message in [
+            ([1, 3], [0.5, 0.5], 'the first delay must be 0, got 1'),
+            ([2, 3], [0.5, 0.5], 'the first delay must be 0, got 2'),
+            ([0, 3, 3], [0.2, 0.3, 0.5], 'delays must be strictly increasing'),
+            ([0, 2.5], [0.5, 0.5], 'delays must be whole numbers of samples, got '
+                                   'array([0. , 2.5])'),
+            ([0, 2], [0.5, 0.6], 'weights must sum to 1 (unit DC gain), got 1.1'),
+            ([0, 2], [0.5, math.nan], 'weights must be finite'),
+            ([0, math.nan], [0.5, 0.5], 'delays must be finite integers (samples)'),
+            ([0, math.inf], [0.5, 0.5], 'delays must be finite integers (samples)'),
+            (['0', '2'], [0.5, 0.5], 'delays must be finite integers (samples)'),
+            ([0, 2], [1.0], lengths), ([], [], lengths), ([[0, 1]], [[0.5, 0.5]], lengths)]:
+        with pytest.raises(ValueError, match='^' + re.escape(message) + '$'):
             DiscreteShaper(delays, weights, 0.01)
-    with pytest.raises(ValueError, match='method'):
+    with pytest.raises(ValueError, match=re.escape(
+            "method='other' must be one of exact, linear, round or 'custom'")):
         DiscreteShaper([0], [1.0], 0.01, method='other')
+    with pytest.raises(ValueError, match='^source must be an ImpulseTrain or None, got '
+                                         "<class 'list'>$"):
+        DiscreteShaper([0], [1.0], 0.01, source=[1.0])
+    train = zv(zeta=0.1, omega_n=10.0)
+    assert DiscreteShaper([0], [1.0], 0.01, source=train).source is train
 
 
 def test_absurd_rates_and_frequencies_raise_value_error():

@@ -127,7 +127,7 @@ def test_quiet_velocity_source_is_stopped_shaped_and_positions_hold(node):
     # A new command moves the velocity again (and, left alone, it times out again).
     again = np.array([0.0, 0.25, 0.0, 0.0, 0.0, 0.0])
     node['vel_in'].publish(build_message('twist', again))
-    graph.spin_until(lambda: np.array_equal(_twist_values(node['vel'][-1]), again), 5.0,
+    graph.spin_until(lambda: np.array_equal(_twist_values(node['vel'][-1]), again), 20.0,
                      'the new command')
     _spin_until_stopped(node)
     np.testing.assert_array_equal(_twist_values(node['vel'][-1]), np.zeros(6))
@@ -141,8 +141,8 @@ def test_zero_turns_the_timeout_off(node):
     try:
         command = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
         node['vel_in'].publish(build_message('twist', command))
-        graph.spin_until(lambda: np.array_equal(_twist_values(node['vel'][-1]), command), 5.0,
-                         'the command')
+        graph.spin_until(lambda: np.array_equal(_twist_values(node['vel'][-1]), command),
+                         20.0, 'the command')
         count = len(node['vel'])
         # Twice the timeout's ticks (counted, not timed: more time if the machine is loaded).
         graph.spin_until(lambda: len(node['vel']) > count + 2 * TIMEOUT_S * RATE_HZ, 20.0,

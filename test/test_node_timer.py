@@ -54,6 +54,22 @@ def _first_change(outputs, value):
     raise AssertionError('the output never moved')
 
 
+def _wait_until_moved(node, count, start, samples, read=lambda msg: np.asarray(msg.data)):
+    """
+    Spin until ``samples`` outputs from the first one after ``count`` that differs from start.
+
+    Which tick first sees a new input depends on when the node takes it: on a loaded machine
+    many ticks later, so waiting for a number of outputs after the publish is not enough.
+    """
+    def moved():
+        outputs = node['outputs'][count:]
+        for index, msg in enumerate(outputs):
+            if not np.array_equal(read(msg), start):
+                return len(outputs) - index >= samples
+        return False
+    node['graph'].spin_until(moved, 30.0, f'{samples} outputs of the step')
+
+
 def _step_response(parameters, start, target, samples):
     """Return the core's shaped samples after a held input changes from start to target."""
     signal = np.vstack([start[None], np.repeat(target[None], samples, axis=0)])
@@ -161,7 +177,7 @@ class TestDefaultConfigTimerMode:
         shaper, _ = oracle_shaper(node['parameters'])
         count = len(node['outputs'])
         node['publisher'].publish(Float64MultiArray(data=target.tolist()))
-        self._wait_outputs(node, count + shaper.span + 20)
+        _wait_until_moved(node, count, start, shaper.span + 10)
         outputs = np.array([m.data for m in node['outputs'][count:]])
         k = _first_change(outputs, start)
         moved = outputs[k:k + shaper.span + 10]
@@ -209,7 +225,15 @@ class TestDefaultConfigTimerMode:
         [result] = graph.set_parameters([Parameter('publish_when_settled', value=False)])
         assert result.successful, result.reason
         try:
-            graph.spin(0.1)
+            # Counted by the node (its channel's published messages in two reports): this
+            # test's own count could still take in a loaded machine's late deliveries.
+            def published(after):
+                graph.spin_until(lambda: len(node['diagnostics']) > after, 5.0, '/diagnostics')
+                status = node['diagnostics'][-1].status[1]
+                return int({kv.key: kv.value for kv in status.values}['published'])
+
+            first = published(len(node['diagnostics']))
+            assert published(len(node['diagnostics'])) == first, 'published while settled'
             count = len(node['outputs'])
             graph.spin(0.5)
             assert len(node['outputs']) == count, 'published while settled'
@@ -217,7 +241,7 @@ class TestDefaultConfigTimerMode:
             target = start - 1.0
             shaper, _ = oracle_shaper(node['parameters'])
             node['publisher'].publish(Float64MultiArray(data=target.tolist()))
-            self._wait_outputs(node, count + shaper.span)
+            self._wait_outputs(node, count + shaper.span, timeout=30.0)
             graph.spin(0.5 + shaper.span * 0.01)
             outputs = np.array([m.data for m in node['outputs'][count:]])
             # Every tick of the move, up to and including the one reaching the target.
@@ -306,8 +330,8 @@ class TestArmJointStateConfig:
         shaper, _ = oracle_shaper(node['parameters'])
         count = len(node['outputs'])
         self._publish(node, target, rng.permutation(6))
-        graph.spin_until(lambda: len(node['outputs']) >= count + shaper.span + 15, 10.0,
-                         'the step')
+        _wait_until_moved(node, count, start, shaper.span + 5,
+                          read=lambda msg: read_message('joint_state', msg))
         outputs = np.array([read_message('joint_state', m) for m in node['outputs'][count:]])
         k = _first_change(outputs, start)
         moved = outputs[k:k + shaper.span + 5]
@@ -323,7 +347,7 @@ class TestArmJointStateConfig:
         message.name = self.JOINTS[:5] + ['gripper_joint']
         diagnostics = graph.subscribe(DiagnosticArray, '/diagnostics')
         node['publisher'].publish(message)
-        graph.spin_until(lambda: len(diagnostics) >= 2, 5.0, '/diagnostics')
+        graph.spin_until(lambda: len(diagnostics) >= 2, 15.0, '/diagnostics')
         values = {kv.key: kv.value for kv in diagnostics[-1].status[1].values}
         assert values['dropped_unknown_joint'] == '1'
         np.testing.assert_array_equal(read_message('joint_state', node['outputs'][-1]), held)

@@ -203,7 +203,8 @@ def test_robustness_function_ranks_pei_below_zvd():
             # The paper's Fig. 6 ranking: PEI's transient deflection below ZVD^k's (measured
             # here: 0.05-0.1 of ZVD's ratio at humps 1, 3-6 times smaller at humps 2 and 3).
             assert 0.0 < r_pei < r_zvd < 1.0, (humps, ratio, r_pei, r_zvd)
-    with pytest.raises(ValueError, match='longer than 0 s'):
+    with pytest.raises(ValueError, match='^the robustness function needs a shaper that lasts '
+                       'longer than 0 s$'):
         sensitivity.robustness_function(ImpulseTrain.identity(), zeta, WN)
 
 
@@ -298,9 +299,20 @@ def test_tolerable_bands_hump_margin_splits_or_ends_the_band():
     (0.0, WN, 0.0, r'vtol=0.0 must be in \(0, 1\)'),
     (0.0, WN, 1.0, r'vtol=1.0 must be in \(0, 1\)'),
 ])
-def test_tolerable_bands_refuse_bad_mode_and_vtol(zeta, omega_n, vtol, message):
+@pytest.mark.parametrize('function', ['tolerable_bands', 'tolerable_band'])
+def test_bands_refuse_bad_mode_and_vtol(function, zeta, omega_n, vtol, message):
     with pytest.raises(ValueError, match=message):
-        sensitivity.tolerable_bands(shapers.zv(zeta=0.0, omega_n=WN), zeta, omega_n, vtol)
+        getattr(sensitivity, function)(shapers.zv(zeta=0.0, omega_n=WN), zeta, omega_n, vtol)
+    if vtol == 0.05:
+        with pytest.raises(ValueError, match=message):
+            sensitivity.robustness_function(shapers.zv(zeta=0.0, omega_n=WN), zeta, omega_n)
+
+
+def test_robustness_function_default_is_the_nominal_frequency():
+    zvd = shapers.zvd(1, zeta=0.05, omega_n=WN)
+    nominal = sensitivity.robustness_function(zvd, 0.05, WN, 1.0)
+    assert sensitivity.robustness_function(zvd, 0.05, WN) == nominal
+    assert sensitivity.robustness_function(zvd, 0.05, WN, 1.2) != nominal
 
 
 def test_tolerable_bands_stop_at_max_ratio():
