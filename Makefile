@@ -83,6 +83,8 @@ figures: $(STAMP)
 MUTATION_MODULES ?= sensitivity discrete channels impulse_train pei shapers plant streaming
 mutation: $(STAMP)
 	$(PY) -m pip install --disable-pip-version-check -q -r requirements-mutation.txt
+	# mutmut's copy of the package (mutated, so not ament style): no linter or colcon walks it.
+	mkdir -p mutants && touch mutants/AMENT_IGNORE mutants/COLCON_IGNORE
 	for module in $(MUTATION_MODULES); do \
 		HYPOTHESIS_PROFILE=ci $(VENV)/bin/mutmut run --max-children 2 "peis_ros.$$module.*" \
 			> /dev/null || exit 1; \

@@ -350,6 +350,16 @@ def test_hand_made_taps_are_checked_and_normalized():
         DiscreteShaper([0], [1.0], 0.01, source=[1.0])
     train = zv(zeta=0.1, omega_n=10.0)
     assert DiscreteShaper([0], [1.0], 0.01, source=train).source is train
+    # Adjacent taps are fine; equality needs equal delays and weights.
+    adjacent = DiscreteShaper([0, 1], [0.5, 0.5], 0.01)
+    assert adjacent != DiscreteShaper([0, 1], [0.25, 0.75], 0.01)
+    assert adjacent != DiscreteShaper([0, 2], [0.5, 0.5], 0.01)
+    assert adjacent == DiscreteShaper([0, 1], [0.5, 0.5], 0.01)
+    assert hash(adjacent) == hash(DiscreteShaper([0, 1], [0.5, 0.5], 0.01))
+    assert repr(adjacent) == ("DiscreteShaper('custom', method='custom', taps=2, span=1 samples, "
+                              'rate=100 Hz)')
+    identity = DiscreteShaper.identity(0.01)
+    assert identity.method == 'exact' and identity.delays.dtype == np.int64
 
 
 def test_absurd_rates_and_frequencies_raise_value_error():
