@@ -54,6 +54,22 @@ def _first_change(outputs, value):
     raise AssertionError('the output never moved')
 
 
+def _wait_until_moved(node, count, start, samples, read=lambda msg: np.asarray(msg.data)):
+    """
+    Spin until ``samples`` outputs from the first one after ``count`` that differs from start.
+
+    Which tick first sees a new input depends on when the node takes it: on a loaded machine
+    many ticks later, so waiting for a number of outputs after the publish is not enough.
+    """
+    def moved():
+        outputs = node['outputs'][count:]
+        for index, msg in enumerate(outputs):
+            if not np.array_equal(read(msg), start):
+                return len(outputs) - index >= samples
+        return False
+    node['graph'].spin_until(moved, 30.0, f'{samples} outputs of the step')
+
+
 def _step_response(parameters, start, target, samples):
     """Return the core's shaped samples after a held input changes from start to target."""
     signal = np.vstack([start[None], np.repeat(target[None], samples, axis=0)])
@@ -161,7 +177,7 @@ class TestDefaultConfigTimerMode:
         shaper, _ = oracle_shaper(node['parameters'])
         count = len(node['outputs'])
         node['publisher'].publish(Float64MultiArray(data=target.tolist()))
-        self._wait_outputs(node, count + shaper.span + 20)
+        _wait_until_moved(node, count, start, shaper.span + 10)
         outputs = np.array([m.data for m in node['outputs'][count:]])
         k = _first_change(outputs, start)
         moved = outputs[k:k + shaper.span + 10]
@@ -171,10 +187,37 @@ class TestDefaultConfigTimerMode:
         node['start'] = target
 
     def test_keeps_publishing_at_rate_when_settled(self, node):
+        """
+        Settled, the node goes on publishing the held input at rate_hz, one message a tick.
+
+        Counted by the node between two /diagnostics reports, timed by their stamps (the node's
+        clock), so a loaded machine's late deliveries cannot blur the count: every tick
+        published, and the ticks with those the node reports missed fill the interval at
+        100 Hz. Missed ticks are load, up to a bound: a node that misses half its ticks (a
+        timer at half the rate, say) fails.
+        """
+        graph = node['graph']
+
+        def report(after):
+            graph.spin_until(lambda: len(node['diagnostics']) > after, 5.0, '/diagnostics')
+            message = node['diagnostics'][-1]
+            shaper, channel = ({kv.key: kv.value for kv in status.values}
+                               for status in message.status[:2])
+            stamp = message.header.stamp
+            return (stamp.sec + 1e-9 * stamp.nanosec, int(shaper['ticks']),
+                    int(shaper['missed_ticks']), int(channel['published']))
+
         count = len(node['outputs'])
-        node['graph'].spin(1.0)
-        published = len(node['outputs']) - count
-        assert 70 <= published <= 130, published
+        start_s, ticks_0, missed_0, published_0 = report(len(node['diagnostics']))
+        end_s, ticks_1, missed_1, published_1 = report(len(node['diagnostics']) + 1)
+        ticks, missed = ticks_1 - ticks_0, missed_1 - missed_0
+        slots = 100.0 * (end_s - start_s)
+        assert slots > 150.0  # two report periods
+        # Each count is read when its report is made: a tick may fall between two reads.
+        assert abs((published_1 - published_0) - ticks) <= 1, (published_1 - published_0, ticks)
+        assert abs(ticks + missed - slots) <= 3.0, (ticks, missed, slots)
+        assert missed <= 0.5 * slots, (missed, slots)
+        assert len(node['outputs']) > count
         np.testing.assert_array_equal(node['outputs'][-1].data, node['start'])
 
     def test_publish_when_settled_false_publishes_only_moves(self, node):
@@ -182,7 +225,15 @@ class TestDefaultConfigTimerMode:
         [result] = graph.set_parameters([Parameter('publish_when_settled', value=False)])
         assert result.successful, result.reason
         try:
-            graph.spin(0.1)
+            # Counted by the node (its channel's published messages in two reports): this
+            # test's own count could still take in a loaded machine's late deliveries.
+            def published(after):
+                graph.spin_until(lambda: len(node['diagnostics']) > after, 5.0, '/diagnostics')
+                status = node['diagnostics'][-1].status[1]
+                return int({kv.key: kv.value for kv in status.values}['published'])
+
+            first = published(len(node['diagnostics']))
+            assert published(len(node['diagnostics'])) == first, 'published while settled'
             count = len(node['outputs'])
             graph.spin(0.5)
             assert len(node['outputs']) == count, 'published while settled'
@@ -190,7 +241,7 @@ class TestDefaultConfigTimerMode:
             target = start - 1.0
             shaper, _ = oracle_shaper(node['parameters'])
             node['publisher'].publish(Float64MultiArray(data=target.tolist()))
-            self._wait_outputs(node, count + shaper.span)
+            self._wait_outputs(node, count + shaper.span, timeout=30.0)
             graph.spin(0.5 + shaper.span * 0.01)
             outputs = np.array([m.data for m in node['outputs'][count:]])
             # Every tick of the move, up to and including the one reaching the target.
@@ -203,29 +254,50 @@ class TestDefaultConfigTimerMode:
             graph.set_parameters([Parameter('publish_when_settled', value=True)])
 
     def test_diagnostics_count_timer_overruns(self, node):
-        """A node stopped for 0.3 s (30 periods at 100 Hz) counts one late tick, 29 missed."""
+        """
+        A node stopped for 0.3 s (30 periods at 100 Hz) counts a late tick and ~29 missed.
+
+        The bounds hold on a loaded machine: the stop is timed here (the node is stopped at
+        least from SIGSTOP's return to SIGCONT, at most from before SIGSTOP to after SIGCONT's
+        return), and what the load makes the node miss anyway is measured over as many
+        reports just before (the baseline), allowed twice (load varies from window to window).
+        A count of one per stop, or of every tick twice, still fails on a quiet machine.
+        """
         graph = node['graph']
+        rate_hz = 100.0
 
         def shaper_values(after: int):
             graph.spin_until(lambda: len(node['diagnostics']) > after, 5.0, '/diagnostics')
             status = node['diagnostics'][-1].status[0]
             return {kv.key: kv.value for kv in status.values}
 
-        before = shaper_values(len(node['diagnostics']))
-        assert before['mode'] == 'timer'
+        def missed(values):
+            return int(values['missed_ticks'])
+
+        first = shaper_values(len(node['diagnostics']))
+        assert first['mode'] == 'timer'
+        # The measured window below spans two to three reports: the baseline spans three.
+        before = shaper_values(len(node['diagnostics']) + 2)
+        background = missed(before) - missed(first)
         count = len(node['diagnostics'])
         pid = node['process'].process.pid
+        outer_start = time.monotonic()
         os.kill(pid, signal.SIGSTOP)
+        inner_start = time.monotonic()
         try:
             time.sleep(0.3)
         finally:
+            inner_end = time.monotonic()
             os.kill(pid, signal.SIGCONT)
+            outer_end = time.monotonic()
         # The first report after the stop may have been due during it: take the second.
         after = shaper_values(count + 1)
         overruns = int(after['timer_overruns']) - int(before['timer_overruns'])
-        missed = int(after['missed_ticks']) - int(before['missed_ticks'])
+        counted = missed(after) - missed(before)
+        low = int((inner_end - inner_start) * rate_hz) - 2
+        high = int((outer_end - outer_start) * rate_hz) + 2 * background + 3
         assert overruns >= 1
-        assert 24 <= missed <= 36, missed
+        assert low <= counted <= high, (counted, low, high, background)
         assert int(after['ticks']) > int(before['ticks'])
 
 
@@ -258,8 +330,8 @@ class TestArmJointStateConfig:
         shaper, _ = oracle_shaper(node['parameters'])
         count = len(node['outputs'])
         self._publish(node, target, rng.permutation(6))
-        graph.spin_until(lambda: len(node['outputs']) >= count + shaper.span + 15, 10.0,
-                         'the step')
+        _wait_until_moved(node, count, start, shaper.span + 5,
+                          read=lambda msg: read_message('joint_state', msg))
         outputs = np.array([read_message('joint_state', m) for m in node['outputs'][count:]])
         k = _first_change(outputs, start)
         moved = outputs[k:k + shaper.span + 5]
@@ -275,7 +347,7 @@ class TestArmJointStateConfig:
         message.name = self.JOINTS[:5] + ['gripper_joint']
         diagnostics = graph.subscribe(DiagnosticArray, '/diagnostics')
         node['publisher'].publish(message)
-        graph.spin_until(lambda: len(diagnostics) >= 2, 5.0, '/diagnostics')
+        graph.spin_until(lambda: len(diagnostics) >= 2, 15.0, '/diagnostics')
         values = {kv.key: kv.value for kv in diagnostics[-1].status[1].values}
         assert values['dropped_unknown_joint'] == '1'
         np.testing.assert_array_equal(read_message('joint_state', node['outputs'][-1]), held)
