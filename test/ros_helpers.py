@@ -233,6 +233,15 @@ def running_node(ros_args, make_harness, traceback_free=True):
                 assert 'Traceback' not in process.output(), process.output()
 
 
+def missed_ticks(graph, diagnostics):
+    """Return the node's missed ticks since it started, from its next /diagnostics report."""
+    count = len(diagnostics)
+    graph.spin_until(lambda: len(diagnostics) > count, 5.0, '/diagnostics')
+    shaper = diagnostics[-1].status[0]
+    assert shaper.name.endswith('shaper'), shaper.name
+    return int({kv.key: kv.value for kv in shaper.values}['missed_ticks'])
+
+
 def oracle_shaper(parameters):
     """Return the core's DiscreteShaper for the node parameters ``parameters`` (a dict)."""
     sample_period = 1.0 / parameters['rate_hz']

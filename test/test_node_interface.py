@@ -17,7 +17,8 @@ from geometry_msgs.msg import TwistStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from ros_helpers import build_message, CONFIG_DIR, oracle, read_message, running_node
+from ros_helpers import build_message, CONFIG_DIR, missed_ticks, oracle, read_message
+from ros_helpers import running_node
 from std_msgs.msg import Float64MultiArray
 
 pytestmark = pytest.mark.ros
@@ -56,15 +57,6 @@ def _assert_shaped_from_zero(outputs, parameters, command):
     return held
 
 
-def _missed_ticks(node):
-    """Return the node's missed ticks since it started (its next /diagnostics report)."""
-    count = len(node['diagnostics'])
-    node['graph'].spin_until(lambda: len(node['diagnostics']) > count, 5.0, '/diagnostics')
-    shaper = node['diagnostics'][-1].status[0]
-    assert shaper.name.endswith('shaper'), shaper.name
-    return int({kv.key: kv.value for kv in shaper.values}['missed_ticks'])
-
-
 def _crane_harness(process, graph):
     harness = {'graph': graph, 'out': graph.subscribe(TwistStamped, '/cmd_vel_shaped'),
                'diagnostics': graph.subscribe(DiagnosticArray, '/diagnostics')}
@@ -87,7 +79,7 @@ def test_crane_first_velocity_command_is_shaped_from_zero():
         # input_timeout_s=0.5 at 50 Hz: about 25 ticks of the command, then a shaped stop;
         # fewer by the ticks a loaded machine made the node miss (the timeout runs on the
         # clock).
-        missed = _missed_ticks(node)
+        missed = missed_ticks(node['graph'], node['diagnostics'])
         assert 15 - missed <= held <= 45, (held, missed)
         [describe] = graph.call(graph.parameters().describe_parameters(
             ['trolley.interface'])).descriptors
@@ -130,7 +122,7 @@ def test_velocity_array_starts_at_zero_and_stops_shaped_position_holds(two_chann
     outputs = np.array([m.data for m in node['speed']])
     held = _assert_shaped_from_zero(outputs, node['parameters'], speed)
     # input_timeout_s=0.3 at 100 Hz, less the ticks missed on a loaded machine.
-    missed = _missed_ticks(node)
+    missed = missed_ticks(node['graph'], node['diagnostics'])
     assert 20 - missed <= held <= 50, (held, missed)
     np.testing.assert_array_equal(outputs[-1], np.zeros(2))
     for msg in node['place']:

@@ -13,7 +13,7 @@ from geometry_msgs.msg import Twist
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from ros_helpers import build_message, oracle, running_node
+from ros_helpers import build_message, missed_ticks, oracle, running_node
 from std_msgs.msg import Float64MultiArray
 
 pytestmark = pytest.mark.ros
@@ -70,15 +70,6 @@ def _channel_status(node, channel):
     raise AssertionError(f'no status of channel {channel}')
 
 
-def _missed_ticks(node):
-    """Return the node's missed ticks since it started (its next /diagnostics report)."""
-    count = len(node['diagnostics'])
-    node['graph'].spin_until(lambda: len(node['diagnostics']) > count, 5.0, '/diagnostics')
-    shaper = node['diagnostics'][-1].status[0]
-    assert shaper.name.endswith('shaper'), shaper.name
-    return int({kv.key: kv.value for kv in shaper.values}['missed_ticks'])
-
-
 def _spin_until_stopped(node, ticks=20):
     """Spin until the last ``ticks`` velocity outputs are all zero (the shaped stop ended)."""
     def stopped():
@@ -110,7 +101,7 @@ def test_quiet_velocity_source_is_stopped_shaped_and_positions_hold(node):
     # Held for the timeout, give or take a few ticks of scheduling: at most its ticks and one
     # (ticks are never closer than a period), at least those less the ticks the node missed
     # (a loaded machine; the timeout runs on the clock, not on ticks).
-    missed = _missed_ticks(node)
+    missed = missed_ticks(node['graph'], node['diagnostics'])
     assert 0.7 * TIMEOUT_S * RATE_HZ - missed <= held <= 1.6 * TIMEOUT_S * RATE_HZ, \
         (held, missed)
     signal = np.vstack([np.repeat([command], held, axis=0), np.zeros((len(outputs) - held, 6))])

@@ -180,24 +180,13 @@ def registry_trains(zeta, vtol):
     return out
 
 
-@pytest.mark.parametrize('zeta, u', [(0.0, 0.1), (0.05, 0.3), (0.1, 0.45), (0.0, 0.6)])
-def test_si_meets_its_band_and_is_no_longer_than_any_registry_shaper(zeta, u):
-    vtol = 0.05
-    train = auto.si_shaper(zeta, WN, vtol, u)
-    assert np.all(train.amplitudes > 0)
-    r = np.linspace(1 - u, 1 + u, 20001)
-    assert np.max(sensitivity.sensitivity_curve(train, zeta, WN, r)) <= vtol * (1 + 1e-6)
-    for label, other in registry_trains(zeta, vtol):
-        worst, _ = sensitivity.worst_vibration(other, zeta, WN, 1 - u, 1 + u)
-        if worst <= vtol * (1 + 1e-6):
-            assert train.duration <= other.duration * (1 + 1e-9), label
-
-
-def test_si_designs_where_it_did_not_verify_before():
+@pytest.mark.parametrize('zeta, vtol, u', [
+    (0.0, 0.05, 0.1), (0.05, 0.05, 0.3), (0.1, 0.05, 0.45), (0.0, 0.05, 0.6),
     # This design raised 'did not verify between its samples' (SLSQP ended off the band and the
-    # grid design exceeded vtol between its LP samples): it now meets the band on a fine grid
-    # and is no longer than any registry shaper that does.
-    zeta, vtol, u = 0.07, 0.04, 0.2
+    # grid design exceeded vtol between its LP samples).
+    (0.07, 0.04, 0.2),
+])
+def test_si_meets_its_band_and_is_no_longer_than_any_registry_shaper(zeta, vtol, u):
     train = auto.si_shaper(zeta, WN, vtol, u)
     assert np.all(train.amplitudes > 0)
     r = np.linspace(1 - u, 1 + u, 20001)
