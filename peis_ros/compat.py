@@ -10,8 +10,9 @@ design worker imports this module (for :func:`pool_processes`) and must not impo
 import concurrent.futures
 from typing import Callable, List
 
-__all__ = ['pool_processes', 'guard_clock_subscription', 'new_single_threaded_executor',
-           'ServiceNode', 'spin_events_once', 'EVENTS_SPIN_TIMEOUT_S', 'parameter_overrides']
+__all__ = ['pool_processes', 'shut_down_pool', 'guard_clock_subscription',
+           'new_single_threaded_executor', 'ServiceNode', 'spin_events_once',
+           'EVENTS_SPIN_TIMEOUT_S', 'parameter_overrides']
 
 # rclpy.experimental.EventsExecutor: spin_once timeout (s) of the loops that spin it.
 EVENTS_SPIN_TIMEOUT_S = 0.1
@@ -26,6 +27,25 @@ def pool_processes(pool: concurrent.futures.ProcessPoolExecutor) -> List:
     them in the private ``_processes`` dict (pid -> Process).
     """
     return list((getattr(pool, '_processes', None) or {}).values())
+
+
+def shut_down_pool(pool: concurrent.futures.ProcessPoolExecutor, timeout_s: float) -> None:
+    """
+    Shut ``pool`` down without waiting for its tasks, then wait ``timeout_s`` for its manager.
+
+    Works around: CPython 3.11/3.12's exit hook (``concurrent.futures.process._python_exit``)
+    writes to the wakeup pipe of every pool whose manager thread is still registered, without
+    the lock the manager thread closes that pipe under: a pool shut down with ``wait=False``
+    just before the interpreter exits can print ``OSError: [Errno 9] Bad file descriptor``
+    with a traceback. Once the manager thread has ended (its workers killed, it ends within
+    milliseconds) the pipe is marked closed and the hook skips it. ``shutdown(wait=True)``
+    cannot be used: it waits for a running task. The thread is the private
+    ``_executor_manager_thread`` (``shutdown`` clears it, so it is read first).
+    """
+    manager = getattr(pool, '_executor_manager_thread', None)
+    pool.shutdown(wait=False, cancel_futures=True)
+    if manager is not None:
+        manager.join(timeout_s)
 
 
 def parameter_overrides(node) -> dict:

@@ -28,7 +28,7 @@ import signal
 import threading
 from typing import Optional, Union
 
-from peis_ros.compat import pool_processes
+from peis_ros.compat import pool_processes, shut_down_pool
 from peis_ros.config import build_shaper, ConfigError, design_train, realize, ShaperConfig
 from peis_ros.config import ShaperDesign
 from peis_ros.shapers import ImpulseTrain
@@ -206,7 +206,7 @@ class DesignWorker:
         for process in processes:
             with contextlib.suppress(OSError, ValueError, AttributeError):
                 process.kill()
-        pool.shutdown(wait=False, cancel_futures=True)
+        shut_down_pool(pool, 1.0)
         for process in processes:
             with contextlib.suppress(OSError, ValueError, AttributeError):
                 process.join(1.0)

@@ -50,6 +50,20 @@ def test_pool_processes_are_the_pools_workers():
         pool.shutdown()
 
 
+def test_shut_down_pool_ends_the_manager_thread():
+    """The pool's manager thread is ``_executor_manager_thread``; shut_down_pool waits for it."""
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=1, mp_context=multiprocessing.get_context('spawn'))
+    pool.submit(_pid).result(60)
+    manager = getattr(pool, '_executor_manager_thread', None)
+    assert manager is not None and manager.is_alive(), \
+        'ProcessPoolExecutor._executor_manager_thread is gone: compat.shut_down_pool must change'
+    for process in compat.pool_processes(pool):
+        process.kill()
+    compat.shut_down_pool(pool, 30.0)
+    assert not manager.is_alive()
+
+
 def test_rclpy_time_still_refuses_a_negative_clock():
     """The time source makes a Time of every /clock message: a negative one raises (the guard)."""
     with pytest.raises(ValueError, match='negative'):

@@ -166,7 +166,16 @@ def test_ros2_node_info_lists_the_parameter_services(case, ros_domain_id):
             _discover(graph, namespace, name)
         finally:
             graph.close()
-        info = ros2(['node', 'info', full_name, '--no-daemon', '--spin-time', '2'], env).stdout
+        # Without a daemon, the CLI's own node discovers the graph within --spin-time; on a
+        # loaded machine that can take longer ('Unable to find node'): asked again.
+        for attempt in range(4):
+            done = ros2(['node', 'info', full_name, '--no-daemon', '--spin-time', '5'], env,
+                        check=False)
+            if done.returncode == 0 or 'Unable to find node' not in done.stderr + done.stdout:
+                break
+        assert done.returncode == 0, f'ros2 node info: exit {done.returncode}\n{done.stdout}' \
+            f'\n{done.stderr}'
+        info = done.stdout
         servers = info.split('Service Servers:', 1)[1].split('Service Clients:', 1)[0]
         for service, srv_type in SERVICES.items():
             assert f'{full_name}/{service}: {_type_name(srv_type)}' in servers, info
