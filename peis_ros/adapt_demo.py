@@ -408,7 +408,13 @@ def format_table(run: AdaptiveRun) -> str:
 
 
 def write_plot(run: AdaptiveRun, path: str) -> str:
-    """Plot the estimate and the shaper's tuning (top) and the residual per move (bottom)."""
+    """Write :func:`adaptive_figure` of ``run`` to ``path`` (PNG) and return the path."""
+    from peis_ros import plotting
+    return plotting.save(adaptive_figure(run), path, make_dirs=True)
+
+
+def adaptive_figure(run: AdaptiveRun):
+    """Return the figure: the estimates and the shaper's tuning, the residual per move, signals."""
     from peis_ros import plotting
     figure = plotting.new_figure(9.0, 6.5)
     tune_axis, residual_axis, signal_axis = figure.subplots(3, 1)
@@ -440,7 +446,7 @@ def write_plot(run: AdaptiveRun, path: str) -> str:
     signal_axis.plot(t, run.deflection, lw=0.8, label='measured deflection')
     signal_axis.set_xlabel('time (s)')
     signal_axis.legend(fontsize=8)
-    return plotting.save(figure, path, make_dirs=True)
+    return figure
 
 
 def _parser() -> argparse.ArgumentParser:

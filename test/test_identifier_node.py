@@ -13,6 +13,7 @@ import os
 import subprocess
 import sys
 
+from figure_checks import assert_curves_drawn
 from peis_ros.adapt_demo import run_adaptive
 from peis_ros.domain_ids import reserved_domain_id
 from peis_ros.plant import Mode
@@ -127,7 +128,12 @@ def test_adaptive_demo_prints_the_residual_falling_to_the_prediction(ros_domain_
     for _, plant_hz, tuned_hz, ratio_percent, predicted_true in rows[2:]:
         assert abs(tuned_hz / plant_hz - 1) <= 0.01, done.stdout
         assert ratio_percent <= predicted_true + 100 * CONVERGED_MARGIN, done.stdout
-    assert output.read_bytes().startswith(b'\x89PNG')
+    # The figure shows the run, not only a PNG header (its content in detail:
+    # test_plotting.py::test_adaptive_demo_figure_shows_the_run): the tuning, residual and
+    # signal curves (matplotlib's first two colours) and an estimate marker beside the
+    # legend's.
+    assert_curves_drawn(output, ['C0', 'C1'], 150)
+    assert_curves_drawn(output, ['tab:red'], 2 * 60)
 
 
 def test_measurement_readers():

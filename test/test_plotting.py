@@ -4,7 +4,7 @@ import math
 import subprocess
 import sys
 
-from figure_checks import assert_curves_drawn, colour_pixels, line_colours
+from figure_checks import assert_curves_drawn, axis_box, colour_pixels, line_colours
 import numpy as np
 from peis_ros import plotting
 from peis_ros.discrete import discretize
@@ -16,6 +16,9 @@ ZETA, OMEGA_N = 0.05, 2.0 * math.pi
 # Pixels of its colour a curve across the axes leaves at plotting.DPI (measured: 400-8000; a
 # legend swatch alone: < 60).
 CURVE_PIXELS = 150
+# Pixels of tab:red one estimate marker of the adaptive demo's figure leaves (measured: 69;
+# three markers and the legend's: 276).
+ADAPTIVE_MARKER_PIXELS = 60
 
 
 def shapers():
@@ -125,6 +128,72 @@ def test_insensitivity_and_demo_figures_save(tmp_path):
     # The coloured curves by their pixels (the grey ones share their greys with antialiased
     # text: their data is checked above).
     assert_curves_drawn(tmp_path / 'demo.png', plotting.COLORS[:2], CURVE_PIXELS)
+
+
+def adaptive_run():
+    """Return a made-up run of the adaptive demo: 5 moves (one rigid), 2 estimates, 10 s."""
+    from peis_ros.adapt_demo import AdaptiveRun, MoveRecord
+    from peis_ros.plant import Mode
+    plant = Mode(2 * math.pi * 2.5, 0.05)
+    tuned_hz = [2.0, 2.0, 2.45, 2.5, 2.5]
+    moves = [MoveRecord(index=i + 1, plant=None if i == 1 else plant,
+                        omega_n=2 * math.pi * hz, zeta=0.05, residual=0.1 / (i + 1), raw=0.5,
+                        ratio=0.2 / (i + 1), predicted=0.01 * (i + 1), predicted_true=0.2)
+             for i, hz in enumerate(tuned_hz)]
+    estimates = [{'sample': 450, 'modes': [{'frequency_hz': 2.47}]},
+                 {'sample': 1250, 'modes': [{'frequency_hz': 2.51}, {'frequency_hz': 7.0}]}]
+    t = np.arange(1000) / 100.0
+    shaped = np.clip(np.sin(0.6 * t), -0.5, 0.5)
+    deflection = 0.2 * np.exp(-0.3 * t) * np.sin(2 * math.pi * 2.5 * t)
+    return AdaptiveRun(moves=moves, retunes=[], estimates=estimates, identifier_diagnostics={},
+                       identifier_log='', shaper_log='', samples=1000, rate_hz=100.0,
+                       shaped=shaped, deflection=deflection, move_starts=[0, 200, 400, 600, 800])
+
+
+def test_adaptive_demo_figure_shows_the_run(tmp_path):
+    """
+    The identifier's live-retune figure (``make demo ARGS=--adapt``): its data, drawn.
+
+    Tuning and plant mode per move with the estimates after the moves they followed, the
+    residual and the design's prediction per move, the shaped command and the deflection;
+    each axis's curves counted by their pixels in that axis (the three share colours).
+    """
+    from peis_ros.adapt_demo import adaptive_figure, write_plot
+    run = adaptive_run()
+    figure = adaptive_figure(run)
+    tune, residual, signal = figure.axes
+    tuned, plant_mode, estimates = tune.get_lines()
+    np.testing.assert_array_equal(tuned.get_xdata(), [1, 2, 3, 4, 5])
+    np.testing.assert_allclose(tuned.get_ydata(), [2.0, 2.0, 2.45, 2.5, 2.5])
+    np.testing.assert_allclose(plant_mode.get_ydata(), [2.5, math.nan, 2.5, 2.5, 2.5])
+    # Estimate samples 450 and 1250: after the moves starting at 400 (third) and 800 (fifth).
+    np.testing.assert_array_equal(estimates.get_xdata(), [3.5, 5.5, 5.5])
+    np.testing.assert_allclose(estimates.get_ydata(), [2.47, 2.51, 7.0])
+    measured, predicted = residual.get_lines()
+    np.testing.assert_allclose(measured.get_ydata(), [20.0 / (i + 1) for i in range(5)])
+    np.testing.assert_allclose(predicted.get_ydata(), [1.0 * (i + 1) for i in range(5)])
+    assert residual.get_yscale() == 'log'
+    shaped, deflection = signal.get_lines()
+    np.testing.assert_array_equal(shaped.get_ydata(), run.shaped)
+    np.testing.assert_array_equal(deflection.get_ydata(), run.deflection)
+    np.testing.assert_allclose(shaped.get_xdata(), np.arange(1000) / 100.0)
+    path = write_plot(run, str(tmp_path / 'out' / 'adapt.png'))
+    figure.savefig(str(tmp_path / 'again.png'), dpi=plotting.DPI)  # lays this figure out
+    tune_box, residual_box, signal_box = (axis_box(axis) for axis in figure.axes)
+    assert_curves_drawn(path, ['C0'], CURVE_PIXELS, box=tune_box)
+    # Three markers beside the legend's one.
+    assert_curves_drawn(path, ['tab:red'], 3 * ADAPTIVE_MARKER_PIXELS, box=tune_box)
+    assert_curves_drawn(path, ['C0', 'C1'], CURVE_PIXELS / 3, box=residual_box)
+    assert_curves_drawn(path, ['C0', 'C1'], CURVE_PIXELS, box=signal_box)
+    # A curve drawn empty (its legend entry left) fails the check in its own axis.
+    deflection.set_ydata(np.full(1000, math.nan))
+    estimates.set_ydata([math.nan] * 3)
+    figure.savefig(str(tmp_path / 'empty.png'), dpi=plotting.DPI)
+    with pytest.raises(AssertionError, match='curves missing'):
+        assert_curves_drawn(tmp_path / 'empty.png', ['C1'], CURVE_PIXELS, box=signal_box)
+    with pytest.raises(AssertionError, match='curves missing'):
+        assert_curves_drawn(tmp_path / 'empty.png', ['tab:red'], 3 * ADAPTIVE_MARKER_PIXELS,
+                            box=tune_box)
 
 
 def test_plotting_never_imports_pyplot():
