@@ -14,7 +14,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_PYTHON_CHECK_FIELDS := 1
 export MPLBACKEND := Agg
 
-.PHONY: test test-noble noble-venv noble-python demo bench bench-node soak figures venv clean mutation
+.PHONY: test test-busy test-noble noble-venv noble-python demo bench bench-node soak figures venv clean mutation
 
 # Ubuntu 24.04 (Noble) leg: the suite on Python 3.12 with apt's numpy 1.26.4 / scipy 1.11.4
 # (requirements-noble.txt), in a venv of its own. Python 3.12: pyenv's 3.12.1, else python3.12
@@ -35,6 +35,12 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 
 test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)
+
+# The suite with two busy loops beside it at its own priority (a loaded 2-core machine: the
+# tests' bounds must hold there too); bench/with_busy_loops.py ends them by PID. Slow.
+BUSY_LOOPS ?= 2
+test-busy: $(STAMP)
+	$(PY) bench/with_busy_loops.py --loops $(BUSY_LOOPS) -- $(PY) -m pytest $(PYTEST_ARGS)
 
 $(NOBLE_STAMP): requirements.txt requirements-noble.txt setup.py setup.cfg package.xml
 	test -x $(NOBLE_PY) || $(NOBLE_PYTHON) -m venv $(NOBLE_VENV)
@@ -78,19 +84,15 @@ soak: $(STAMP)
 figures: $(STAMP)
 	$(PY) -m peis_ros.design figures docs/figures
 
-# Mutation testing of the pure core and the codecs (mutmut, configured in setup.cfg), one
-# module at a time; results are cached in mutants/ (a rerun only runs what changed). Long: see
-# docs/mutation.md. MUTATION_MODULES=streaming narrows it.
-MUTATION_MODULES ?= sensitivity discrete channels impulse_train pei shapers plant streaming
+# Mutation testing of the pure core and the codecs (mutmut), one module at a time, each with
+# its own fast tests (setup.cfg [mutmut:tests]) in its own work directory mutants/MODULE/
+# (bench/mutation_run.py); verdicts are kept there (a rerun only runs what changed). Long, so
+# at the lowest CPU priority: see docs/mutation.md. MUTATION_MODULES=streaming narrows it.
+MUTATION_MODULES ?= streaming impulse_train plant channels shapers pei sensitivity discrete
 mutation: $(STAMP)
 	$(PY) -m pip install --disable-pip-version-check -q -r requirements-mutation.txt
-	# mutmut's copy of the package (mutated, so not ament style): no linter or colcon walks it.
-	mkdir -p mutants && touch mutants/AMENT_IGNORE mutants/COLCON_IGNORE
-	for module in $(MUTATION_MODULES); do \
-		HYPOTHESIS_PROFILE=ci $(VENV)/bin/mutmut run --max-children 2 "peis_ros.$$module.*" \
-			> /dev/null || exit 1; \
-	done
-	$(PY) bench/mutation_summary.py --mutmut $(VENV)/bin/mutmut
+	nice -n 19 $(PY) bench/mutation_run.py --mutmut $(VENV)/bin/mutmut $(MUTATION_MODULES)
+	$(PY) bench/mutation_summary.py --mutmut $(VENV)/bin/mutmut $(MUTATION_MODULES)
 
 clean:
 	rm -rf $(VENV) $(NOBLE_VENV) build install log *.egg-info .pytest_cache .hypothesis mutants

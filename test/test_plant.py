@@ -74,5 +74,54 @@ def test_bad_arguments_are_refused():
         zoh_matrices(Mode(1.0, 1.0), 0.01)
     with pytest.raises(ValueError, match='sample_period'):
         zoh_matrices(Mode(1.0, 0.1), 0.0)
-    with pytest.raises(ValueError, match='at least one mode'):
+    with pytest.raises(ValueError, match='^a plant needs at least one mode$'):
         ModalPlant([], 0.01)
+
+
+def test_simulate_starts_at_rest_at_the_first_setpoint_or_at_initial():
+    """By default the modes rest at the first setpoint (nothing moves); else at ``initial``."""
+    mode = Mode(2.0 * math.pi * 2.0, 0.05)
+    held = simulate([mode], [1.5, 1.5, 1.5], 0.01)
+    assert held.shape == (3, 1)
+    np.testing.assert_array_equal(held, 1.5)
+    # A move at the second sample starts from the first setpoint, not from the second.
+    moved = simulate([mode], [1.5, 2.0, 2.0], 0.01)
+    assert moved[0, 0] == 1.5 and 1.5 < moved[1, 0] < 2.0
+    # From rest at initial = 1.5 the same as resting at a first setpoint of 1.5.
+    from_initial = simulate([mode], [1.5, 2.0, 2.0], 0.01, initial=1.5)
+    np.testing.assert_array_equal(from_initial, moved)
+    # From rest at initial = 0.5: the first sample is 0.5 plus the step response to 1.0.
+    from_half = simulate([mode], [1.5, 1.5], 0.01, initial=0.5)
+    rise = step_response(ImpulseTrain.identity(), mode.zeta, mode.omega_n, [0.01, 0.02])
+    np.testing.assert_allclose(from_half[:, 0], 0.5 + rise, atol=1e-12)
+
+
+def test_reset_rests_every_mode_at_the_setpoint():
+    """reset() rests at 0 by default, reset(x) at x: no deflection, no vibration."""
+    plant = ModalPlant([Mode(10.0, 0.1), Mode(25.0, 0.0)], 0.01, initial=0.7)
+    assert plant.setpoint == 0.7
+    np.testing.assert_array_equal(plant.position, [0.7, 0.7])
+    plant.step(1.0)
+    assert np.all(plant.vibration() > 0.0)
+    plant.reset()
+    assert plant.setpoint == 0.0
+    np.testing.assert_array_equal(plant.position, [0.0, 0.0])
+    np.testing.assert_array_equal(plant.velocity, [0.0, 0.0])
+    plant.reset(-2.5)
+    assert plant.setpoint == -2.5
+    np.testing.assert_array_equal(plant.deflection, [0.0, 0.0])
+    np.testing.assert_array_equal(plant.vibration(), [0.0, 0.0])
+    np.testing.assert_array_equal(plant.step(-2.5), [-2.5, -2.5])
+
+
+def test_vibration_amplitude_of_single_precision_samples_is_computed_in_double():
+    """float32 deflections (a logged record) give the float64 amplitude of their values."""
+    mode = Mode(10.0, 0.13)  # zeta omega_n = 1.3: a product float32 would round
+    rng = np.random.default_rng(3)
+    deflection = rng.uniform(-1.0, 1.0, 50).astype(np.float32)
+    velocity = rng.uniform(-10.0, 10.0, 50).astype(np.float32)
+    expected = vibration_amplitude(mode, deflection.astype(np.float64),
+                                   velocity.astype(np.float64))
+    got = vibration_amplitude(mode, deflection, velocity)
+    assert got.dtype == np.float64
+    np.testing.assert_allclose(got, expected, rtol=1e-14)
