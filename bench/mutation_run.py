@@ -23,6 +23,7 @@ Each run appends its wall time and the machine's load average (before, after) to
 import argparse
 import configparser
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -69,6 +70,11 @@ def load_average():
     return os.getloadavg()[0]
 
 
+def _interruptible():
+    """Let SIGINT reach mutmut even when started in the background (where it is ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def survivors(work, mutmut):
     """Return the names of the surviving mutants in ``work``."""
     out = subprocess.run([mutmut, 'results'], cwd=work, check=True, capture_output=True,
@@ -85,7 +91,8 @@ def run(module, work, mutmut, max_children, names=()):
     with open(os.path.join(work, 'mutmut.out'), 'w') as out:
         process = subprocess.Popen([mutmut, 'run', '--max-children', str(max_children),
                                     *names],
-                                   cwd=work, env=env, stdout=out, stderr=subprocess.STDOUT)
+                                   cwd=work, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                   preexec_fn=_interruptible)
         while True:
             try:
                 status = process.wait()
