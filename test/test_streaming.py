@@ -8,6 +8,7 @@ arrived).
 """
 
 import math
+import re
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -473,3 +474,65 @@ def test_signed_zero_and_huge_integers():
     with pytest.raises(ValueError, match='finite'):
         StreamingShaper(pei3(), 0.01, 2).step([1.0, 10 ** 400])
     assert s.settled and s.step(0.0) == 0.0
+
+
+def test_every_refusal_says_exactly_why():
+    """Each refusal's whole message: what was wrong, with the value and the expected shape."""
+    def refused(message, call, *args, **kwargs):
+        with pytest.raises(ValueError, match='^' + re.escape(message) + '$'):
+            call(*args, **kwargs)
+
+    d = pei3()
+    refused('n_axes=0 must be an integer >= 1', StreamingShaper, d, 0.01, n_axes=0)
+    refused("discretization='nearest' must be one of exact, linear, round", StreamingShaper,
+            d, 0.01, discretization='nearest')
+    refused('initial must be a scalar or have shape (1,), got shape (2,)', StreamingShaper,
+            d, 0.01, initial=[1.0, 2.0])
+    refused('initial must be finite, got nan', StreamingShaper, d, 0.01, initial=math.nan)
+    refused("initial must be a number or an array of 1 numbers, got 'x'", StreamingShaper,
+            d, 0.01, initial='x')
+    refused('the discrete shaper was made for sample_period=0.01 s but this shaper runs at '
+            '0.02 s; discretize it again', StreamingShaper, d, 0.02)
+    refused("shaper must be an ImpulseTrain or a DiscreteShaper, got <class 'str'>",
+            StreamingShaper, 'pei', 0.01)
+    refused('2 shapers given for 3 axes: give one shaper, or one per axis', StreamingShaper,
+            [d, d], 0.01, n_axes=3)
+    s = StreamingShaper(d, 0.01, n_axes=2, initial=0.0)
+    refused("value must be a number or an array of 2 numbers, got 'x'", s.reset, 'x')
+    refused('value must be a scalar or have shape (2,), got shape (1,)', s.reset, [1.0])
+    refused('value must be finite, got [1.0, nan]', s.reset, [1.0, math.nan])
+    refused('step takes an array of 2 values, got a scalar', s.step, 1.0)
+    refused("step takes an array of 2 numbers, got 'ab'", s.step, 'ab')
+    refused('step takes an array of shape (2,), got shape (1,)', s.step, [1.0])
+    refused('input must be finite, got an integer beyond the float range', s.step,
+            [10 ** 400, 0])
+    with pytest.raises(ValueError, match=r'^input must be finite, got array\(\[nan'):
+        s.step([math.nan, 0.0])
+    one = StreamingShaper(d, 0.01)
+    refused('input must be finite, got an integer beyond the float range', one.step,
+            10 ** 400)
+    refused('signal must be an array of numbers', shape_signal, d, ['a'], 0.01)
+    refused('signal must have shape (N,) or (N, n_axes) with N >= 1, got shape (0,)',
+            shape_signal, d, [], 0.01)
+    refused('signal must be finite', shape_signal, d, [0.0, math.inf], 0.01)
+    refused('initial must be a finite scalar or have shape (2,)', shape_signal, d,
+            np.zeros((3, 2)), 0.01, initial=[0.0, 1.0, 2.0])
+    refused("discretization='nearest' must be one of exact, linear, round", shape_signal, d,
+            [0.0], 0.01, discretization='nearest')
+    # Nothing refused moved the state.
+    assert s.output.tolist() == [0.0, 0.0] and s.settled
+
+
+def test_shape_signal_takes_integer_samples_and_a_single_sample():
+    """Integers are shaped as the floats they are (float out); one sample is a signal too."""
+    d = pei3()
+    steps = [0, 0, 3, 3, 3, 3, 7, 7] + [7] * d.span
+    shaped = shape_signal(d, steps, 0.01)
+    assert shaped.dtype == np.float64
+    np.testing.assert_array_equal(shaped, shape_signal(d, np.array(steps, float), 0.01))
+    assert 0.0 < shaped[3] < 3.0 and shaped[-1] == 7.0
+    two_axes = shape_signal(d, np.array([steps, steps]).T, 0.01, initial=[0, 0])
+    np.testing.assert_array_equal(two_axes[:, 1], shaped)
+    assert shape_signal(d, [2.5], 0.01).tolist() == [2.5]
+    np.testing.assert_allclose(shape_signal(d, [2.5], 0.01, initial=0.0),
+                               [2.5 * d.weights[d.delays == 0].sum()])
