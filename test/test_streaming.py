@@ -536,3 +536,17 @@ def test_shape_signal_takes_integer_samples_and_a_single_sample():
     assert shape_signal(d, [2.5], 0.01).tolist() == [2.5]
     np.testing.assert_allclose(shape_signal(d, [2.5], 0.01, initial=0.0),
                                [2.5 * d.weights[d.delays == 0].sum()])
+
+
+@pytest.mark.parametrize('n_axes', [2, 40])
+def test_integer_rest_values_are_floats(n_axes):
+    """Rest values (initial, reset) given as integers are floats (2 and 40 axes: both paths)."""
+    d = pei3()
+    s = StreamingShaper(d, 0.01, n_axes=n_axes, initial=[1] * n_axes)
+    assert s.output.dtype == np.float64 and s.output.tolist() == [1.0] * n_axes
+    assert s.step(np.ones(n_axes)).tolist() == [1.0] * n_axes and s.settled
+    s.reset([3] * n_axes)
+    assert s.output.dtype == np.float64
+    assert s.step(np.full(n_axes, 3.0)).tolist() == [3.0] * n_axes and s.settled
+    y = s.step(np.full(n_axes, 4.0))
+    assert np.all((3.0 < y) & (y < 4.0)) and not s.settled
