@@ -550,3 +550,12 @@ def test_integer_rest_values_are_floats(n_axes):
     assert s.step(np.full(n_axes, 3.0)).tolist() == [3.0] * n_axes and s.settled
     y = s.step(np.full(n_axes, 4.0))
     assert np.all((3.0 < y) & (y < 4.0)) and not s.settled
+
+
+def test_shape_signal_with_two_shapers_over_three_axes():
+    """Two distinct shapers (one shared by two axes): each column as it alone is shaped."""
+    a, b = pei3(), discretize(zvd(1, zeta=ZETA, omega_n=OMEGA_5HZ), 0.01)
+    signal = random_steps(np.random.default_rng(8), 300, 3)
+    shaped = shape_signal([a, b, a], signal, 0.01)
+    for axis, shaper in enumerate([a, b, a]):
+        np.testing.assert_array_equal(shaped[:, axis], shape_signal(shaper, signal[:, axis], 0.01))
