@@ -31,6 +31,10 @@ PEI3_UNLOADED_S = 3.3e-3
 
 def cold():
     """Forget the exact PEI perturbations solved so far (pei caches them per design)."""
+    forget = getattr(pei, '_forget', None)  # the cache, warm starts and memoized peaks
+    if forget is not None:
+        forget()
+        return
     solve = getattr(pei, '_solve_exact', None)
     if hasattr(solve, 'cache_clear'):
         solve.cache_clear()

@@ -5,7 +5,9 @@ K.-H. Rew, C.-W. Ha and K.-S. Kim, "An impulse-time perturbation approach for en
 robustness of extra-insensitive input shapers", Automatica 49 (2013): products of two-impulse
 ZV factors whose delays are perturbed by ``eps`` (and ``delta`` for three humps).
 ``method='fit'`` uses the paper's design formulas (eq. 14, Table 1); ``method='exact'`` solves
-the paper's hump conditions numerically so the constrained hump peaks equal ``vtol``. Pure
+the paper's hump conditions numerically so the constrained hump peaks equal ``vtol``; a
+retune near an earlier exact design is warm-started from it (one Newton iteration on
+perturbations and hump peaks together, checked against the cold solver's choice). Pure
 numpy/scipy, no ROS; the public names are re-exported by :mod:`peis_ros.shapers`.
 """
 
@@ -199,11 +201,13 @@ _SCALE_JACOBIAN = {1: ((-1.0, 1.0),), 2: ((0.0, -1.0, 1.0),),
                    3: ((-1.0, 1.0, 0.0, 0.0), (0.0, 0.0, -1.0, 1.0))}
 
 
+# A few kept: the cold solver's last evaluation is the one its solution is polished from.
+@functools.lru_cache(maxsize=8)
 def _all_humps(humps, zeta, params):
-    """Every hump between the outermost notches, low to high frequency: (prv, [(peak, wr)])."""
+    """Every hump between the outermost notches, low to high frequency: (prv, ((peak, wr)))."""
     scales = _factor_scales(humps, params)
     prv = _ProductPRV(zeta, scales)
-    return prv, prv.peaks(sorted({1.0 / c for c in scales}))
+    return prv, tuple(prv.peaks(sorted({1.0 / c for c in scales})))
 
 
 def hump_peaks(humps: int, zeta: float, params: PEIParameters) -> Tuple[float, ...]:
@@ -367,16 +371,312 @@ def _pei3_exact(zeta, vtol):
     return None if x is None else PEIParameters(float(x[0]), float(x[1]))
 
 
-# The perturbations depend on (humps, zeta, vtol) only: a retune of omega_n alone (an
-# identifier's correction, a slider) reuses them and only rebuilds the train
-# (bench/bench_warm_start.py: a warm start from the current solution saves no evaluation).
-@functools.lru_cache(maxsize=512)
-def _solve_exact(humps, zeta, vtol):
+# --------------------------------------------------------------------------------------------
+# Warm start: a retune's exact design from the nearest earlier solution.
+#
+# A live retune is mostly a small step from the running design. Instead of the cold solver's
+# hump-peak searches (a grid and a root finder per peak, for every trial perturbation), one
+# Newton iteration on the whole system moves the perturbations and the peak positions at
+# once: unknowns the perturbations p (eps[, delta]) and the peak position w_j of every hump,
+# equations d log V / d wr (w_j) = 0 for every hump and log V (w_j) = log vtol for the
+# binding ones. A factor of delay c tau_d depends on wr only through u = c wr, so two
+# derivatives of log|factor| in u give the whole Jacobian analytically. The solution is then
+# checked to be the design the cold solver finds (the same global maximum in every hump, the
+# same binding humps, every hump <= vtol); where it is not, the cold solver runs.
+
+class _Solution(NamedTuple):
+    """An exact design and what a warm start from it needs."""
+
+    zeta: float
+    vtol: float
+    params: PEIParameters
+    # Peak position (normalized frequency) of every hump, low to high frequency.
+    peaks_wr: Tuple[float, ...]
+    # Indices of the humps whose peaks equal vtol (the binding conditions).
+    binding: Tuple[int, ...]
+
+
+# Newton iterations a warm start may take; it normally converges in 3 to 5.
+_WARM_ITERATIONS = 12
+# Farthest an earlier solution may be for a warm start: |d zeta| and |d log vtol|.
+_WARM_REACH = (0.05, math.log(1.5))
+# Earlier solutions kept per number of humps.
+_WARM_SIZE = 16
+
+
+_HALF_PI = 0.5 * math.pi
+# Index of the first factor of each perturbation's pair (1 - p, 1 + p) in _factor_scales.
+_PAIRS = {1: (0,), 2: (1,), 3: (0, 2)}
+
+
+def _hump_terms(a1, a2, alpha, scales, pairs, w):
+    """
+    Return log V at ``w`` and the derivatives a Newton step on a hump peak needs.
+
+    Every factor of delay c tau_d depends on wr through u = c wr only: ``|F|^2 = (e - A2)^2 +
+    4 e A2 cos^2(pi u / 2)``, ``e = A1 exp(-alpha u)``, alpha = pi zeta / sqrt(1 - zeta^2)
+    (the form of :class:`_ProductPRV`, without its cancellation). From the first two
+    derivatives of log|F| in u: (log V, g = d log V / d wr, d g / d wr, d g / d p,
+    d log V / d p), p the perturbations (their factor pairs in ``pairs``).
+    """
+    exp, cos, sin = math.exp, math.cos, math.sin
+    f = g = gw = 0.0
+    dg_dc, df_dc = [], []
+    for c in scales:
+        u = c * w
+        e = a1 * exp(-alpha * u)
+        h = _HALF_PI * u
+        ch, sh = cos(h), sin(h)
+        c2 = ch * ch
+        dc2 = -math.pi * sh * ch
+        ddc2 = -2.0 * _HALF_PI * _HALF_PI * (c2 - sh * sh)
+        d = e - a2
+        ea = 4.0 * a2 * e
+        sq = d * d + ea * c2
+        r = (ea * (dc2 - alpha * c2) - 2.0 * alpha * e * d) / sq
+        d1 = 0.5 * r
+        d2 = 0.5 * ((2.0 * alpha * alpha * e * (e + d)
+                     + ea * (alpha * alpha * c2 - 2.0 * alpha * dc2 + ddc2)) / sq - r * r)
+        f += math.log(sq)
+        g += c * d1
+        gw += c * c * d2
+        dg_dc.append(d1 + u * d2)
+        df_dc.append(w * d1)
+    gp = [dg_dc[m + 1] - dg_dc[m] for m in pairs]
+    fp = [df_dc[m + 1] - df_dc[m] for m in pairs]
+    return 0.5 * f, g, gw, gp, fp
+
+
+def _scales_of(humps, p):
+    return _factor_scales(humps, (p[0], p[1] if humps == 3 else None))
+
+
+def _notches(humps, p):
+    """Return the notches of a PEI shaper with perturbations ``p``, low to high frequency."""
+    eps = p[0]
+    inner = (1.0 / (1.0 + eps), 1.0 / (1.0 - eps))
+    if humps == 1:
+        return inner
+    if humps == 2:
+        return inner[0], 1.0, inner[1]
+    delta = p[1]
+    return 1.0 / (1.0 + delta), inner[0], inner[1], 1.0 / (1.0 - delta)
+
+
+def _inside(humps, p, w):
+    """Tell whether perturbations ``p`` are valid and every w_j lies inside its hump."""
+    if not 0.0 < p[0] < PERTURBATION_MAX or (humps == 3 and not p[0] < p[1] < PERTURBATION_MAX):
+        return False
+    notches = _notches(humps, p)
+    return all(notches[j] < wj < notches[j + 1] for j, wj in enumerate(w))
+
+
+def _newton_warm(humps, zeta, vtol, start):
+    """
+    Newton from ``start`` (a _Solution) to the design at (zeta, vtol); (p, w) or None.
+
+    The peak equations are eliminated hump by hump (each involves its own w_j and p only),
+    leaving one (two) equations in the perturbation(s): a 1 x 1 or 2 x 2 solve. It stops when
+    the error left after the step, estimated from the quadratic convergence of the last two
+    steps, is below 1e-15.
+    """
+    a1, a2 = _zv_amplitudes(zeta)
+    alpha = math.pi * zeta / math.sqrt(1.0 - zeta * zeta)
+    target = math.log(vtol)
+    pairs = _PAIRS[humps]
+    binding = start.binding
+    p = list(start.params[:len(pairs)])
+    w = list(start.peaks_wr)
+    last_step = None
+    for _ in range(_WARM_ITERATIONS):
+        _WARM_STATS['iterations'] += 1
+        scales = _scales_of(humps, p)
+        rows = []
+        for wj in w:
+            row = _hump_terms(a1, a2, alpha, scales, pairs, wj)
+            if not row[2] < 0.0:  # not at a maximum of V
+                return None
+            rows.append(row)
+        # The binding humps' equations with dw_j = -(g_j + gp_j . dp) / gw_j substituted.
+        f, g, gw, gp, fp = rows[binding[0]]
+        if len(pairs) == 1:
+            a = fp[0] - g * gp[0] / gw
+            if a == 0.0:
+                return None
+            dp = [(target - f + g * g / gw) / a]
+        else:
+            a00, a01, b0 = fp[0] - g * gp[0] / gw, fp[1] - g * gp[1] / gw, target - f + g * g / gw
+            f, g, gw, gp, fp = rows[binding[1]]
+            a10, a11, b1 = fp[0] - g * gp[0] / gw, fp[1] - g * gp[1] / gw, target - f + g * g / gw
+            det = a00 * a11 - a01 * a10
+            if det == 0.0:
+                return None
+            dp = [(b0 * a11 - b1 * a01) / det, (a00 * b1 - a10 * b0) / det]
+        step = 0.0
+        for i, dpi in enumerate(dp):
+            p[i] += dpi
+            step = max(step, abs(dpi))
+        for j, (_, g, gw, gp, _) in enumerate(rows):
+            dwj = -(g + sum(gpi * dpi for gpi, dpi in zip(gp, dp))) / gw
+            w[j] += dwj
+            step = max(step, abs(dwj))
+        if not _inside(humps, p, w):
+            return None
+        if step < 1e-14 or (last_step is not None and step < 1e-3 * last_step
+                            and step ** 3 < 1e-15 * last_step ** 2):
+            return p, w
+        last_step = step
+    return None
+
+
+# Where the check looks for other maxima: the cold solver's grid (_ProductPRV.peaks).
+_CHECK_GRID = np.arange(1, _ProductPRV.GRID) / _ProductPRV.GRID
+
+
+def _cold_choice_matches(humps, zeta, vtol, p, w, binding):
+    """
+    Check that (p, w) is the design the cold solver finds; the log peaks, or None.
+
+    The cold solver refines the maxima its grid brackets and takes the largest of each hump:
+    here w_j must be next to the grid's largest value, and at or above every grid value (a
+    larger maximum elsewhere would show there). Two humps: the larger hump binds; three:
+    every hump <= vtol (the cold solver's acceptance). Values only, no slopes, in one
+    vectorized evaluation: numpy's cost per call is most of this check's.
+    """
+    a1, a2 = _zv_amplitudes(zeta)
+    alpha = math.pi * zeta / math.sqrt(1.0 - zeta * zeta)
+    notches = _notches(humps, p)
+    n_humps, n_grid = len(w), _CHECK_GRID.size
+    lows = np.array(notches[:-1])[:, None]
+    widths = np.array([hi - lo for lo, hi in zip(notches[:-1], notches[1:])])
+    grid = lows + widths[:, None] * _CHECK_GRID
+    u = np.array(_scales_of(humps, p))[:, None] * np.concatenate((grid.ravel(), w))
+    e = a1 * np.exp(-alpha * u)
+    ch = np.cos(_HALF_PI * u)
+    d = e - a2
+    squares = (d * d + (4.0 * a2) * e * ch * ch).prod(axis=0)  # V^2
+    on_grid = squares[:-n_humps].reshape(n_humps, n_grid)
+    at_peaks = squares[-n_humps:]
+    top = on_grid.argmax(axis=1)
+    near = abs(np.asarray(w) - grid[np.arange(n_humps), top]) <= widths * (1.0 / _ProductPRV.GRID)
+    # A higher maximum elsewhere in a hump shows on the grid (the cold solver's assumption).
+    if not ((on_grid.max(axis=1) <= at_peaks).all() and near.all()):
+        return None
+    logs = 0.5 * np.log(at_peaks)
+    target = math.log(vtol)
+    if any(abs(logs[j] - target) > 1e-12 for j in binding):
+        return None
+    if humps == 2 and logs[binding[0]] < logs[1 - binding[0]]:
+        return None
+    if humps == 3 and logs.max() > target + 1e-9:
+        return None
+    return logs.tolist()
+
+
+def _warm_solve(humps, zeta, vtol, start):
+    """Return the _Solution at (zeta, vtol) reached from ``start``, or None (solve cold)."""
+    found = _newton_warm(humps, zeta, vtol, start)
+    if found is None:
+        return None
+    p, w = found
+    if _cold_choice_matches(humps, zeta, vtol, p, w, start.binding) is None:
+        return None
+    params = PEIParameters(p[0], p[1] if humps == 3 else None)
+    return _Solution(zeta, vtol, params, tuple(w), start.binding)
+
+
+def _cold_solution(humps, zeta, vtol, params):
+    """Polish a cold design with the warm Newton (same root, to rounding); a _Solution."""
+    _, found = _all_humps(humps, zeta, params)
+    logs = [math.log(peak) for peak, _ in found]
+    target = math.log(vtol)
+    if humps == 1:
+        binding = (0,)
+    elif humps == 2:
+        binding = (max(range(2), key=lambda j: found[j]),)
+    else:
+        binding = next((b for b in _PEI3_BINDINGS
+                        if all(abs(logs[j] - target) < 1e-9 for j in b)), None)
+        if binding is None:
+            return None
+    start = _Solution(zeta, vtol, params, tuple(wr for _, wr in found), binding)
+    return _warm_solve(humps, zeta, vtol, start)
+
+
+class _WarmStarts:
+    """The last exact solutions per number of humps, newest first (the worker's memory)."""
+
+    def __init__(self, size=_WARM_SIZE):
+        self.size = size
+        self._solutions = {1: (), 2: (), 3: ()}
+
+    def clear(self):
+        """Forget every solution."""
+        self._solutions = {1: (), 2: (), 3: ()}
+
+    def nearest(self, humps, zeta, vtol):
+        """Return the kept solution nearest the design point, within _WARM_REACH, or None."""
+        reach_zeta, reach_vtol = _WARM_REACH
+        best, best_distance = None, float('inf')
+        for solution in self._solutions[humps]:
+            dz = abs(solution.zeta - zeta)
+            dv = abs(math.log(solution.vtol / vtol))
+            if dz <= reach_zeta and dv <= reach_vtol:
+                distance = dz / reach_zeta + dv / reach_vtol
+                if distance < best_distance:
+                    best, best_distance = solution, distance
+        return best
+
+    def add(self, humps, solution):
+        """Keep ``solution`` (the oldest one goes when there are ``size``)."""
+        # One tuple replaced at once: a reader in another thread sees the old or the new.
+        self._solutions[humps] = ((solution,) + self._solutions[humps])[:self.size]
+
+
+_WARM_STARTS = _WarmStarts()
+# Designs done warm and cold (solved, not from the cache) and Newton iterations of the warm
+# path, for tests and bench/bench_warm_start.py.
+_WARM_STATS = {'warm': 0, 'cold': 0, 'iterations': 0}
+
+
+def _design_exact(humps, zeta, vtol, warm=True):
+    """Return the exact perturbations (uncached): warm from a near solution, else cold."""
+    start = _WARM_STARTS.nearest(humps, zeta, vtol) if warm else None
+    solution = None if start is None else _warm_solve(humps, zeta, vtol, start)
+    if solution is not None:
+        _WARM_STATS['warm'] += 1
+    else:
+        _WARM_STATS['cold'] += 1
+        params = _cold_exact(humps, zeta, vtol)
+        if params is None:
+            return None
+        solution = _cold_solution(humps, zeta, vtol, params)
+        if solution is None:  # kept as the cold solver found it, not remembered
+            return params
+    _WARM_STARTS.add(humps, solution)
+    return solution.params
+
+
+def _cold_exact(humps, zeta, vtol):
     if humps == 3:
         return _pei3_exact(zeta, vtol)
     start = _fit(humps, min(zeta, 0.1 if humps == 2 else 0.3), vtol).eps
     eps = _solve_scalar(humps, zeta, vtol, start)
     return None if eps is None else PEIParameters(eps)
+
+
+# The perturbations depend on (humps, zeta, vtol) only: a retune of omega_n alone (an
+# identifier's correction, a slider) reuses them and only rebuilds the train.
+@functools.lru_cache(maxsize=512)
+def _solve_exact(humps, zeta, vtol):
+    return _design_exact(humps, zeta, vtol)
+
+
+def _forget():
+    """Forget every solution (cached, kept for warm starts, memoized peaks): benchmarks."""
+    _solve_exact.cache_clear()
+    _all_humps.cache_clear()
+    _WARM_STARTS.clear()
 
 
 @functools.lru_cache(maxsize=512)

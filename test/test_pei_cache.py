@@ -21,9 +21,11 @@ def test_an_omega_n_retune_solves_nothing(humps, monkeypatch):
     # The same perturbations: the times scale with 1 / omega_n, the amplitudes stay.
     assert moved.amplitudes == pytest.approx(first.amplitudes, abs=0.0)
     assert moved.times == pytest.approx([t * 10.0 / 12.5 for t in first.times], rel=1e-12)
-    # Another zeta is solved afresh.
+    # Another zeta is solved afresh: warm-started from the kept solution (Newton iterations,
+    # test_pei_warm.py), or by the cold solver (evaluations).
+    iterations = pei._WARM_STATS['iterations']
     make_shaper('pei', zeta=zeta * 1.01, omega_n=12.5, humps=humps, vtol=vtol)
-    assert evaluations
+    assert evaluations or pei._WARM_STATS['iterations'] > iterations
 
 
 def test_a_refused_design_is_refused_again():

@@ -1,0 +1,204 @@
+"""A retune's exact PEI design warm-started from the nearest earlier solution (issue 15)."""
+
+import math
+
+import numpy as np
+from peis_ros import pei
+from peis_ros.config import ShaperConfig
+from peis_ros.design_worker import DesignWorker
+from peis_ros.shapers import make_shaper
+import pytest
+from scipy import optimize
+
+WN = 2.0 * math.pi * 2.0
+# (zeta, vtol) of the earlier designs: inside the paper's region, at zeta = 0, heavy damping.
+BASES = [(0.05, 0.05), (0.0, 0.05), (0.1, 0.03), (0.2, 0.05), (0.3, 0.02), (0.05, 0.1)]
+# Steps of a retune: 1 % and 10 % of zeta and of vtol, up and down.
+STEPS = [('zeta', 1.01), ('zeta', 0.9), ('zeta', 1.1), ('vtol', 0.99), ('vtol', 1.01),
+         ('vtol', 1.1), ('vtol', 0.9)]
+
+
+@pytest.fixture(autouse=True)
+def forget():
+    """Start and leave every test with no solution kept (nor cached)."""
+    pei._forget()
+    yield
+    pei._forget()
+
+
+@pytest.fixture
+def cold_evaluations(monkeypatch):
+    """Count the cold solver's evaluations of the hump conditions."""
+    calls = []
+    conditions = pei._conditions
+
+    def counted(*args, **kwargs):
+        calls.append(args)
+        return conditions(*args, **kwargs)
+    monkeypatch.setattr(pei, '_conditions', counted)
+    return calls
+
+
+def _prv(train, zeta, ratio):
+    """Residual vibration from its definition (independent of the package's PRV)."""
+    w = WN * np.atleast_1d(ratio)[:, None]
+    t = train.times
+    terms = train.amplitudes * np.exp(zeta * w * t) * np.exp(1j * w * math.sqrt(1 - zeta ** 2) * t)
+    return np.exp(-zeta * w[:, 0] * t[-1]) * np.abs(terms.sum(axis=1))
+
+
+def _independent_peaks(train, zeta, notches):
+    """Global maximum of the PRV between neighbouring notches: dense grid, then bounded search."""
+    peaks = []
+    for lo, hi in zip(notches[:-1], notches[1:]):
+        r = np.linspace(lo, hi, 3000)
+        v = _prv(train, zeta, r)
+        i = int(np.argmax(v))
+        found = optimize.minimize_scalar(
+            lambda x: -_prv(train, zeta, x)[0], bounds=(r[max(i - 1, 0)], r[min(i + 1, 2999)]),
+            method='bounded', options={'xatol': 1e-12})
+        peaks.append(max(-found.fun, v[i]))
+    return peaks
+
+
+def _step(zeta, vtol, name, factor):
+    if name == 'vtol':
+        return zeta, vtol * factor
+    # From zeta = 0 a relative step is none: the step it would be from zeta = 0.1 instead.
+    return (zeta * factor if zeta > 0.0 else 0.1 * abs(factor - 1.0)), vtol
+
+
+@pytest.mark.parametrize('humps', [1, 2, 3])
+@pytest.mark.parametrize('zeta, vtol', BASES)
+def test_warm_design_is_the_cold_design(humps, zeta, vtol, cold_evaluations):
+    if humps == 3 and zeta == 0.3:
+        zeta = 0.25  # at 0.3 the upper hump's peak jumps: test_a_jumping_peak_is_solved_cold
+    pei._design_exact(humps, zeta, vtol)
+    base = pei._WARM_STARTS.nearest(humps, zeta, vtol)
+    assert base is not None and base.params == pei._design_exact(humps, zeta, vtol, False)
+    for name, factor in STEPS:
+        new_zeta, new_vtol = _step(zeta, vtol, name, factor)
+        pei._forget()
+        cold = pei._design_exact(humps, new_zeta, new_vtol, warm=False)
+        pei._forget()
+        pei._WARM_STARTS.add(humps, base)
+        before = dict(pei._WARM_STATS)
+        del cold_evaluations[:]
+        warm = pei._design_exact(humps, new_zeta, new_vtol)
+        # The warm path was taken: no cold evaluation, a few Newton iterations.
+        assert pei._WARM_STATS['warm'] == before['warm'] + 1, (name, factor)
+        assert cold_evaluations == []
+        assert 1 <= pei._WARM_STATS['iterations'] - before['iterations'] <= 8
+        assert warm.eps == pytest.approx(cold.eps, rel=0, abs=1e-12)
+        if humps == 3:
+            assert warm.delta == pytest.approx(cold.delta, rel=0, abs=1e-12)
+        else:
+            assert warm.delta is None and cold.delta is None
+        # The solution it keeps is exact: the binding humps at vtol to 1e-12 (the package's
+        # peaks), and every hump at or below vtol by an independent search.
+        kept = pei._WARM_STARTS.nearest(humps, new_zeta, new_vtol)
+        assert kept.params == warm
+        peaks = pei.hump_peaks(humps, new_zeta, warm)
+        for j in kept.binding:
+            assert peaks[j] == pytest.approx(new_vtol, rel=1e-12)
+        train = make_shaper('pei', zeta=new_zeta, omega_n=WN, humps=humps, vtol=new_vtol)
+        notches = sorted(1.0 / c for c in pei._factor_scales(humps, warm))
+        independent = _independent_peaks(train, new_zeta, notches)
+        assert max(independent) == pytest.approx(new_vtol, rel=1e-6)
+        assert max(independent) <= new_vtol * (1 + 1e-6)
+
+
+@pytest.mark.parametrize('humps', [2, 3])
+def test_a_slider_sweep_designs_warm_and_exactly(humps, cold_evaluations):
+    # A zeta slider dragged across the domain, then a vtol slider: after the first design
+    # every step is warm and equals the cold design.
+    points = [(z, 0.05) for z in np.linspace(0.0, 0.2, 21)]
+    points += [(0.2, v) for v in np.geomspace(0.05, 0.02, 11)[1:]]
+    for zeta, vtol in points:
+        warm = pei._design_exact(humps, zeta, vtol)
+        cold = pei._cold_exact(humps, zeta, vtol)
+        assert warm.eps == pytest.approx(cold.eps, rel=0, abs=1e-11)
+        if humps == 3:
+            assert warm.delta == pytest.approx(cold.delta, rel=0, abs=1e-11)
+    assert pei._WARM_STATS['warm'] >= len(points) - 1
+
+
+def test_an_unusable_warm_start_falls_back_to_cold(cold_evaluations):
+    zeta, vtol = 0.05, 0.05
+    pei._design_exact(2, zeta, vtol)
+    base = pei._WARM_STARTS.nearest(2, zeta, vtol)
+    # The wrong hump marked binding (the lower one, below vtol here): Newton sets it to vtol,
+    # the upper one rises above it, and the check refuses what the cold solver would not find.
+    wrong = base._replace(binding=(1 - base.binding[0],))
+    pei._forget()
+    pei._WARM_STARTS.add(2, wrong)
+    before = dict(pei._WARM_STATS)
+    params = pei._design_exact(2, zeta * 1.01, vtol)
+    assert pei._WARM_STATS['cold'] == before['cold'] + 1 and cold_evaluations
+    assert params.eps == pytest.approx(pei._cold_exact(2, zeta * 1.01, vtol).eps, abs=1e-12)
+    # Too far from every kept solution: not even tried.
+    assert pei._WARM_STARTS.nearest(2, 0.2, vtol) is None
+    assert pei._WARM_STARTS.nearest(2, zeta, 0.2) is None
+
+
+def test_a_jumping_peak_is_solved_cold(cold_evaluations):
+    # PEI-IS3 at zeta 0.3, vtol 0.02: delta ~ 0.89, the upper hump spans wr 0.53..9 and holds
+    # two maxima. From zeta 0.3 to 0.27 its global maximum jumps from wr ~2.8 to ~2.0: the
+    # warm Newton follows the old one (a local maximum, the humps at vtol), the check sees
+    # the grid rise above it, and the cold solver designs.
+    pei._design_exact(3, 0.3, 0.02)
+    base = pei._WARM_STARTS.nearest(3, 0.3, 0.02)
+    assert base.peaks_wr[2] > 2.5
+    followed = pei._newton_warm(3, 0.27, 0.02, base)
+    assert followed is not None and followed[1][2] > 2.5
+    assert pei._cold_choice_matches(3, 0.27, 0.02, *followed, base.binding) is None
+    cold = pei._cold_exact(3, 0.27, 0.02)
+    pei._forget()
+    pei._WARM_STARTS.add(3, base)
+    before = dict(pei._WARM_STATS)
+    del cold_evaluations[:]
+    params = pei._design_exact(3, 0.27, 0.02)
+    assert pei._WARM_STATS['cold'] == before['cold'] + 1 and cold_evaluations
+    assert params.eps == pytest.approx(cold.eps, abs=1e-12)
+    assert params.delta == pytest.approx(cold.delta, abs=1e-12)
+    assert max(pei.hump_peaks(3, 0.27, params)) <= 0.02 * (1 + 1e-9)
+    assert pei._WARM_STARTS.nearest(3, 0.27, 0.02).peaks_wr[2] < 2.2
+
+
+def test_the_warm_starts_keep_the_newest_solutions():
+    starts = pei._WarmStarts(size=3)
+    made = []
+    for zeta in (0.01, 0.02, 0.03, 0.04):
+        params = pei.PEIParameters(zeta)
+        made.append(pei._Solution(zeta, 0.05, params, (1.0,), (0,)))
+        starts.add(1, made[-1])
+    assert starts.nearest(1, 0.011, 0.05) is made[1]  # the oldest one went
+    assert starts.nearest(1, 0.039, 0.0505) is made[3]
+    assert starts.nearest(2, 0.039, 0.05) is None
+    starts.clear()
+    assert starts.nearest(1, 0.04, 0.05) is None
+
+
+def test_a_refused_design_is_refused_warm_too():
+    limit = pei._pei_limit(3, 0.2)
+    pei.pei_parameters(0.2, 0.97 * limit, 3)
+    with pytest.raises(ValueError, match='no solution above'):
+        pei.pei_parameters(0.2, 1.03 * limit, 3)  # near a kept solution, past the limit
+
+
+def test_the_design_worker_keeps_its_warm_starts():
+    # Retunes are designed in the worker process: the solutions it keeps must be there.
+    worker = DesignWorker()
+    try:
+        worker.start()
+        first = worker.design(ShaperConfig.defaults(humps=3, zeta=0.05, omega_n=WN))
+        second = worker.design(ShaperConfig.defaults(humps=3, zeta=0.0505, omega_n=WN))
+        assert first is not None and second is not None
+        stats = worker._pool.submit(
+            eval, "dict(__import__('peis_ros.pei', fromlist=['pei'])._WARM_STATS)").result(60)
+    finally:
+        worker.close()
+    assert stats['warm'] >= 1 and stats['cold'] >= 1, stats
+    expected = pei._cold_exact(3, 0.0505, 0.05)
+    assert second.design['eps'] == pytest.approx(expected.eps, abs=1e-12)
+    assert second.design['delta'] == pytest.approx(expected.delta, abs=1e-12)
