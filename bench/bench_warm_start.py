@@ -125,19 +125,23 @@ def run(repeat):
     base = _base_solution(3, zeta, vtol)
     one = _fastest(lambda: pei._conditions(3, zeta, base.params, base.binding), 10 * repeat,
                    pei._all_humps.cache_clear)
-    moved = pei._WARM_STARTS.nearest(3, zeta, vtol)  # from the converged point: 1 iteration
+    # From the converged point: one Newton iteration, then the solution's tangent.
     before = pei._WARM_STATS['iterations']
-    pei._newton_warm(3, zeta, vtol, moved)
-    per_call = pei._WARM_STATS['iterations'] - before
-    newton = _fastest(lambda: pei._newton_warm(3, zeta, vtol, moved), 10 * repeat) / per_call
+    pei._newton_warm(3, zeta, vtol, base)
+    assert pei._WARM_STATS['iterations'] == before + 1
+    newton = _fastest(lambda: pei._newton_warm(3, zeta, vtol, base), 10 * repeat)
+    rows_at = [pei._hump_terms(*pei._zeta_terms(zeta), pei._scales_of(3, base.params),
+                               pei._PAIRS[3], wj) for wj in base.peaks_wr]
+    tangent = _fastest(lambda: pei._tangent(3, zeta, list(base.params), list(base.peaks_wr),
+                                            rows_at, base.binding), 10 * repeat)
     check = _fastest(lambda: pei._cold_choice_matches(3, zeta, vtol, base.params,
                                                       base.peaks_wr, base.binding),
                      10 * repeat)
     make_shaper('pei', zeta=zeta, omega_n=OMEGA_N, humps=3, vtol=vtol)
     omega_step = _fastest(lambda: make_shaper('pei', zeta=zeta, omega_n=OMEGA_N * 1.04,
                                               humps=3, vtol=vtol), 10 * repeat)
-    return rows, {'conditions': one, 'newton_iteration': newton, 'check': check,
-                  'omega_step': omega_step}
+    return rows, {'conditions': one, 'newton_iteration': newton - tangent,
+                  'tangent': tangent, 'check': check, 'omega_step': omega_step}
 
 
 def _commit():
@@ -180,7 +184,8 @@ def main():
           f'{1e3 * worst[2]:.3f} ms')
     print(f'one evaluation of the three-hump conditions (cold): '
           f'{1e3 * single["conditions"]:.3f} ms; one warm Newton iteration (three humps): '
-          f'{1e3 * single["newton_iteration"]:.3f} ms; the check against the cold choice: '
+          f'{1e3 * single["newton_iteration"]:.3f} ms; its tangent (for the next start): '
+          f'{1e3 * single["tangent"]:.3f} ms; the check against the cold choice: '
           f'{1e3 * single["check"]:.3f} ms; a step of omega_n alone (make_shaper, PEI-IS3, '
           f'perturbations cached): {1e3 * single["omega_step"]:.3f} ms')
     return 0

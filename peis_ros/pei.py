@@ -394,6 +394,8 @@ class _Solution(NamedTuple):
     peaks_wr: Tuple[float, ...]
     # Indices of the humps whose peaks equal vtol (the binding conditions).
     binding: Tuple[int, ...]
+    # d (p, w) / d zeta and d (p, w) / d log vtol (p the perturbations, w peaks_wr), or None.
+    tangent: Optional[Tuple[Tuple[float, ...], Tuple[float, ...]]] = None
 
 
 # Newton iterations a warm start may take; it normally converges in 3 to 5.
@@ -471,22 +473,87 @@ def _inside(humps, p, w):
     return all(notches[j] < wj < notches[j + 1] for j, wj in enumerate(w))
 
 
+def _zeta_terms(zeta):
+    """Return (A1, A2, alpha) of the factors at ``zeta`` (see _hump_terms)."""
+    a1, a2 = _zv_amplitudes(zeta)
+    return a1, a2, math.pi * zeta / math.sqrt(1.0 - zeta * zeta)
+
+
+def _reduced_solve(rows, binding, rhs):
+    """
+    Solve the binding humps' equations for dp, dw_j = -(g_j + gp_j . dp) / gw_j substituted.
+
+    ``rhs`` is the change asked of each binding hump's log peak (less its g^2 / gw term).
+    """
+    a = []
+    for j, r in zip(binding, rhs):
+        _, g, gw, gp, fp = rows[j]
+        a.append(([fpi - g * gpi / gw for fpi, gpi in zip(fp, gp)], r + g * g / gw))
+    if len(a) == 1:
+        (a00,), b0 = a[0]
+        return None if a00 == 0.0 else [b0 / a00]
+    ((a00, a01), b0), ((a10, a11), b1) = a
+    det = a00 * a11 - a01 * a10
+    if det == 0.0:
+        return None
+    return [(b0 * a11 - b1 * a01) / det, (a00 * b1 - a10 * b0) / det]
+
+
+# Step in zeta of the finite difference that gives a solution's tangent in zeta.
+_TANGENT_DZETA = 1e-6
+
+
+def _tangent(humps, zeta, p, w, rows, binding):
+    """
+    Return how the solution moves with zeta and with log vtol: two tuples (dp..., dw...).
+
+    Implicit-function theorem on the converged equations (``rows``, evaluated at p and w);
+    their derivative in zeta by a finite difference (a predictor only needs a few digits).
+    """
+    a1, a2, alpha = _zeta_terms(zeta + _TANGENT_DZETA)
+    scales = _scales_of(humps, p)
+    pairs = _PAIRS[humps]
+    moved = [_hump_terms(a1, a2, alpha, scales, pairs, wj) for wj in w]
+    df = [(m[0] - r[0]) / _TANGENT_DZETA for m, r in zip(moved, rows)]
+    dg = [(m[1] - r[1]) / _TANGENT_DZETA for m, r in zip(moved, rows)]
+    tangents = []
+    for rhs, dg_j in (([-df[j] for j in binding], dg), ([1.0] * len(binding), [0.0] * len(w))):
+        dp = _reduced_solve(rows, binding, rhs)
+        if dp is None:
+            return None
+        dw = [-(dgj + sum(gpi * dpi for gpi, dpi in zip(row[3], dp))) / row[2]
+              for row, dgj in zip(rows, dg_j)]
+        tangents.append(tuple(dp + dw))
+    return tuple(tangents)
+
+
+def _predicted(humps, zeta, vtol, start):
+    """Return the start's (p, w) moved along its tangent to (zeta, vtol), if still valid."""
+    n_p = len(_PAIRS[humps])
+    x = list(start.params[:n_p]) + list(start.peaks_wr)
+    if start.tangent is not None:
+        dz, dv = zeta - start.zeta, math.log(vtol / start.vtol)
+        moved = [xi + tz * dz + tv * dv for xi, tz, tv in zip(x, *start.tangent)]
+        if _inside(humps, moved[:n_p], moved[n_p:]):
+            x = moved
+    return x[:n_p], x[n_p:]
+
+
 def _newton_warm(humps, zeta, vtol, start):
     """
-    Newton from ``start`` (a _Solution) to the design at (zeta, vtol); (p, w) or None.
+    Newton from ``start`` (a _Solution) to the design at (zeta, vtol); (p, w, tangent) or None.
 
-    The peak equations are eliminated hump by hump (each involves its own w_j and p only),
-    leaving one (two) equations in the perturbation(s): a 1 x 1 or 2 x 2 solve. It stops when
-    the error left after the step, estimated from the quadratic convergence of the last two
+    The start is first moved along its tangent (first order in zeta and log vtol). The peak
+    equations are eliminated hump by hump (each involves its own w_j and p only), leaving
+    one (two) equations in the perturbation(s): a 1 x 1 or 2 x 2 solve. It stops when the
+    error left after the step, estimated from the quadratic convergence of the last two
     steps, is below 1e-15.
     """
-    a1, a2 = _zv_amplitudes(zeta)
-    alpha = math.pi * zeta / math.sqrt(1.0 - zeta * zeta)
+    a1, a2, alpha = _zeta_terms(zeta)
     target = math.log(vtol)
     pairs = _PAIRS[humps]
     binding = start.binding
-    p = list(start.params[:len(pairs)])
-    w = list(start.peaks_wr)
+    p, w = _predicted(humps, zeta, vtol, start)
     last_step = None
     for _ in range(_WARM_ITERATIONS):
         _WARM_STATS['iterations'] += 1
@@ -497,21 +564,10 @@ def _newton_warm(humps, zeta, vtol, start):
             if not row[2] < 0.0:  # not at a maximum of V
                 return None
             rows.append(row)
-        # The binding humps' equations with dw_j = -(g_j + gp_j . dp) / gw_j substituted.
-        f, g, gw, gp, fp = rows[binding[0]]
-        if len(pairs) == 1:
-            a = fp[0] - g * gp[0] / gw
-            if a == 0.0:
-                return None
-            dp = [(target - f + g * g / gw) / a]
-        else:
-            a00, a01, b0 = fp[0] - g * gp[0] / gw, fp[1] - g * gp[1] / gw, target - f + g * g / gw
-            f, g, gw, gp, fp = rows[binding[1]]
-            a10, a11, b1 = fp[0] - g * gp[0] / gw, fp[1] - g * gp[1] / gw, target - f + g * g / gw
-            det = a00 * a11 - a01 * a10
-            if det == 0.0:
-                return None
-            dp = [(b0 * a11 - b1 * a01) / det, (a00 * b1 - a10 * b0) / det]
+        dp = _reduced_solve(rows, binding, [target - rows[j][0] for j in binding])
+        if dp is None:
+            return None
+        evaluated = list(p), list(w)
         step = 0.0
         for i, dpi in enumerate(dp):
             p[i] += dpi
@@ -524,7 +580,7 @@ def _newton_warm(humps, zeta, vtol, start):
             return None
         if step < 1e-14 or (last_step is not None and step < 1e-3 * last_step
                             and step ** 3 < 1e-15 * last_step ** 2):
-            return p, w
+            return p, w, _tangent(humps, zeta, *evaluated, rows, binding)
         last_step = step
     return None
 
@@ -543,8 +599,7 @@ def _cold_choice_matches(humps, zeta, vtol, p, w, binding):
     every hump <= vtol (the cold solver's acceptance). Values only, no slopes, in one
     vectorized evaluation: numpy's cost per call is most of this check's.
     """
-    a1, a2 = _zv_amplitudes(zeta)
-    alpha = math.pi * zeta / math.sqrt(1.0 - zeta * zeta)
+    a1, a2, alpha = _zeta_terms(zeta)
     notches = _notches(humps, p)
     n_humps, n_grid = len(w), _CHECK_GRID.size
     lows = np.array(notches[:-1])[:, None]
@@ -578,11 +633,11 @@ def _warm_solve(humps, zeta, vtol, start):
     found = _newton_warm(humps, zeta, vtol, start)
     if found is None:
         return None
-    p, w = found
+    p, w, tangent = found
     if _cold_choice_matches(humps, zeta, vtol, p, w, start.binding) is None:
         return None
     params = PEIParameters(p[0], p[1] if humps == 3 else None)
-    return _Solution(zeta, vtol, params, tuple(w), start.binding)
+    return _Solution(zeta, vtol, params, tuple(w), start.binding, tangent)
 
 
 def _cold_solution(humps, zeta, vtol, params):
@@ -641,6 +696,8 @@ _WARM_STATS = {'warm': 0, 'cold': 0, 'iterations': 0}
 
 def _design_exact(humps, zeta, vtol, warm=True):
     """Return the exact perturbations (uncached): warm from a near solution, else cold."""
+    if _past_known_limit(humps, zeta, vtol):
+        return None
     start = _WARM_STARTS.nearest(humps, zeta, vtol) if warm else None
     solution = None if start is None else _warm_solve(humps, zeta, vtol, start)
     if solution is not None:
@@ -679,8 +736,29 @@ def _forget():
     _WARM_STARTS.clear()
 
 
-@functools.lru_cache(maxsize=512)
+# Limits found so far, (humps, zeta) -> vtol or None: a tolerance past a known limit is
+# refused at once (a fresh refused three-hump design otherwise fails through every binding's
+# damped Newton first: 100 to 300 ms). Not computed for that: a new zeta would pay it.
+_KNOWN_LIMITS = {}
+
+
 def _pei_limit(humps, zeta):
+    """Largest vtol an exact design reaches at ``zeta``, or None (see _find_limit); cached."""
+    key = (humps, zeta)
+    if key not in _KNOWN_LIMITS:
+        if len(_KNOWN_LIMITS) >= 512:
+            _KNOWN_LIMITS.clear()
+        _KNOWN_LIMITS[key] = _find_limit(humps, zeta)
+    return _KNOWN_LIMITS[key]
+
+
+def _past_known_limit(humps, zeta, vtol):
+    """Tell whether ``vtol`` is past the limit already found at ``zeta`` (with a margin)."""
+    limit = _KNOWN_LIMITS.get((humps, zeta))
+    return limit is not None and vtol > limit * (1.0 + 1e-6)
+
+
+def _find_limit(humps, zeta):
     """
     Largest vtol an exact design reaches at ``zeta``, or None if none is found.
 

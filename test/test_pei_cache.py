@@ -33,3 +33,25 @@ def test_a_refused_design_is_refused_again():
         pei.pei_parameters(0.2, 0.1, 3)
     with pytest.raises(ValueError, match='no solution above'):
         pei.pei_parameters(0.2, 0.1, 3)
+
+
+def test_a_tolerance_past_a_known_limit_is_refused_at_once(monkeypatch):
+    # The first refusal at a zeta finds the limit; a fresh vtol past it then solves nothing.
+    zeta = 0.0537
+    with pytest.raises(ValueError, match='no solution above') as first:
+        pei.pei_parameters(zeta, 0.45, 3)
+    evaluations = []
+    conditions = pei._conditions
+
+    def counted(*args, **kwargs):
+        evaluations.append(args)
+        return conditions(*args, **kwargs)
+    monkeypatch.setattr(pei, '_conditions', counted)
+    with pytest.raises(ValueError, match='no solution above') as again:
+        pei.pei_parameters(zeta, 0.4567, 3)
+    assert evaluations == []
+    assert str(first.value).split('above')[1] == str(again.value).split('above')[1]
+    # Below the limit it still designs.
+    limit = pei._pei_limit(3, zeta)
+    params = pei.pei_parameters(zeta, 0.9 * limit, 3)
+    assert max(pei.hump_peaks(3, zeta, params)) == pytest.approx(0.9 * limit, rel=1e-9)

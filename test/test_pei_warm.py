@@ -150,8 +150,10 @@ def test_a_jumping_peak_is_solved_cold(cold_evaluations):
     base = pei._WARM_STARTS.nearest(3, 0.3, 0.02)
     assert base.peaks_wr[2] > 2.5
     followed = pei._newton_warm(3, 0.27, 0.02, base)
-    assert followed is not None and followed[1][2] > 2.5
-    assert pei._cold_choice_matches(3, 0.27, 0.02, *followed, base.binding) is None
+    assert followed is not None
+    p, w, _ = followed
+    assert w[2] > 2.5
+    assert pei._cold_choice_matches(3, 0.27, 0.02, p, w, base.binding) is None
     cold = pei._cold_exact(3, 0.27, 0.02)
     pei._forget()
     pei._WARM_STARTS.add(3, base)
@@ -170,7 +172,7 @@ def test_the_warm_starts_keep_the_newest_solutions():
     made = []
     for zeta in (0.01, 0.02, 0.03, 0.04):
         params = pei.PEIParameters(zeta)
-        made.append(pei._Solution(zeta, 0.05, params, (1.0,), (0,)))
+        made.append(pei._Solution(zeta, 0.05, params, (1.0,), (0,), None))
         starts.add(1, made[-1])
     assert starts.nearest(1, 0.011, 0.05) is made[1]  # the oldest one went
     assert starts.nearest(1, 0.039, 0.0505) is made[3]
