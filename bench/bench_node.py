@@ -38,7 +38,9 @@ Sections (``--only`` picks some):
   (rqt_reconfigure's list + describe + get; a set that designs nothing; the retune cycle;
   a zeta slider, a fresh solve each time), this
   tree's node and ``--baseline``'s alternating, ``--rounds`` rounds; the excess over the run
-  without calls of the same round and node, per call. Target: <= 0.1 per call.
+  without calls of the same round and node, per call, of the missed ticks and of the CPU time
+  of the node's process and of its design worker (its child processes). Target: <= 0.1 ticks
+  per call.
 - shutdown: SIGINT and SIGTERM under 1 kHz traffic, per executor: time to exit, exit code,
   traceback or not.
 
@@ -182,6 +184,22 @@ class Target:
         with open(f'/proc/{self.process.pid}/stat') as stat:
             fields = stat.read().rsplit(')', 1)[1].split()
         return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+    def children_cpu_seconds(self):
+        """Return the CPU time the process's live children used so far (its design worker)."""
+        pid = self.process.pid
+        total = 0
+        for entry in os.listdir('/proc'):
+            if not entry.isdigit():
+                continue
+            try:
+                with open(f'/proc/{entry}/stat') as stat:
+                    fields = stat.read().rsplit(')', 1)[1].split()
+            except OSError:  # ended meanwhile
+                continue
+            if int(fields[1]) == pid:
+                total += int(fields[11]) + int(fields[12])
+        return total / os.sysconf('SC_CLK_TCK')
 
     def rss_kb(self):
         """Return the resident set size of the process, kB."""
@@ -959,6 +977,7 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
         input_hz = 100.0
         driver.drive(stream, input_hz, int(1.0 * input_hz), make)
         before = driver.fresh_status(target.tick_status_name, target=target)
+        cpu_before = target.cpu_seconds(), target.children_cpu_seconds()
         stream.clear()
         retunes = {'sent': 0, 'accepted': 0, 'refused': 0, 'round_trip_s': []}
         every = None
@@ -990,6 +1009,8 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
         driver.drive(stream, input_hz, int(seconds * input_hz), make, every=every)
         driver.spin(0.3)
         after = driver.fresh_status(target.tick_status_name, target=target)
+        cpu = (target.cpu_seconds() - cpu_before[0],
+               target.children_cpu_seconds() - cpu_before[1])
         stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
                            for m in stream.messages], dtype=np.int64)
         stream.clear()
@@ -1011,7 +1032,7 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
         'longest_sample_s': float(after.get('longest_sample_s', 'nan')),
         'retunes': {k: v for k, v in retunes.items() if k != 'round_trip_s'},
         'retune_round_trip_ms': percentiles(retunes['round_trip_s'], 1e3),
-        'alive': alive, 'load': load(),
+        'alive': alive, 'load': load(), 'cpu_node_s': cpu[0], 'cpu_worker_s': cpu[1],
     }
     print(f'  timer {kind} {executor} retune={retune}: {result}', flush=True)
     return result
@@ -1073,11 +1094,13 @@ def params_table(rows):
     """Return the Markdown lines of the missed ticks per parameter call."""
     lines = ['| node | calls every 100 ms | runs | calls sent / answered | missed ticks '
              '(stamps), sum | excess over no calls, per call | call round trip p50 / max '
-             '(ms) | load |',
-             '|---|---|---:|---|---:|---:|---|---:|']
+             '(ms) | CPU per call over no calls, node / design worker (ms) | load |',
+             '|---|---|---:|---|---:|---:|---|---|---:|']
     for label in dict.fromkeys(row['kind'] for row in rows):
         mine = [row for row in rows if row['kind'] == label]
         quiet = {row['round']: row['missed_stamps'] for row in mine if row['calls'] == '-'}
+        quiet_cpu = {row['round']: (row.get('cpu_node_s', 0.0), row.get('cpu_worker_s', 0.0))
+                     for row in mine if row['calls'] == '-'}
         for calls in ('-',) + PARAMETER_CALLS:
             runs = [row for row in mine if row['calls'] == calls]
             if not runs:
@@ -1092,9 +1115,15 @@ def params_table(rows):
             trip = (f'{np.median([t[0] for t in trips]):.1f} / {max(t[2] for t in trips):.1f}'
                     if trips else '-')
             loads = ', '.join(f'{row["load"]:.1f}' for row in runs)
+            cpu = '-'
+            if sent:
+                extra = [sum(row.get(key, 0.0) - quiet_cpu.get(row['round'], (0.0, 0.0))[i]
+                             for row in runs) for i, key in enumerate(('cpu_node_s',
+                                                                       'cpu_worker_s'))]
+                cpu = f'{1e3 * extra[0] / sent:+.2f} / {1e3 * extra[1] / sent:+.2f}'
             lines.append(f'| {label} | {calls} | {len(runs)} | '
                          f'{sent} / {answered if sent else "-"} | {missed} | {per_call} | '
-                         f'{trip} | {loads} |')
+                         f'{trip} | {cpu} | {loads} |')
     return lines
 
 
