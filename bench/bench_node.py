@@ -958,6 +958,18 @@ def retune_cycle(rng, kind=None):
     return next_change
 
 
+def settle_children(driver, target, timeout=30.0):
+    """Wait (spinning) until the node's child processes stop using CPU: its worker started."""
+    deadline = time.monotonic() + timeout
+    used = target.children_cpu_seconds()
+    while time.monotonic() < deadline:
+        driver.spin(0.5)
+        now = target.children_cpu_seconds()
+        if now - used < 0.02:
+            return
+        used = now
+
+
 def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, label=None,
                 calls=None):
     """
@@ -976,6 +988,7 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
         make = twist_messages(random_walk(1000, 6, seed=5, step=0.05))
         input_hz = 100.0
         driver.drive(stream, input_hz, int(1.0 * input_hz), make)
+        settle_children(driver, target)
         before = driver.fresh_status(target.tick_status_name, target=target)
         cpu_before = target.cpu_seconds(), target.children_cpu_seconds()
         stream.clear()

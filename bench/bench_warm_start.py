@@ -16,19 +16,28 @@ of zeta and of vtol from them, this times the exact design of the new point:
   impulse train), cold and warm;
 - the largest difference between the warm and the cold perturbations (the target: 1e-12).
 
+``--worker N`` also drives the node's design worker process (peis_ros.design_worker, as a
+retune does: a ShaperConfig in, the train out) with N fresh retunes of each kind: a zeta
+slider (uniform in 0.04..0.06, the default PEI-IS2 and PEI-IS3) and an omega_n slider, and
+reports the worker's CPU time per retune (/proc, the cause of the missed ticks a design
+costs on 2 cores) and the round trip; ``--baseline REF`` runs the same worker section with
+the tree of git REF (git archive) in the same run, alternating.
+
 It also times one evaluation of the three-hump conditions (cold), one warm Newton iteration
 and the check, and a step of omega_n alone (the perturbations cached: only the train is
 rebuilt). Timings are the fastest of ``--repeat`` runs (a loaded machine inflates a mean),
 every run from a cleared cache (peis_ros.pei._forget); the load average is printed at the
 start and the end. Target (issue 15): a PEI-IS3 design near its last one <= 0.3 ms.
 
-Usage: python bench/bench_warm_start.py [--repeat N]
+Usage: python bench/bench_warm_start.py [--repeat N] [--worker N [--baseline REF]]
 """
 
 import argparse
+import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 from peis_ros import pei
@@ -144,6 +153,83 @@ def run(repeat):
                   'tangent': tangent, 'check': check, 'omega_step': omega_step}
 
 
+# Run in a fresh interpreter with the tree under test first on sys.path (only the API the
+# node uses: ShaperConfig, DesignWorker): prints the worker's CPU and round trips as JSON.
+_WORKER_PROBE = """
+import json, os, sys, time
+import numpy as np
+from peis_ros.config import ShaperConfig
+from peis_ros.design_worker import DesignWorker
+from peis_ros.compat import pool_processes
+
+def cpu(pid):
+    with open(f'/proc/{pid}/stat') as stat:
+        fields = stat.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+count = int(sys.argv[1])
+rng = np.random.default_rng(11)
+worker = DesignWorker()
+worker.start()
+worker.design(ShaperConfig.defaults())
+pid = pool_processes(worker._pool)[0].pid
+kinds = {
+    'zeta slider, PEI-IS2': [dict(humps=2, zeta=float(z)) for z in rng.uniform(0.04, 0.06, count)],
+    'zeta slider, PEI-IS3': [dict(humps=3, zeta=float(z)) for z in rng.uniform(0.04, 0.06, count)],
+    'omega_n slider, PEI-IS3': [dict(humps=3, omega_n=float(w))
+                                for w in rng.uniform(9.0, 16.0, count)],
+}
+result = {}
+for name, changes in kinds.items():
+    worker.design(ShaperConfig.defaults(**changes[0]))
+    used, trips = cpu(pid), []
+    for change in changes[1:]:
+        start = time.perf_counter()
+        assert worker.design(ShaperConfig.defaults(**change)) is not None
+        trips.append(time.perf_counter() - start)
+    result[name] = {'cpu_s': (cpu(pid) - used) / len(trips), 'trip_s': float(np.median(trips))}
+worker.close()
+print(json.dumps(result))
+"""
+
+
+def worker_costs(count, tree=None):
+    """Return the design worker's CPU and round trip per retune, of this tree or ``tree``."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [tree or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))]
+        + os.environ.get('PYTHONPATH', '').split(os.pathsep)))
+    done = subprocess.run([sys.executable, '-c', _WORKER_PROBE, str(count)], env=env,
+                          capture_output=True, text=True, check=True, cwd=tree or None)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _export_tree(ref, directory):
+    archive = subprocess.run(['git', 'archive', ref, 'peis_ros'], capture_output=True,
+                             check=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout
+    subprocess.run(['tar', '-x', '-C', directory], input=archive, check=True)
+
+
+def _worker_section(count, baseline, rounds=2):
+    trees = [('this tree', None)]
+    with tempfile.TemporaryDirectory(prefix='peis_baseline_') as root:
+        if baseline:
+            _export_tree(baseline, root)
+            trees.append((baseline, root))
+        runs = {label: [] for label, _ in trees}
+        for _ in range(rounds):
+            for label, tree in trees:
+                runs[label].append(worker_costs(count, tree))
+    print(f'\n## The design worker, {count} fresh retunes of each kind, {rounds} rounds '
+          f'alternating (load average {os.getloadavg()[0]:.2f} at the end)\n')
+    print('| tree | retunes | worker CPU per retune (ms), each round | round trip p50 (ms), '
+          'each round |\n|---|---|---|---|')
+    for label, results in runs.items():
+        for kind in results[0]:
+            cpu = ' / '.join(f'{1e3 * r[kind]["cpu_s"]:.2f}' for r in results)
+            trip = ' / '.join(f'{1e3 * r[kind]["trip_s"]:.2f}' for r in results)
+            print(f'| {label} | {kind} | {cpu} | {trip} |')
+
+
 def _commit():
     try:
         return subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True,
@@ -156,6 +242,10 @@ def _commit():
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--repeat', type=int, default=20)
+    parser.add_argument('--worker', type=int, default=0, metavar='N',
+                        help='also drive the design worker with N retunes of each kind')
+    parser.add_argument('--baseline', metavar='GIT_REF',
+                        help='with --worker: also the worker of this commit, alternating')
     args = parser.parse_args()
     load_start = os.getloadavg()[0]
     rows, single = run(args.repeat)
@@ -188,6 +278,8 @@ def main():
           f'{1e3 * single["tangent"]:.3f} ms; the check against the cold choice: '
           f'{1e3 * single["check"]:.3f} ms; a step of omega_n alone (make_shaper, PEI-IS3, '
           f'perturbations cached): {1e3 * single["omega_step"]:.3f} ms')
+    if args.worker:
+        _worker_section(args.worker, args.baseline)
     return 0
 
 
