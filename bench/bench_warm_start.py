@@ -140,7 +140,7 @@ def run(repeat):
     assert pei._WARM_STATS['iterations'] == before + 1
     newton = _fastest(lambda: pei._newton_warm(3, zeta, vtol, base), 10 * repeat)
     rows_at = [pei._hump_terms(*pei._zeta_terms(zeta), pei._scales_of(3, base.params),
-                               pei._PAIRS[3], wj) for wj in base.peaks_wr]
+                               pei._ROLES[3], wj) for wj in base.peaks_wr]
     tangent = _fastest(lambda: pei._tangent(3, zeta, list(base.params), list(base.peaks_wr),
                                             rows_at, base.binding), 10 * repeat)
     check = _fastest(lambda: pei._cold_choice_matches(3, zeta, vtol, base.params,
@@ -205,7 +205,8 @@ def worker_costs(count, tree=None):
 
 def _export_tree(ref, directory):
     archive = subprocess.run(['git', 'archive', ref, 'peis_ros'], capture_output=True,
-                             check=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout
+                             check=True, cwd=os.path.dirname(os.path.dirname(
+                                 os.path.abspath(__file__)))).stdout
     subprocess.run(['tar', '-x', '-C', directory], input=archive, check=True)
 
 

@@ -407,11 +407,14 @@ _WARM_SIZE = 16
 
 
 _HALF_PI = 0.5 * math.pi
-# Index of the first factor of each perturbation's pair (1 - p, 1 + p) in _factor_scales.
-_PAIRS = {1: (0,), 2: (1,), 3: (0, 2)}
+_HALF_PI_SQUARED = _HALF_PI * _HALF_PI
+# Per factor of _factor_scales: (index of its perturbation, d scale / d perturbation), or
+# (None, 0) for the unperturbed F0.
+_ROLES = {1: ((0, -1.0), (0, 1.0)), 2: ((None, 0.0), (0, -1.0), (0, 1.0)),
+          3: ((0, -1.0), (0, 1.0), (1, -1.0), (1, 1.0))}
 
 
-def _hump_terms(a1, a2, alpha, scales, pairs, w):
+def _hump_terms(a1, a2, alpha, scales, roles, w, full=True):
     """
     Return log V at ``w`` and the derivatives a Newton step on a hump peak needs.
 
@@ -419,34 +422,41 @@ def _hump_terms(a1, a2, alpha, scales, pairs, w):
     4 e A2 cos^2(pi u / 2)``, ``e = A1 exp(-alpha u)``, alpha = pi zeta / sqrt(1 - zeta^2)
     (the form of :class:`_ProductPRV`, without its cancellation). From the first two
     derivatives of log|F| in u: (log V, g = d log V / d wr, d g / d wr, d g / d p,
-    d log V / d p), p the perturbations (their factor pairs in ``pairs``).
+    d log V / d p), p the perturbations (``roles``: _ROLES); ``full=False``: (log V, g).
+    Scalar math: numpy's cost per call is larger than the whole of this at 3 or 4 factors.
     """
     exp, cos, sin = math.exp, math.cos, math.sin
-    f = g = gw = 0.0
-    dg_dc, df_dc = [], []
-    for c in scales:
+    two_alpha, alpha_squared, four_a2 = 2.0 * alpha, alpha * alpha, 4.0 * a2
+    product = 1.0
+    g = gw = 0.0
+    gp = [0.0, 0.0]
+    fp = [0.0, 0.0]
+    for c, (index, sign) in zip(scales, roles):
         u = c * w
         e = a1 * exp(-alpha * u)
         h = _HALF_PI * u
         ch, sh = cos(h), sin(h)
         c2 = ch * ch
         dc2 = -math.pi * sh * ch
-        ddc2 = -2.0 * _HALF_PI * _HALF_PI * (c2 - sh * sh)
         d = e - a2
-        ea = 4.0 * a2 * e
+        ea = four_a2 * e
         sq = d * d + ea * c2
-        r = (ea * (dc2 - alpha * c2) - 2.0 * alpha * e * d) / sq
-        d1 = 0.5 * r
-        d2 = 0.5 * ((2.0 * alpha * alpha * e * (e + d)
-                     + ea * (alpha * alpha * c2 - 2.0 * alpha * dc2 + ddc2)) / sq - r * r)
-        f += math.log(sq)
-        g += c * d1
-        gw += c * c * d2
-        dg_dc.append(d1 + u * d2)
-        df_dc.append(w * d1)
-    gp = [dg_dc[m + 1] - dg_dc[m] for m in pairs]
-    fp = [df_dc[m + 1] - df_dc[m] for m in pairs]
-    return 0.5 * f, g, gw, gp, fp
+        product *= sq
+        r = (ea * (dc2 - alpha * c2) - two_alpha * e * d) / sq
+        g += 0.5 * c * r
+        if full:
+            ddc2 = -2.0 * _HALF_PI_SQUARED * (c2 - sh * sh)
+            d2 = 0.5 * ((alpha_squared * 2.0 * e * (e + d)
+                         + ea * (alpha_squared * c2 - two_alpha * dc2 + ddc2)) / sq - r * r)
+            gw += c * c * d2
+            if index is not None:
+                gp[index] += sign * (0.5 * r + u * d2)
+                fp[index] += sign * 0.5 * w * r
+    if not full:
+        return 0.5 * math.log(product), g
+    if roles[-1][0] == 0:
+        return 0.5 * math.log(product), g, gw, gp[:1], fp[:1]
+    return 0.5 * math.log(product), g, gw, gp, fp
 
 
 def _scales_of(humps, p):
@@ -512,8 +522,7 @@ def _tangent(humps, zeta, p, w, rows, binding):
     """
     a1, a2, alpha = _zeta_terms(zeta + _TANGENT_DZETA)
     scales = _scales_of(humps, p)
-    pairs = _PAIRS[humps]
-    moved = [_hump_terms(a1, a2, alpha, scales, pairs, wj) for wj in w]
+    moved = [_hump_terms(a1, a2, alpha, scales, _ROLES[humps], wj, full=False) for wj in w]
     df = [(m[0] - r[0]) / _TANGENT_DZETA for m, r in zip(moved, rows)]
     dg = [(m[1] - r[1]) / _TANGENT_DZETA for m, r in zip(moved, rows)]
     tangents = []
@@ -529,7 +538,7 @@ def _tangent(humps, zeta, p, w, rows, binding):
 
 def _predicted(humps, zeta, vtol, start):
     """Return the start's (p, w) moved along its tangent to (zeta, vtol), if still valid."""
-    n_p = len(_PAIRS[humps])
+    n_p = 2 if humps == 3 else 1
     x = list(start.params[:n_p]) + list(start.peaks_wr)
     if start.tangent is not None:
         dz, dv = zeta - start.zeta, math.log(vtol / start.vtol)
@@ -551,7 +560,7 @@ def _newton_warm(humps, zeta, vtol, start):
     """
     a1, a2, alpha = _zeta_terms(zeta)
     target = math.log(vtol)
-    pairs = _PAIRS[humps]
+    roles = _ROLES[humps]
     binding = start.binding
     p, w = _predicted(humps, zeta, vtol, start)
     last_step = None
@@ -560,7 +569,7 @@ def _newton_warm(humps, zeta, vtol, start):
         scales = _scales_of(humps, p)
         rows = []
         for wj in w:
-            row = _hump_terms(a1, a2, alpha, scales, pairs, wj)
+            row = _hump_terms(a1, a2, alpha, scales, roles, wj)
             if not row[2] < 0.0:  # not at a maximum of V
                 return None
             rows.append(row)
@@ -594,10 +603,10 @@ def _cold_choice_matches(humps, zeta, vtol, p, w, binding):
     Check that (p, w) is the design the cold solver finds; the log peaks, or None.
 
     The cold solver refines the maxima its grid brackets and takes the largest of each hump:
-    here w_j must be next to the grid's largest value, and at or above every grid value (a
-    larger maximum elsewhere would show there). Two humps: the larger hump binds; three:
-    every hump <= vtol (the cold solver's acceptance). Values only, no slopes, in one
-    vectorized evaluation: numpy's cost per call is most of this check's.
+    here the maximum at w_j must be at or above every grid value (a larger maximum elsewhere
+    would show there), so it is the one the cold solver takes. Two humps: the larger hump
+    binds; three: every hump <= vtol (the cold solver's acceptance). Values only, no slopes,
+    in one vectorized evaluation: numpy's cost per call is most of this check's.
     """
     a1, a2, alpha = _zeta_terms(zeta)
     notches = _notches(humps, p)
@@ -612,10 +621,8 @@ def _cold_choice_matches(humps, zeta, vtol, p, w, binding):
     squares = (d * d + (4.0 * a2) * e * ch * ch).prod(axis=0)  # V^2
     on_grid = squares[:-n_humps].reshape(n_humps, n_grid)
     at_peaks = squares[-n_humps:]
-    top = on_grid.argmax(axis=1)
-    near = abs(np.asarray(w) - grid[np.arange(n_humps), top]) <= widths * (1.0 / _ProductPRV.GRID)
     # A higher maximum elsewhere in a hump shows on the grid (the cold solver's assumption).
-    if not ((on_grid.max(axis=1) <= at_peaks).all() and near.all()):
+    if not (on_grid.max(axis=1) <= at_peaks).all():
         return None
     logs = 0.5 * np.log(at_peaks)
     target = math.log(vtol)
