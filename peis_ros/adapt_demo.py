@@ -23,16 +23,14 @@ import argparse
 import contextlib
 import math
 import os
-import signal
-import subprocess
 import sys
-import tempfile
 import time
 from typing import Dict, List, NamedTuple, Optional, Sequence
 
 import numpy as np
 from peis_ros.discrete import discretize
 from peis_ros.domain_ids import NoFreeDomainId, reserved_domain_id
+from peis_ros.node_process import NodeProcess
 from peis_ros.plant import ModalPlant, Mode, vibration_amplitude, zoh_matrices
 from peis_ros.sensitivity import residual_vibration
 from peis_ros.shapers import make_shaper
@@ -98,32 +96,6 @@ class AdaptiveRun(NamedTuple):
     shaped: np.ndarray
     deflection: np.ndarray
     move_starts: List[int]
-
-
-class _Process:
-    """A node in its own process group, output to a temporary file; stopped with SIGINT."""
-
-    def __init__(self, args: Sequence[str], env: Dict[str, str]):
-        self.log = tempfile.NamedTemporaryFile(prefix='peis_adapt_', suffix='.log')
-        self.process = subprocess.Popen(list(args), stdin=subprocess.DEVNULL, stdout=self.log,
-                                        stderr=subprocess.STDOUT, env=env, cwd=REPO,
-                                        start_new_session=True)
-
-    def output(self) -> str:
-        self.log.flush()
-        with open(self.log.name, errors='replace') as stream:
-            return stream.read()
-
-    def stop(self, timeout: float = 10.0) -> None:
-        if self.process.poll() is None:
-            try:
-                os.killpg(self.process.pid, signal.SIGINT)
-                self.process.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.process.pid, signal.SIGKILL)
-                self.process.wait(timeout)
-            except ProcessLookupError:
-                pass
 
 
 def _shaper_parameters(path: str) -> Dict:
@@ -200,16 +172,17 @@ def run_adaptive(plants: Sequence[Optional[Mode]], *, identifier_args: Sequence[
                     raise DemoError(f'{error} (set ROS_DOMAIN_ID)') from None
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                    ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
-        shaper = _Process([sys.executable, '-m', 'peis_ros.shaper_node', '--ros-args',
-                           '--params-file', SHAPER_CONFIG, '-p', 'publish_when_settled:=true',
-                           *shaper_args], env)
+        shaper = NodeProcess(
+            [sys.executable, '-m', 'peis_ros.shaper_node', '--ros-args',
+             '--params-file', SHAPER_CONFIG, '-p', 'publish_when_settled:=true', *shaper_args],
+            env, cwd=REPO, log_prefix='peis_adapt_')
         stack.callback(shaper.stop)
-        identifier = _Process([sys.executable, '-m', 'peis_ros.identifier_node', '--ros-args',
-                               '--params-file', IDENTIFIER_CONFIG, '-p', 'apply:=true',
-                               '-p', 'measurement.type:=joint_state',
-                               '-p', 'measurement.axes:=[deflection]',
-                               '-p', 'window.max_s:=1.5',
-                               *identifier_args], env)
+        identifier = NodeProcess(
+            [sys.executable, '-m', 'peis_ros.identifier_node', '--ros-args',
+             '--params-file', IDENTIFIER_CONFIG, '-p', 'apply:=true',
+             '-p', 'measurement.type:=joint_state', '-p', 'measurement.axes:=[deflection]',
+             '-p', 'window.max_s:=1.5', *identifier_args],
+            env, cwd=REPO, log_prefix='peis_adapt_')
         stack.callback(identifier.stop)
         record = _drive(raw, starts, plants, rate, period, noise_rms, rng, shaper, identifier,
                         domain_id, parameters, progress)

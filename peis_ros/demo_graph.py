@@ -9,10 +9,7 @@ simulates the raw and the shaped plant. rclpy is imported when the graph starts.
 
 import contextlib
 import os
-import signal
-import subprocess
 import sys
-import tempfile
 import time
 from typing import Dict, List, Sequence
 
@@ -20,6 +17,7 @@ import numpy as np
 from peis_ros import cli
 from peis_ros.discrete import DiscreteShaper
 from peis_ros.domain_ids import NoFreeDomainId, reserved_domain_id
+from peis_ros.node_process import NodeProcess
 from peis_ros.plant import ModalPlant, Mode
 
 __all__ = ['DemoError', 'Lockstep', 'run_graph', 'domain_id', 'PROG', 'CHECKOUT']
@@ -65,38 +63,6 @@ def domain_id():
             yield domain_id
     except NoFreeDomainId as error:
         raise DemoError(f'{error} (set ROS_DOMAIN_ID)') from None
-
-
-class _NodeProcess:
-    """The peis_shaper node in its own process group; its output goes to a log file."""
-
-    def __init__(self, args: Sequence[str], env: Dict[str, str]):
-        self.log = tempfile.NamedTemporaryFile(prefix='peis_demo_node_', suffix='.log')
-        self.process = subprocess.Popen(
-            list(args), stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT,
-            env=env, cwd=CHECKOUT, start_new_session=True)
-
-    def running(self) -> bool:
-        return self.process.poll() is None
-
-    def tail(self, lines: int = 8) -> str:
-        """Return the last lines of the node's output."""
-        self.log.flush()
-        with open(self.log.name, errors='replace') as stream:
-            return ''.join(stream.readlines()[-lines:]).rstrip()
-
-    def stop(self, timeout: float = 10.0) -> None:
-        """SIGINT to the node (by its PID: it leads its own group), SIGKILL if it hangs."""
-        if self.process.poll() is None:
-            try:
-                os.kill(self.process.pid, signal.SIGINT)
-                self.process.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.process.pid, signal.SIGKILL)
-                self.process.wait(timeout)
-            except ProcessLookupError:
-                pass
-        self.log.close()
 
 
 class _Progress:
@@ -224,7 +190,7 @@ def run_graph(config, schedule: Dict, modes: Sequence[Mode], discrete: DiscreteS
     moves = schedule['moves']
     progress = _Progress()
 
-    node_process = _NodeProcess(node_args, env)
+    node_process = NodeProcess(node_args, env, cwd=CHECKOUT, log_prefix='peis_demo_node_')
     context = rclpy.Context()
     try:
         rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']),
