@@ -10,13 +10,15 @@ Sections (``--only`` picks some):
 
 - latency: message mode, 6 axes, inputs at 100 Hz, 1 kHz and 2 kHz; input-to-output latency
   p50/p99/max per message (the k-th output answers the k-th input; reliable, depth 100, no
-  loss), the shaper with the default executor, and with the events one at >= 1 kHz.
+  loss), the shaper with the default executor (events), and with single_threaded at
+  >= 1 kHz.
   Target: added p50 <= 50 us, added p99 <= 200 us over the passthrough.
 - cpu: timer mode at 1 kHz, 6 and 100 axes, inputs at 100 Hz (a random walk: the shaper is
   always moving); process CPU (utime + stime of every thread). Target: <= 1.25 x passthrough.
 - workloads: what users run with the default configuration (rate_hz 1000, QoS depth 10):
   timer mode fed at 100 Hz and at 1 kHz, message mode fed at 1 kHz; 6 and 100 axes; the
-  passthrough, the shaper with the default executor and with events, alternating per round:
+  passthrough, the shaper with the default executor (events) and with single_threaded,
+  alternating per round:
   CPU against the passthrough's, added p50/p99 latency (message mode), loss, missed ticks.
   Targets (issue 15): CPU <= 1.1 x, added p50 <= 30 us, zero loss.
 - capacity: message mode, rising input rates then bisection: the highest with zero loss
@@ -25,7 +27,7 @@ Sections (``--only`` picks some):
 - axes: timer mode at 1 kHz, rising numbers of values per message, until ticks are missed.
 - timer: timer mode at 1 kHz, TwistStamped (the output stamps are the tick times): tick
   interval p50/p99/max and missed ticks over 60 s without and with a parameter change every
-  100 ms, for the default executor; 20 s runs for the events executor, the passthrough and
+  100 ms, for the default executor (events); 20 s runs for single_threaded, the passthrough and
   (``--baseline``) the node of another commit. The retune cycle, fresh values every time so
   that the node's design cache never answers: humps=2, vtol=0.05 and a new omega_n (three
   two-hump designs), humps=3 (a three-hump design), vtol=0.45..0.49 (refused: three humps
@@ -69,6 +71,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 import numpy as np
+from peis_ros.config import DEFAULT_EXECUTOR, EXECUTORS
 from peis_ros.domain_ids import reserved_domain_id
 import rclpy
 from rclpy.experimental import EventsExecutor
@@ -83,7 +86,8 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PASSTHROUGH = os.path.join(REPO, 'bench', 'passthrough_node.py')
 SECTIONS = ('latency', 'cpu', 'workloads', 'capacity', 'axes', 'timer', 'params',
             'shutdown')
-EXECUTOR_OPTIONS = ('events',)
+# The executor the node runs unless told otherwise, and the other one(s) it offers.
+EXECUTOR_OPTIONS = tuple(e for e in EXECUTORS if e != DEFAULT_EXECUTOR)
 TARGETS = {'passthrough': 'passthrough', 'shaper': 'peis_shaper'}
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -201,7 +205,7 @@ class Target:
 
 
 def shaper_args(mode, rate_hz, *, type_name='float64_multi_array', qos_depth=10,
-                executor='single_threaded', prefix='', extra=()):
+                executor=DEFAULT_EXECUTOR, prefix='', extra=()):
     """Return the ros args of a peis_shaper on the default shaper (PEI-IS2, 2 Hz mode)."""
     args = ['-p', f'mode:={mode}', '-p', f'rate_hz:={float(rate_hz)}', '-p',
             f'qos_depth:={qos_depth}', '-p', f'setpoint.type:={type_name}',
@@ -467,7 +471,7 @@ def bench_latency(driver, domain_id, args):
         pt_stream = driver.stream(Float64MultiArray, '/pt', depth=100)
         driver.connect(pt_stream, passthrough)
         for rate in rates:
-            executors = ('single_threaded',) + (EXECUTOR_OPTIONS if rate >= 1000.0 else ())
+            executors = (DEFAULT_EXECUTOR,) + (EXECUTOR_OPTIONS if rate >= 1000.0 else ())
             for executor in executors:
                 prefix = f'/sh_{executor}'
                 shaper = Target('shaper', domain_id, shaper_args(
@@ -519,7 +523,7 @@ def latency_table(rows):
 # CPU.
 
 def timer_target(kind, domain_id, type_name='float64_multi_array', rate_hz=1000.0,
-                 executor='single_threaded', qos_depth=10, root=None):
+                 executor=DEFAULT_EXECUTOR, qos_depth=10, root=None):
     """
     Return a timer-mode target at ``rate_hz`` (``root``: another tree's shaper).
 
@@ -535,7 +539,7 @@ def timer_target(kind, domain_id, type_name='float64_multi_array', rate_hz=1000.
         'timer', rate_hz, type_name=type_name, qos_depth=qos_depth))
 
 
-def cpu_trial(driver, domain_id, kind, n_axes, seconds, input_hz, executor='single_threaded'):
+def cpu_trial(driver, domain_id, kind, n_axes, seconds, input_hz, executor=DEFAULT_EXECUTOR):
     """Return (CPU fraction of one core, output rate Hz, missed ticks) of one timer run."""
     with timer_target(kind, domain_id, executor=executor) as target:
         stream = driver.stream(Float64MultiArray, '/float64_multi_array', depth=10)
@@ -563,7 +567,8 @@ def cpu_trial(driver, domain_id, kind, n_axes, seconds, input_hz, executor='sing
 
 
 CPU_RUNS = {'passthrough': ('passthrough', 'single_threaded'),
-            'shaper': ('shaper', 'single_threaded'), 'shaper_events': ('shaper', 'events')}
+            'shaper': ('shaper', DEFAULT_EXECUTOR),
+            **{f'shaper_{executor}': ('shaper', executor) for executor in EXECUTOR_OPTIONS}}
 
 
 def bench_cpu(driver, domain_id, args):
@@ -617,8 +622,8 @@ def cpu_table(rows, input_hz):
 
 # (mode, input rate Hz): into the node at rate_hz 1000.
 WORKLOADS = (('timer', 100.0), ('timer', 1000.0), ('message', 1000.0))
-WORKLOAD_RUNS = (('passthrough', 'single_threaded'), ('shaper', 'single_threaded'),
-                 ('shaper', 'events'))
+WORKLOAD_RUNS = (('passthrough', 'single_threaded'), ('shaper', DEFAULT_EXECUTOR)) + tuple(
+    ('shaper', executor) for executor in EXECUTOR_OPTIONS)
 
 
 def workload_trial(driver, domain_id, kind, executor, mode, input_hz, n_axes, seconds):
@@ -699,6 +704,11 @@ def bench_workloads(driver, domain_id, args):
     return rows
 
 
+def default_mark(kind, executor):
+    """Return ' (default)' for the shaper's default executor, else ''."""
+    return ' (default)' if kind == 'shaper' and executor == DEFAULT_EXECUTOR else ''
+
+
 def workloads_table(rows, seconds):
     """Return the Markdown lines of the workload results (ratios against the passthrough)."""
     lines = ['| mode | input | axes | node | executor | CPU (% of a core) | / passthrough '
@@ -720,7 +730,8 @@ def workloads_table(rows, seconds):
             ok = cpu / base_cpu <= 1.1 and lost == 0 and (not message or added[0] <= 30.0)
             lines.append(
                 f'| {row["mode"]} | {row["input_hz"]:g} Hz | {row["axes"]} | {kind} | '
-                f'{executor} | {100 * cpu:.1f} | {cpu / base_cpu:.2f} | '
+                f'{executor}{default_mark(kind, executor)} | {100 * cpu:.1f} | '
+                f'{cpu / base_cpu:.2f} | '
                 + (f'{lat[0]:.0f} / {lat[1]:.0f} | ' if message else '- | ')
                 + (f'{added[0]:+.0f} / {added[1]:+.0f} | ' if message and kind == 'shaper'
                    else '- | ')
@@ -1019,8 +1030,8 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
 
 def bench_timer(driver, domain_id, args):
     """Timer quality at 1 kHz; return the result rows."""
-    runs = [('shaper', 'single_threaded', False, args.timer_seconds),
-            ('shaper', 'single_threaded', True, args.timer_seconds)]
+    runs = [('shaper', DEFAULT_EXECUTOR, False, args.timer_seconds),
+            ('shaper', DEFAULT_EXECUTOR, True, args.timer_seconds)]
     for executor in EXECUTOR_OPTIONS:
         runs += [('shaper', executor, False, args.option_seconds),
                  ('shaper', executor, True, args.option_seconds)]
@@ -1032,7 +1043,7 @@ def bench_timer(driver, domain_id, args):
         with tempfile.TemporaryDirectory(prefix='peis_baseline_') as root:
             export_tree(args.baseline, root)
             for retune in (False, True):
-                rows.append(timer_trial(driver, domain_id, 'shaper', 'single_threaded',
+                rows.append(timer_trial(driver, domain_id, 'shaper', DEFAULT_EXECUTOR,
                                         args.option_seconds, retune, root=root,
                                         label=f'shaper @ {args.baseline}'))
     return rows
@@ -1061,7 +1072,7 @@ def bench_params(driver, domain_id, args):
         for round_index in range(args.rounds):
             for calls in (None,) + PARAMETER_CALLS:
                 for root, label in nodes:
-                    row = timer_trial(driver, domain_id, 'shaper', 'single_threaded',
+                    row = timer_trial(driver, domain_id, 'shaper', DEFAULT_EXECUTOR,
                                       args.params_seconds, calls is not None, root=root,
                                       label=label, calls=calls)
                     row.update(calls=calls or '-', round=round_index)
@@ -1195,7 +1206,7 @@ def shutdown_trial(driver, domain_id, executor, signal_number):
 def bench_shutdown(driver, domain_id, args):
     """SIGINT and SIGTERM under traffic, per executor; return the rows."""
     rows = []
-    for executor in ('single_threaded',) + EXECUTOR_OPTIONS:
+    for executor in (DEFAULT_EXECUTOR,) + EXECUTOR_OPTIONS:
         for signal_number in (signal.SIGINT, signal.SIGTERM):
             trials = [shutdown_trial(driver, domain_id, executor, signal_number)
                       for _ in range(args.shutdown_repeat)]

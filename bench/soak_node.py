@@ -23,6 +23,7 @@ import sys
 import time
 
 import numpy as np
+from peis_ros.config import DEFAULT_EXECUTOR, EXECUTORS
 from peis_ros.discrete import discretize
 from peis_ros.shapers import make_shaper
 from peis_ros.streaming import StreamingShaper
@@ -207,7 +208,7 @@ def main():
     parser.add_argument('--window', type=int, default=50, help='messages in flight at most')
     parser.add_argument('--warmup', type=float, default=0.2,
                         help='fraction of the samples before the RSS reference')
-    parser.add_argument('--executor', default='single_threaded')
+    parser.add_argument('--executor', default=DEFAULT_EXECUTOR, choices=EXECUTORS)
     parser.add_argument('--seed', type=int, default=6)
     parser.add_argument('--progress', action='store_true')
     parser.add_argument('--json', help='write the result to this file')

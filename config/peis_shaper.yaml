@@ -26,6 +26,8 @@
     qos_depth: 10
     qos_reliability: reliable    # reliable or best_effort
     max_axes: 256
+    executor: events             # events (rclpy's EventsExecutor: half the CPU at 1 kHz) or
+                                 # single_threaded (rclpy's SingleThreadedExecutor)
     channels: [setpoint]
     setpoint:
       type: float64_multi_array

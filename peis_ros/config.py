@@ -21,7 +21,8 @@ from peis_ros.shapers import SHAPER_NAMES, SHAPERS
 
 __all__ = [
     'ConfigError', 'ParameterSpec', 'NODE_PARAMETERS', 'SHAPER_PARAMETERS', 'OUTPUT_PARAMETERS',
-    'STARTUP_PARAMETERS', 'MODES', 'EXECUTORS', 'RELIABILITIES', 'DISCRETIZATIONS',
+    'STARTUP_PARAMETERS', 'MODES', 'EXECUTORS', 'DEFAULT_EXECUTOR', 'RELIABILITIES',
+    'DISCRETIZATIONS',
     'TYPE_WORDS', 'MAX_SPAN_SAMPLES', 'check_value', 'channel_parameters', 'defaults',
     'ShaperConfig', 'ShaperDesign',
     'build_shaper', 'design_train', 'realize', 'INTERFACES', 'VELOCITY_TYPES',
@@ -32,6 +33,10 @@ __all__ = [
 
 MODES = ('timer', 'message')
 EXECUTORS = ('single_threaded', 'events')
+# The executor of the samples unless the ``executor`` parameter says otherwise: at 1 kHz
+# rclpy's SingleThreadedExecutor takes a core for its own wake-ups, the events executor about
+# half of that (docs/benchmarks.md, workloads).
+DEFAULT_EXECUTOR = 'events'
 RELIABILITIES = ('reliable', 'best_effort')
 # What a channel commands: position (rest at the first input, held when the source goes
 # quiet) or velocity (rest at zero, brought to zero shaped when the source goes quiet).
@@ -202,10 +207,11 @@ STARTUP_PARAMETERS = (
         'Largest number of values per message; larger messages are dropped (too_large).',
         read_only=True, minimum=1, maximum=65536),
     ParameterSpec(
-        'executor', 'single_threaded',
+        'executor', DEFAULT_EXECUTOR,
         'rclpy executor of the samples (the parameter services have a thread of their own): '
-        'single_threaded (rclpy.executors.SingleThreadedExecutor) or events '
-        '(rclpy.experimental.EventsExecutor: a fraction of the CPU per callback).',
+        'events (rclpy.experimental.EventsExecutor, the default: about half the CPU of the '
+        'other at 1 kHz, spun in spin_once loops) or single_threaded '
+        '(rclpy.executors.SingleThreadedExecutor).',
         read_only=True, choices=EXECUTORS),
     ParameterSpec(
         'modes', None,

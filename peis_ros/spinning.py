@@ -9,7 +9,7 @@ from typing import Callable, Optional, Sequence
 
 from peis_ros import shaper_main
 from peis_ros.compat import new_single_threaded_executor, spin_events_once
-from peis_ros.config import ConfigError, EXECUTORS
+from peis_ros.config import ConfigError, DEFAULT_EXECUTOR, EXECUTORS
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -54,12 +54,13 @@ def run_node(name: str, build: Callable[[], Node], run: Callable[[Node], None],
     return 0
 
 
-def spin(node: Node, executor_name: str = 'single_threaded') -> None:
+def spin(node: Node, executor_name: str = DEFAULT_EXECUTOR) -> None:
     """
     Spin ``node`` with the executor ``executor_name`` (one of EXECUTORS) until shutdown.
 
-    events spins rclpy.experimental.EventsExecutor through spin_once loops (its spin() runs
-    no callbacks in this rclpy, see peis_ros.compat).
+    events (the default) spins rclpy.experimental.EventsExecutor through spin_once loops:
+    its spin() runs no callbacks in this rclpy (peis_ros.compat; test/test_compat.py notices
+    when a release fixes it). single_threaded is rclpy's SingleThreadedExecutor.spin().
     """
     if executor_name not in EXECUTORS:
         raise ValueError(f'executor {executor_name!r} is not one of {", ".join(EXECUTORS)}')

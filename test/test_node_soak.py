@@ -5,8 +5,8 @@ Runs bench/soak_node.py (its own node process and ROS_DOMAIN_ID) in message mode
 the node takes the samples, with a fresh shaper set every 500 samples: every output equals a
 core StreamingShaper switched at the same samples (to 1e-9), the final output is the final
 input bit for bit, nothing is dropped or lost, and the node's RSS grows by less than 1 MB
-after the warm-up (a fifth of the samples: the design cache is full by then). The same with
-the events executor (2 x 10^4 samples), the option whose figures are in docs/benchmarks.md.
+after the warm-up (a fifth of the samples: the design cache is full by then), on the default
+executor (events); the same with the single_threaded option (2 x 10^4 samples).
 The 10^6-sample run and its figures are in docs/reliability.md.
 """
 
@@ -20,8 +20,8 @@ from ros_helpers import REPO
 
 pytestmark = pytest.mark.ros
 
-# executor: samples (the events executor is the option the default is checked against).
-RUNS = {'single_threaded': 50000, 'events': 20000}
+# executor: samples (events is the default, single_threaded the option).
+RUNS = {'events': 50000, 'single_threaded': 20000}
 
 
 @pytest.mark.parametrize('executor', list(RUNS))

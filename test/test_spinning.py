@@ -1,0 +1,189 @@
+"""
+The executors the peis_ros nodes spin on (peis_ros.spinning.spin): the default and the option.
+
+``events``, the default, is rclpy.experimental.EventsExecutor, whose ``spin()`` runs no
+callbacks in this rclpy (test_compat.py checks that the defect is still there, and fails once
+a release fixes it). Checked here for both executors: spinning.spin never calls an
+EventsExecutor's ``spin()``, runs timers (on the steady clock and on simulated time from
+/clock, through a jump back), subscriptions and services, and returns when the context shuts
+down.
+"""
+
+import threading
+import time
+
+from builtin_interfaces.msg import Time as TimeMsg
+from peis_ros import spinning
+from peis_ros.config import DEFAULT_EXECUTOR, EXECUTORS, NODE_PARAMETERS
+import pytest
+import rclpy
+from rclpy.clock import Clock as RclpyClock, ClockType
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+pytestmark = pytest.mark.ros
+
+# Seconds a wait in these tests may take at most on a loaded machine.
+WAIT_S = 20.0
+
+
+class NoSpinEventsExecutor:
+    """An EventsExecutor whose ``spin()`` fails the test: spinning.spin must loop spin_once."""
+
+    def __init__(self, *, context):
+        self._executor = EventsExecutor(context=context)
+        self.spin_once_calls = 0
+
+    def spin(self):
+        raise AssertionError('EventsExecutor.spin() was called: it runs no callbacks in this '
+                             'rclpy')
+
+    def spin_once(self, timeout_sec=None):
+        self.spin_once_calls += 1
+        self._executor.spin_once(timeout_sec=timeout_sec)
+
+    def __getattr__(self, name):
+        return getattr(self._executor, name)
+
+
+@pytest.fixture
+def context(ros_domain_id):
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture
+def no_spin(monkeypatch):
+    """Make every EventsExecutor spinning.spin creates a NoSpinEventsExecutor; return them."""
+    made = []
+
+    def make(*, context):
+        made.append(NoSpinEventsExecutor(context=context))
+        return made[-1]
+    monkeypatch.setattr('rclpy.experimental.EventsExecutor', make)
+    return made
+
+
+def wait_for(predicate, what, timeout=WAIT_S):
+    end = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < end, f'timed out waiting for {what}'
+        time.sleep(0.005)
+
+
+def spin_in_thread(node, executor_name):
+    errors = []
+
+    def run():
+        try:
+            spinning.spin(node, executor_name)
+        except BaseException as error:  # reported by the test's thread
+            errors.append(error)
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    return thread, errors
+
+
+def test_events_is_the_default_everywhere():
+    assert DEFAULT_EXECUTOR == 'events' and DEFAULT_EXECUTOR in EXECUTORS
+    [spec] = [spec for spec in NODE_PARAMETERS if spec.name == 'executor']
+    assert spec.default == DEFAULT_EXECUTOR and set(spec.choices) == set(EXECUTORS)
+    assert spinning.spin.__defaults__ == (DEFAULT_EXECUTOR,)
+
+
+@pytest.mark.parametrize('executor_name', EXECUTORS)
+def test_spin_runs_timers_subscriptions_and_services_and_ends_at_shutdown(
+        context, no_spin, executor_name):
+    node = rclpy.create_node('spinning_node', context=context)
+    client_node = rclpy.create_node('spinning_client', context=context)
+    ticks, received = [], []
+    node.create_timer(0.001, lambda: ticks.append(time.monotonic()),
+                      clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
+    node.create_subscription(Float64, 'spinning_values', lambda msg: received.append(msg.data),
+                             10)
+    node.create_service(Trigger, 'spinning_trigger',
+                        lambda _, response: setattr(response, 'success', True) or response)
+    publisher = client_node.create_publisher(Float64, 'spinning_values', 10)
+    client = client_node.create_client(Trigger, 'spinning_trigger')
+    thread, errors = spin_in_thread(node, executor_name)
+    try:
+        wait_for(lambda: len(ticks) >= 100, '100 ticks of a 1 ms timer')
+        wait_for(lambda: publisher.get_subscription_count() >= 1, 'the subscription')
+        for value in range(5):
+            publisher.publish(Float64(data=float(value)))
+        wait_for(lambda: received == [0.0, 1.0, 2.0, 3.0, 4.0], 'the messages')
+        assert client.wait_for_service(timeout_sec=WAIT_S)
+        future = client.call_async(Trigger.Request())
+        # The client's response is taken by an executor of its own, in this thread.
+        client_executor = SingleThreadedExecutor(context=context)
+        client_executor.add_node(client_node)
+        client_executor.spin_until_future_complete(future, timeout_sec=WAIT_S)
+        client_executor.shutdown()
+        assert future.done() and future.result().success
+    finally:
+        context.shutdown()
+        thread.join(WAIT_S)
+    assert not thread.is_alive(), f'spinning.spin({executor_name!r}) outlived its context'
+    assert not errors, errors
+    if executor_name == 'events':
+        # Its own loop spun the events executor, never its spin().
+        assert len(no_spin) == 1 and no_spin[0].spin_once_calls >= 1
+    else:
+        assert no_spin == []
+    node.destroy_node()
+    client_node.destroy_node()
+
+
+@pytest.mark.parametrize('executor_name', EXECUTORS)
+def test_spin_runs_sim_time_timers_on_clock_through_a_jump_back(context, no_spin,
+                                                                executor_name):
+    """A timer on the node clock with use_sim_time ticks as /clock says, also after a jump back."""
+    node = rclpy.create_node('spinning_sim', context=context,
+                             parameter_overrides=[Parameter('use_sim_time', value=True)])
+    clock_node = rclpy.create_node('spinning_clock', context=context)
+    ticks = []
+    node.create_timer(0.01, lambda: ticks.append(node.get_clock().now().nanoseconds))
+    clock_publisher = clock_node.create_publisher(Clock, '/clock', 10)
+    thread, errors = spin_in_thread(node, executor_name)
+
+    def publish_clock(ns):
+        clock_publisher.publish(Clock(clock=TimeMsg(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)))
+
+    try:
+        wait_for(lambda: clock_publisher.get_subscription_count() >= 1, 'the /clock subscriber')
+        start_ns = 100 * 10 ** 9
+        publish_clock(start_ns)
+        wait_for(lambda: node.get_clock().now().nanoseconds == start_ns, 'the first /clock')
+        time.sleep(0.2)  # simulated time stands still: no tick beyond the first period
+        standing = len(ticks)
+        assert standing <= 1, ticks
+        now_ns = start_ns
+        for _ in range(20):  # 20 periods of simulated time, slower than real time
+            now_ns += 10 ** 7
+            publish_clock(now_ns)
+            time.sleep(0.02)
+        wait_for(lambda: len(ticks) >= standing + 15, '15 ticks on simulated time')
+        assert all(t > start_ns for t in ticks[standing:]), ticks
+        # 50 s back: the timer restarts its period at the new time and goes on ticking.
+        back_ns = now_ns - 50 * 10 ** 9
+        publish_clock(back_ns)
+        wait_for(lambda: node.get_clock().now().nanoseconds == back_ns, 'the jump back')
+        before = len(ticks)
+        for step in range(1, 11):
+            publish_clock(back_ns + step * 10 ** 7)
+            time.sleep(0.02)
+        wait_for(lambda: len(ticks) >= before + 5, 'ticks after the jump back')
+        assert all(back_ns <= t < now_ns for t in ticks[before:]), ticks[before:]
+    finally:
+        context.shutdown()
+        thread.join(WAIT_S)
+    assert not thread.is_alive()
+    assert not errors, errors
+    node.destroy_node()
+    clock_node.destroy_node()
