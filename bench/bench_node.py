@@ -97,6 +97,13 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 # Processes.
 
 
+def normal_priority():
+    """Run a node process at nice 0 whatever the driver's (``--driver-nice``; root only)."""
+    if os.getpriority(os.PRIO_PROCESS, 0) != 0:
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, 0, 0)
+
+
 def node_env(domain_id):
     """Return the environment of a node process: loopback discovery, ``domain_id``."""
     env = dict(os.environ)
@@ -144,7 +151,7 @@ class Target:
         """Start the process."""
         self.process = subprocess.Popen(
             self.args, stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT,
-            env=self.env, cwd=self.root, start_new_session=True)
+            env=self.env, cwd=self.root, start_new_session=True, preexec_fn=normal_priority)
         return self
 
     def running(self):
@@ -668,6 +675,10 @@ def workload_trial(driver, domain_id, kind, executor, mode, input_hz, n_axes, se
         published = int(after['published']) - int(before['published'])
         lost = count - (min(received, published) if mode == 'message' else received)
         latency = (math.nan,) * 3
+        # How late the driver sent (ms after message k's due time, taking the first as due):
+        # a burst of more than the queue depth (10) late messages can overflow the node's
+        # queue whatever the node does.
+        late_ms = (send - send[0] - np.arange(count) * (1e9 / input_hz)) * 1e-6
         if mode == 'message' and len(stream.times) == count:
             got = np.array(stream.times, dtype=np.int64)
             latency = percentiles((got[warm:] - send[warm:]) * 1e-3)
@@ -675,6 +686,8 @@ def workload_trial(driver, domain_id, kind, executor, mode, input_hz, n_axes, se
         result = {'kind': kind, 'executor': executor, 'mode': mode, 'input_hz': input_hz,
                   'axes': n_axes, 'cpu': (end[1] - start[1]) / wall if wall > 0 else math.nan,
                   'latency_us': latency, 'lost': lost,
+                  'driver_late_ms': (float(np.percentile(late_ms, 99)), float(late_ms.max())),
+                  'driver_late_sends': int(np.count_nonzero(late_ms > 10 * 1e3 / input_hz)),
                   'missed_ticks': int(ticks.get('missed_ticks', 0)) if mode == 'timer' else 0,
                   'alive': target.running(), 'load': load()}
     _wait_exit_free(driver, stream)
@@ -685,7 +698,9 @@ def bench_workloads(driver, domain_id, args):
     """Every workload, passthrough and shaper runs alternating per round; return rows."""
     rows = []
     for mode, input_hz in WORKLOADS:
-        for n_axes in (6, 100):
+        if args.workload and f'{mode}:{input_hz:g}' not in args.workload:
+            continue
+        for n_axes in args.workload_axes:
             runs = {run: [] for run in WORKLOAD_RUNS}
             for round_index in range(args.rounds):
                 order = WORKLOAD_RUNS if round_index % 2 == 0 else WORKLOAD_RUNS[::-1]
@@ -698,7 +713,8 @@ def bench_workloads(driver, domain_id, args):
             rows.append(row)
             print(f'  workload {mode} {input_hz:g} Hz {n_axes} axes: ' + ', '.join(
                 f'{name} cpu {[round(100 * r["cpu"], 1) for r in v]} lost '
-                f'{[r["lost"] for r in v]} p50 '
+                f'{[r["lost"] for r in v]} driver late '
+                f'{[r["driver_late_sends"] for r in v]} p50 '
                 f'{[format(r["latency_us"][0], ".0f") for r in v]}'
                 for name, v in row['runs'].items() if v), flush=True)
     return rows
@@ -712,9 +728,9 @@ def default_mark(kind, executor):
 def workloads_table(rows, seconds):
     """Return the Markdown lines of the workload results (ratios against the passthrough)."""
     lines = ['| mode | input | axes | node | executor | CPU (% of a core) | / passthrough '
-             '| p50 / p99 latency (us) | added p50 / p99 (us) | lost | missed ticks | '
-             'targets (CPU <= 1.1, added p50 <= 30 us, no loss) |',
-             '|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---|']
+             '| p50 / p99 latency (us) | added p50 / p99 (us) | lost | driver late sends | '
+             'missed ticks | targets (CPU <= 1.1, added p50 <= 30 us, no loss) |',
+             '|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|']
     for row in rows:
         base = row['runs']['passthrough/single_threaded']
         base_cpu = float(np.median([r['cpu'] for r in base]))
@@ -725,6 +741,7 @@ def workloads_table(rows, seconds):
             lat = [float(np.median([r['latency_us'][i] for r in runs])) for i in (0, 1)]
             lost = sum(r['lost'] for r in runs)
             missed = sum(r['missed_ticks'] for r in runs)
+            late = sum(r.get('driver_late_sends', 0) for r in runs)
             message = row['mode'] == 'message'
             added = [lat[i] - base_lat[i] for i in (0, 1)]
             ok = cpu / base_cpu <= 1.1 and lost == 0 and (not message or added[0] <= 30.0)
@@ -735,12 +752,14 @@ def workloads_table(rows, seconds):
                 + (f'{lat[0]:.0f} / {lat[1]:.0f} | ' if message else '- | ')
                 + (f'{added[0]:+.0f} / {added[1]:+.0f} | ' if message and kind == 'shaper'
                    else '- | ')
-                + f'{lost} | {missed} | '
+                + f'{lost} | {late} | {missed} | '
                 + ('- |' if kind == 'passthrough' else f'{verdict(ok)} |'))
     lines.append('')
     lines.append(f'rate_hz 1000, QoS depth 10 (the defaults); runs of {seconds:g} s after 2 s '
                  'of warm-up, medians over the rounds (the three nodes alternate, reversed '
-                 'every other round); lost and missed are sums.')
+                 'every other round); lost, driver late sends (inputs the driver sent more than '
+                 'ten periods late: a burst that can overflow a depth-10 queue) and missed '
+                 'ticks are sums.')
     return lines
 
 
@@ -1257,8 +1276,17 @@ def main():
                         help='input rate of the timer-mode sections')
     parser.add_argument('--quick', action='store_true',
                         help='short runs everywhere (a smoke test, not for the docs)')
+    parser.add_argument('--workload', nargs='+', metavar='MODE:HZ',
+                        choices=[f'{mode}:{hz:g}' for mode, hz in WORKLOADS],
+                        help='only these workloads (default: all)')
+    parser.add_argument('--workload-axes', nargs='+', type=int, default=[6, 100])
+    parser.add_argument('--driver-nice', type=int, default=0,
+                        help='run the driver (this process) at this niceness, the nodes at 0 '
+                             '(root only): to tell the losses the driver causes')
     parser.add_argument('--json', help='also write the raw results to this file')
     args = parser.parse_args()
+    if args.driver_nice:
+        os.setpriority(os.PRIO_PROCESS, 0, args.driver_nice)
     if args.quick:
         args.rounds, args.latency_seconds, args.cpu_seconds = 1, 1.0, 2.0
         args.workload_seconds = 2.0

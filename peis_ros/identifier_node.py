@@ -137,6 +137,9 @@ _SPECS = {spec.name: spec for spec in PARAMETERS}
 _POLICY = ('min_confidence', 'max_relative_change', 'min_interval_s', 'hysteresis',
            'retune_zeta', 'zeta_hysteresis')
 
+# The executor the node spins on (see main).
+IDENTIFIER_EXECUTOR = 'single_threaded'
+
 
 class MeasurementError(ValueError):
     """A measurement or command message the node cannot use (dropped and counted)."""
@@ -570,7 +573,12 @@ class IdentifierNode(Node):
 
 def main(args=None) -> int:
     """Run the node until SIGINT/SIGTERM (any number: exit 0, see shaper_main); 1: bad params."""
-    return run_node('peis_identifier', IdentifierNode, spin, args)
+    # On SingleThreadedExecutor, not the shaper's default: spun by rclpy 7.1's EventsExecutor
+    # the node ended at start-up with 'SystemError: null argument to internal routine' out of
+    # spin_once (the adaptive demo, apply true; docs/benchmarks.md). It runs at the
+    # measurement's rate (100 Hz in the shipped configuration), not at the servo rate.
+    return run_node('peis_identifier', IdentifierNode,
+                    lambda node: spin(node, IDENTIFIER_EXECUTOR), args)
 
 
 if __name__ == '__main__':
