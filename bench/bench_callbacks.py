@@ -57,12 +57,12 @@ def _messages(count, seed):
 
 
 def shaper_stages(node, messages):
-    """Return mean us per message of decode, step, encode, publish and their sum."""
+    """Return the median us per message of decode, step, encode, publish and their sum."""
     channel = node._channels[0]
     codec, publisher = channel.codec, channel.publisher
     clock = time.perf_counter_ns
-    totals = np.zeros(4)
-    for msg in messages:
+    times = np.zeros((len(messages), 4))
+    for k, msg in enumerate(messages):
         t0 = clock()
         values = codec.decode(msg)
         t1 = clock()
@@ -72,17 +72,26 @@ def shaper_stages(node, messages):
         t3 = clock()
         publisher.publish(out)
         t4 = clock()
-        totals += (t1 - t0, t2 - t1, t3 - t2, t4 - t3)
-    stages = totals / len(messages) / 1e3
-    return dict(zip(('decode', 'step', 'encode', 'publish'), stages), staged=stages.sum())
+        times[k] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3)
+    stages = np.median(times, axis=0) / 1e3
+    return dict(zip(('decode', 'step', 'encode', 'publish'), stages),
+                staged=float(np.median(times.sum(axis=1))) / 1e3)
 
 
 def callback_us(callback, messages):
-    """Return the mean us per call of ``callback(msg)``."""
-    start = time.perf_counter()
-    for msg in messages:
+    """
+    Return the median us per call of ``callback(msg)``.
+
+    A median, not a mean: on a shared machine a mean also measures the other processes'
+    preemptions (and, without gc.freeze, the collector's passes).
+    """
+    clock = time.perf_counter_ns
+    times = np.zeros(len(messages))
+    for k, msg in enumerate(messages):
+        start = clock()
         callback(msg)
-    return (time.perf_counter() - start) / len(messages) * 1e6
+        times[k] = clock() - start
+    return float(np.median(times)) / 1e3
 
 
 def idle_spin_us(node, passes):
@@ -107,28 +116,28 @@ def idle_spin_us(node, passes):
 
 
 def tick_us(node, channel, messages):
-    """Return the mean us of the node's timer callback, each tick after a new input."""
+    """Return the median us of the node's timer callback, each tick after a new input."""
     on_tick, on_input = node._on_tick, node._on_input
-    total = 0
+    times = np.zeros(len(messages))
     clock = time.perf_counter_ns
-    for msg in messages:
+    for k, msg in enumerate(messages):
         on_input(channel, msg)
         start = clock()
         on_tick()
-        total += clock() - start
-    return total / len(messages) / 1e3
+        times[k] = clock() - start
+    return float(np.median(times)) / 1e3
 
 
 def passthrough_tick_us(node, messages):
-    """Return the mean us of the passthrough's timer callback, each after a new input."""
-    total = 0
+    """Return the median us of the passthrough's timer callback, each after a new input."""
+    times = np.zeros(len(messages))
     clock = time.perf_counter_ns
-    for msg in messages:
+    for k, msg in enumerate(messages):
         node._on_latest(msg)
         start = clock()
         node._on_tick()
-        total += clock() - start
-    return total / len(messages) / 1e3
+        times[k] = clock() - start
+    return float(np.median(times)) / 1e3
 
 
 def profile_top(callback, messages, limit=14):
@@ -234,6 +243,7 @@ def gil_switch_us(callback, messages, interval_s):
 
 def gc_pass_ms():
     """Return the ms of a full collection before and after gc.freeze() (then unfrozen)."""
+    gc.unfreeze()  # everything the collector would see without the node's freeze
     gc.collect()
     start = time.perf_counter()
     gc.collect()
@@ -267,6 +277,10 @@ def run(args):
         warm = _messages(1000, seed=0)
         for msg in warm:  # the first message starts the stream at rest; then it moves
             shaper._on_input(channel, msg)
+        # As the node's main does after start-up: no full collector pass over the built node
+        # in the middle of a timing (gc_pass_ms below measures that pass).
+        gc.collect()
+        gc.freeze()
         for repeat in range(args.repeat):
             messages = _messages(args.messages, seed=repeat + 1)
             rows['stages'].append(shaper_stages(shaper, messages))
@@ -286,6 +300,7 @@ def run(args):
                 lambda msg: logger.warn('dropped a message', throttle_duration_sec=5.0), bad),
         }
         costs.update(gc_pass_ms())
+        gc.freeze()  # again (gc_pass_ms unfroze)
         messages = _messages(args.messages, seed=50)
         profile = profile_top(lambda msg: shaper._on_input(channel, msg), messages)
         switch = {interval: gil_switch_us(lambda msg: shaper._on_input(channel, msg),
@@ -332,7 +347,8 @@ def main():
         rows, spins, costs, extra = run(args)
     print('# In-process callback cost, message mode, 6 axes, PEI-IS2 at 1 kHz\n')
     print(f'{args.repeat} repeats of {args.messages} messages (a new random value each); '
-          'median of the repeats, us per message\n')
+          'median per message (after gc.freeze, as the node runs), median of the repeats, '
+          'us\n')
     print('| stage | shaper (us) |\n|---|---:|')
     for stage in ('decode', 'step', 'encode', 'publish', 'staged'):
         values = [row[stage] for row in rows['stages']]

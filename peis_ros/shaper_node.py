@@ -314,7 +314,9 @@ class ShaperNode(Node):
             except InputRejected as rejected:
                 channel.drop(rejected.reason, rejected.detail)
                 return
-            others = sum(c.values for c in self._channels if c is not channel)
+            # The other channels' values only matter to a channel's first sample (admit).
+            others = 0 if channel.stream is not None else \
+                sum(c.values for c in self._channels if c is not channel)
             if not channel.admit(values, channel.axis_shapers, self._budget, others):
                 return
             output = channel.take(values, self._now_ns())
