@@ -10,13 +10,15 @@ Sections (``--only`` picks some):
 
 - latency: message mode, 6 axes, inputs at 100 Hz, 1 kHz and 2 kHz; input-to-output latency
   p50/p99/max per message (the k-th output answers the k-th input; reliable, depth 100, no
-  loss), the shaper with the default executor, and with the events one at >= 1 kHz.
+  loss), the shaper with the default executor (events), and with single_threaded at
+  >= 1 kHz.
   Target: added p50 <= 50 us, added p99 <= 200 us over the passthrough.
 - cpu: timer mode at 1 kHz, 6 and 100 axes, inputs at 100 Hz (a random walk: the shaper is
   always moving); process CPU (utime + stime of every thread). Target: <= 1.25 x passthrough.
 - workloads: what users run with the default configuration (rate_hz 1000, QoS depth 10):
   timer mode fed at 100 Hz and at 1 kHz, message mode fed at 1 kHz; 6 and 100 axes; the
-  passthrough, the shaper with the default executor and with events, alternating per round:
+  passthrough, the shaper with the default executor (events) and with single_threaded,
+  alternating per round:
   CPU against the passthrough's, added p50/p99 latency (message mode), loss, missed ticks.
   Targets (issue 15): CPU <= 1.1 x, added p50 <= 30 us, zero loss.
 - capacity: message mode, rising input rates then bisection: the highest with zero loss
@@ -25,7 +27,7 @@ Sections (``--only`` picks some):
 - axes: timer mode at 1 kHz, rising numbers of values per message, until ticks are missed.
 - timer: timer mode at 1 kHz, TwistStamped (the output stamps are the tick times): tick
   interval p50/p99/max and missed ticks over 60 s without and with a parameter change every
-  100 ms, for the default executor; 20 s runs for the events executor, the passthrough and
+  100 ms, for the default executor (events); 20 s runs for single_threaded, the passthrough and
   (``--baseline``) the node of another commit. The retune cycle, fresh values every time so
   that the node's design cache never answers: humps=2, vtol=0.05 and a new omega_n (three
   two-hump designs), humps=3 (a three-hump design), vtol=0.45..0.49 (refused: three humps
@@ -71,6 +73,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 import numpy as np
+from peis_ros.config import DEFAULT_EXECUTOR, EXECUTORS
 from peis_ros.domain_ids import reserved_domain_id
 import rclpy
 from rclpy.experimental import EventsExecutor
@@ -85,7 +88,8 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PASSTHROUGH = os.path.join(REPO, 'bench', 'passthrough_node.py')
 SECTIONS = ('latency', 'cpu', 'workloads', 'capacity', 'axes', 'timer', 'params',
             'shutdown')
-EXECUTOR_OPTIONS = ('events',)
+# The executor the node runs unless told otherwise, and the other one(s) it offers.
+EXECUTOR_OPTIONS = tuple(e for e in EXECUTORS if e != DEFAULT_EXECUTOR)
 TARGETS = {'passthrough': 'passthrough', 'shaper': 'peis_shaper'}
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -93,6 +97,13 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 # ----------------------------------------------------------------------------------------------
 # Processes.
+
+
+def normal_priority():
+    """Run a node process at nice 0 whatever the driver's (``--driver-nice``; root only)."""
+    if os.getpriority(os.PRIO_PROCESS, 0) != 0:
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, 0, 0)
 
 
 def node_env(domain_id):
@@ -142,7 +153,7 @@ class Target:
         """Start the process."""
         self.process = subprocess.Popen(
             self.args, stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT,
-            env=self.env, cwd=self.root, start_new_session=True)
+            env=self.env, cwd=self.root, start_new_session=True, preexec_fn=normal_priority)
         return self
 
     def running(self):
@@ -219,7 +230,7 @@ class Target:
 
 
 def shaper_args(mode, rate_hz, *, type_name='float64_multi_array', qos_depth=10,
-                executor='single_threaded', prefix='', extra=()):
+                executor=DEFAULT_EXECUTOR, prefix='', extra=()):
     """Return the ros args of a peis_shaper on the default shaper (PEI-IS2, 2 Hz mode)."""
     args = ['-p', f'mode:={mode}', '-p', f'rate_hz:={float(rate_hz)}', '-p',
             f'qos_depth:={qos_depth}', '-p', f'setpoint.type:={type_name}',
@@ -485,7 +496,7 @@ def bench_latency(driver, domain_id, args):
         pt_stream = driver.stream(Float64MultiArray, '/pt', depth=100)
         driver.connect(pt_stream, passthrough)
         for rate in rates:
-            executors = ('single_threaded',) + (EXECUTOR_OPTIONS if rate >= 1000.0 else ())
+            executors = (DEFAULT_EXECUTOR,) + (EXECUTOR_OPTIONS if rate >= 1000.0 else ())
             for executor in executors:
                 prefix = f'/sh_{executor}'
                 shaper = Target('shaper', domain_id, shaper_args(
@@ -537,7 +548,7 @@ def latency_table(rows):
 # CPU.
 
 def timer_target(kind, domain_id, type_name='float64_multi_array', rate_hz=1000.0,
-                 executor='single_threaded', qos_depth=10, root=None):
+                 executor=DEFAULT_EXECUTOR, qos_depth=10, root=None):
     """
     Return a timer-mode target at ``rate_hz`` (``root``: another tree's shaper).
 
@@ -553,7 +564,7 @@ def timer_target(kind, domain_id, type_name='float64_multi_array', rate_hz=1000.
         'timer', rate_hz, type_name=type_name, qos_depth=qos_depth))
 
 
-def cpu_trial(driver, domain_id, kind, n_axes, seconds, input_hz, executor='single_threaded'):
+def cpu_trial(driver, domain_id, kind, n_axes, seconds, input_hz, executor=DEFAULT_EXECUTOR):
     """Return (CPU fraction of one core, output rate Hz, missed ticks) of one timer run."""
     with timer_target(kind, domain_id, executor=executor) as target:
         stream = driver.stream(Float64MultiArray, '/float64_multi_array', depth=10)
@@ -581,7 +592,8 @@ def cpu_trial(driver, domain_id, kind, n_axes, seconds, input_hz, executor='sing
 
 
 CPU_RUNS = {'passthrough': ('passthrough', 'single_threaded'),
-            'shaper': ('shaper', 'single_threaded'), 'shaper_events': ('shaper', 'events')}
+            'shaper': ('shaper', DEFAULT_EXECUTOR),
+            **{f'shaper_{executor}': ('shaper', executor) for executor in EXECUTOR_OPTIONS}}
 
 
 def bench_cpu(driver, domain_id, args):
@@ -635,8 +647,8 @@ def cpu_table(rows, input_hz):
 
 # (mode, input rate Hz): into the node at rate_hz 1000.
 WORKLOADS = (('timer', 100.0), ('timer', 1000.0), ('message', 1000.0))
-WORKLOAD_RUNS = (('passthrough', 'single_threaded'), ('shaper', 'single_threaded'),
-                 ('shaper', 'events'))
+WORKLOAD_RUNS = (('passthrough', 'single_threaded'), ('shaper', DEFAULT_EXECUTOR)) + tuple(
+    ('shaper', executor) for executor in EXECUTOR_OPTIONS)
 
 
 def workload_trial(driver, domain_id, kind, executor, mode, input_hz, n_axes, seconds):
@@ -681,6 +693,10 @@ def workload_trial(driver, domain_id, kind, executor, mode, input_hz, n_axes, se
         published = int(after['published']) - int(before['published'])
         lost = count - (min(received, published) if mode == 'message' else received)
         latency = (math.nan,) * 3
+        # How late the driver sent (ms after message k's due time, taking the first as due):
+        # a burst of more than the queue depth (10) late messages can overflow the node's
+        # queue whatever the node does.
+        late_ms = (send - send[0] - np.arange(count) * (1e9 / input_hz)) * 1e-6
         if mode == 'message' and len(stream.times) == count:
             got = np.array(stream.times, dtype=np.int64)
             latency = percentiles((got[warm:] - send[warm:]) * 1e-3)
@@ -688,6 +704,8 @@ def workload_trial(driver, domain_id, kind, executor, mode, input_hz, n_axes, se
         result = {'kind': kind, 'executor': executor, 'mode': mode, 'input_hz': input_hz,
                   'axes': n_axes, 'cpu': (end[1] - start[1]) / wall if wall > 0 else math.nan,
                   'latency_us': latency, 'lost': lost,
+                  'driver_late_ms': (float(np.percentile(late_ms, 99)), float(late_ms.max())),
+                  'driver_late_sends': int(np.count_nonzero(late_ms > 10 * 1e3 / input_hz)),
                   'missed_ticks': int(ticks.get('missed_ticks', 0)) if mode == 'timer' else 0,
                   'alive': target.running(), 'load': load()}
     _wait_exit_free(driver, stream)
@@ -698,7 +716,9 @@ def bench_workloads(driver, domain_id, args):
     """Every workload, passthrough and shaper runs alternating per round; return rows."""
     rows = []
     for mode, input_hz in WORKLOADS:
-        for n_axes in (6, 100):
+        if args.workload and f'{mode}:{input_hz:g}' not in args.workload:
+            continue
+        for n_axes in args.workload_axes:
             runs = {run: [] for run in WORKLOAD_RUNS}
             for round_index in range(args.rounds):
                 order = WORKLOAD_RUNS if round_index % 2 == 0 else WORKLOAD_RUNS[::-1]
@@ -711,18 +731,24 @@ def bench_workloads(driver, domain_id, args):
             rows.append(row)
             print(f'  workload {mode} {input_hz:g} Hz {n_axes} axes: ' + ', '.join(
                 f'{name} cpu {[round(100 * r["cpu"], 1) for r in v]} lost '
-                f'{[r["lost"] for r in v]} p50 '
+                f'{[r["lost"] for r in v]} driver late '
+                f'{[r["driver_late_sends"] for r in v]} p50 '
                 f'{[format(r["latency_us"][0], ".0f") for r in v]}'
                 for name, v in row['runs'].items() if v), flush=True)
     return rows
 
 
+def default_mark(kind, executor):
+    """Return ' (default)' for the shaper's default executor, else ''."""
+    return ' (default)' if kind == 'shaper' and executor == DEFAULT_EXECUTOR else ''
+
+
 def workloads_table(rows, seconds):
     """Return the Markdown lines of the workload results (ratios against the passthrough)."""
     lines = ['| mode | input | axes | node | executor | CPU (% of a core) | / passthrough '
-             '| p50 / p99 latency (us) | added p50 / p99 (us) | lost | missed ticks | '
-             'targets (CPU <= 1.1, added p50 <= 30 us, no loss) |',
-             '|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---|']
+             '| p50 / p99 latency (us) | added p50 / p99 (us) | lost | driver late sends | '
+             'missed ticks | targets (CPU <= 1.1, added p50 <= 30 us, no loss) |',
+             '|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|']
     for row in rows:
         base = row['runs']['passthrough/single_threaded']
         base_cpu = float(np.median([r['cpu'] for r in base]))
@@ -733,21 +759,25 @@ def workloads_table(rows, seconds):
             lat = [float(np.median([r['latency_us'][i] for r in runs])) for i in (0, 1)]
             lost = sum(r['lost'] for r in runs)
             missed = sum(r['missed_ticks'] for r in runs)
+            late = sum(r.get('driver_late_sends', 0) for r in runs)
             message = row['mode'] == 'message'
             added = [lat[i] - base_lat[i] for i in (0, 1)]
             ok = cpu / base_cpu <= 1.1 and lost == 0 and (not message or added[0] <= 30.0)
             lines.append(
                 f'| {row["mode"]} | {row["input_hz"]:g} Hz | {row["axes"]} | {kind} | '
-                f'{executor} | {100 * cpu:.1f} | {cpu / base_cpu:.2f} | '
+                f'{executor}{default_mark(kind, executor)} | {100 * cpu:.1f} | '
+                f'{cpu / base_cpu:.2f} | '
                 + (f'{lat[0]:.0f} / {lat[1]:.0f} | ' if message else '- | ')
                 + (f'{added[0]:+.0f} / {added[1]:+.0f} | ' if message and kind == 'shaper'
                    else '- | ')
-                + f'{lost} | {missed} | '
+                + f'{lost} | {late} | {missed} | '
                 + ('- |' if kind == 'passthrough' else f'{verdict(ok)} |'))
     lines.append('')
     lines.append(f'rate_hz 1000, QoS depth 10 (the defaults); runs of {seconds:g} s after 2 s '
                  'of warm-up, medians over the rounds (the three nodes alternate, reversed '
-                 'every other round); lost and missed are sums.')
+                 'every other round); lost, driver late sends (inputs the driver sent more than '
+                 'ten periods late: a burst that can overflow a depth-10 queue) and missed '
+                 'ticks are sums.')
     return lines
 
 
@@ -1053,8 +1083,8 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
 
 def bench_timer(driver, domain_id, args):
     """Timer quality at 1 kHz; return the result rows."""
-    runs = [('shaper', 'single_threaded', False, args.timer_seconds),
-            ('shaper', 'single_threaded', True, args.timer_seconds)]
+    runs = [('shaper', DEFAULT_EXECUTOR, False, args.timer_seconds),
+            ('shaper', DEFAULT_EXECUTOR, True, args.timer_seconds)]
     for executor in EXECUTOR_OPTIONS:
         runs += [('shaper', executor, False, args.option_seconds),
                  ('shaper', executor, True, args.option_seconds)]
@@ -1066,7 +1096,7 @@ def bench_timer(driver, domain_id, args):
         with tempfile.TemporaryDirectory(prefix='peis_baseline_') as root:
             export_tree(args.baseline, root)
             for retune in (False, True):
-                rows.append(timer_trial(driver, domain_id, 'shaper', 'single_threaded',
+                rows.append(timer_trial(driver, domain_id, 'shaper', DEFAULT_EXECUTOR,
                                         args.option_seconds, retune, root=root,
                                         label=f'shaper @ {args.baseline}'))
     return rows
@@ -1095,7 +1125,7 @@ def bench_params(driver, domain_id, args):
         for round_index in range(args.rounds):
             for calls in (None,) + PARAMETER_CALLS:
                 for root, label in nodes:
-                    row = timer_trial(driver, domain_id, 'shaper', 'single_threaded',
+                    row = timer_trial(driver, domain_id, 'shaper', DEFAULT_EXECUTOR,
                                       args.params_seconds, calls is not None, root=root,
                                       label=label, calls=calls)
                     row.update(calls=calls or '-', round=round_index)
@@ -1237,7 +1267,7 @@ def shutdown_trial(driver, domain_id, executor, signal_number):
 def bench_shutdown(driver, domain_id, args):
     """SIGINT and SIGTERM under traffic, per executor; return the rows."""
     rows = []
-    for executor in ('single_threaded',) + EXECUTOR_OPTIONS:
+    for executor in (DEFAULT_EXECUTOR,) + EXECUTOR_OPTIONS:
         for signal_number in (signal.SIGINT, signal.SIGTERM):
             trials = [shutdown_trial(driver, domain_id, executor, signal_number)
                       for _ in range(args.shutdown_repeat)]
@@ -1288,8 +1318,17 @@ def main():
                         help='input rate of the timer-mode sections')
     parser.add_argument('--quick', action='store_true',
                         help='short runs everywhere (a smoke test, not for the docs)')
+    parser.add_argument('--workload', nargs='+', metavar='MODE:HZ',
+                        choices=[f'{mode}:{hz:g}' for mode, hz in WORKLOADS],
+                        help='only these workloads (default: all)')
+    parser.add_argument('--workload-axes', nargs='+', type=int, default=[6, 100])
+    parser.add_argument('--driver-nice', type=int, default=0,
+                        help='run the driver (this process) at this niceness, the nodes at 0 '
+                             '(root only): to tell the losses the driver causes')
     parser.add_argument('--json', help='also write the raw results to this file')
     args = parser.parse_args()
+    if args.driver_nice:
+        os.setpriority(os.PRIO_PROCESS, 0, args.driver_nice)
     if args.quick:
         args.rounds, args.latency_seconds, args.cpu_seconds = 1, 1.0, 2.0
         args.workload_seconds = 2.0
