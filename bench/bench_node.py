@@ -989,7 +989,13 @@ def retune_cycle(rng, kind=None):
 
 
 def settle_children(driver, target, timeout=30.0):
-    """Wait (spinning) until the node's child processes stop using CPU: its worker started."""
+    """
+    Wait (spinning) until the node's child processes stop using CPU: its worker started.
+
+    A heuristic: at a high load the idle-priority worker can be starved for the whole 0.5 s
+    window and look settled while still importing (the worker column then counts start-up;
+    bench/bench_warm_start.py --worker measures the worker's CPU per retune without a node).
+    """
     deadline = time.monotonic() + timeout
     used = target.children_cpu_seconds()
     while time.monotonic() < deadline:
