@@ -19,5 +19,6 @@ import pytest
 @pytest.mark.linter
 @pytest.mark.pep257
 def test_pep257():
-    rc = main(argv=['.', 'test'])
+    # mutants/ holds make mutation's mutated copies (ament_pep257 ignores AMENT_IGNORE).
+    rc = main(argv=['.', 'test', '--exclude', 'mutants'])
     assert rc == 0, 'Found code style errors / warnings'
