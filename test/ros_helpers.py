@@ -37,6 +37,10 @@ SHAPER_PARAMETER_NAMES = ('shaper', 'humps', 'zeta', 'omega_n', 'vtol', 'design'
 # on a quiet machine, more than 15 s with two busy loops beside the suite on 2 cores. A wait,
 # not a speed check (bench/ measures speed): waiting longer loses nothing.
 STARTUP_TIMEOUT_S = 60.0
+# How long to wait for a service response: a parameter set can wait for a design (auto: about
+# 0.1 s quiet) that took more than 10 s with two busy loops beside the suite (the fuzz test's
+# case then timed out and the next case's read-back disagreed). A wait, not a speed check.
+SERVICE_TIMEOUT_S = 30.0
 DEEP_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
                       reliability=ReliabilityPolicy.RELIABLE)
 
@@ -183,7 +187,7 @@ class Graph:
             self._clients[node_name] = client
         return self._clients[node_name]
 
-    def call(self, future, timeout=10.0):
+    def call(self, future, timeout=SERVICE_TIMEOUT_S):
         """Spin until ``future`` is done; return its result."""
         self.spin_until(future.done, timeout, 'a service response')
         return future.result()

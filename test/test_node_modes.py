@@ -261,9 +261,24 @@ def test_example_yaml_runs_as_written():
         count = len(node.outputs)
         span = max(s.span for s in START)
         node.publisher.publish(build_message('joint_state', target, JOINTS, [1, 2, 0]))
-        node.graph.spin_until(lambda: len(node.outputs) >= count + span + 20, 10.0, 'the step')
+
+        seen = {'checked': 0, 'first': None}
+
+        def step_complete():
+            """Whether span + 5 outputs follow the first one that left ``start``."""
+            while seen['first'] is None and count + seen['checked'] < len(node.outputs):
+                message = node.outputs[count + seen['checked']]
+                if not np.array_equal(read_message('joint_state', message), start):
+                    seen['first'] = seen['checked']
+                seen['checked'] += 1
+            return seen['first'] is not None and \
+                len(node.outputs) >= count + seen['first'] + span + 5
+
+        # Wait for the whole step from its first moved sample: on a loaded machine the input
+        # can reach the node many ticks after it was published.
+        node.graph.spin_until(step_complete, 30.0, 'the step')
         outputs = np.array([read_message('joint_state', m) for m in node.outputs[count:]])
-        first = next(k for k, row in enumerate(outputs) if not np.array_equal(row, start))
+        first = seen['first']
         moved = outputs[first:first + span + 5]
         stream = StreamingShaper(START, TS, n_axes=3, initial=start)
         expected = np.array([stream.step(target) for _ in range(len(moved))])
