@@ -40,3 +40,27 @@ def colcon_install(tmp_path_factory):
     """Build the package with colcon once per run in a scratch workspace; return install/."""
     from ros_helpers import colcon_build
     return colcon_build(tmp_path_factory.mktemp('colcon_ws'))
+
+
+@pytest.fixture
+def context(ros_domain_id):
+    """Yield an rclpy context of its own, initialized on the test's domain; shut it down."""
+    import rclpy
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture
+def cold_evaluations(monkeypatch):
+    """Count the cold PEI solver's evaluations of the hump conditions (the list of calls)."""
+    from peis_ros import pei
+    calls = []
+    conditions = pei._conditions
+
+    def counted(*args, **kwargs):
+        calls.append(args)
+        return conditions(*args, **kwargs)
+    monkeypatch.setattr(pei, '_conditions', counted)
+    return calls

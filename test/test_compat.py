@@ -23,14 +23,6 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
 
-@pytest.fixture
-def context(ros_domain_id):
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=ros_domain_id)
-    yield context
-    rclpy.try_shutdown(context=context)
-
-
 def _pid():
     return os.getpid()
 

@@ -6,16 +6,11 @@ import pytest
 
 
 @pytest.mark.parametrize('humps', [1, 2, 3])
-def test_an_omega_n_retune_solves_nothing(humps, monkeypatch):
+def test_an_omega_n_retune_solves_nothing(humps, cold_evaluations):
     zeta, vtol = 0.0437 + 0.001 * humps, 0.0461
     first = make_shaper('pei', zeta=zeta, omega_n=10.0, humps=humps, vtol=vtol)
-    evaluations = []
-    conditions = pei._conditions
-
-    def counted(*args, **kwargs):
-        evaluations.append(args)
-        return conditions(*args, **kwargs)
-    monkeypatch.setattr(pei, '_conditions', counted)
+    evaluations = cold_evaluations
+    evaluations.clear()  # count from here on
     moved = make_shaper('pei', zeta=zeta, omega_n=12.5, humps=humps, vtol=vtol)
     assert evaluations == []
     # The same perturbations: the times scale with 1 / omega_n, the amplitudes stay.
@@ -35,18 +30,13 @@ def test_a_refused_design_is_refused_again():
         pei.pei_parameters(0.2, 0.1, 3)
 
 
-def test_a_tolerance_past_a_known_limit_is_refused_at_once(monkeypatch):
+def test_a_tolerance_past_a_known_limit_is_refused_at_once(cold_evaluations):
     # The first refusal at a zeta finds the limit; a fresh vtol past it then solves nothing.
     zeta = 0.0537
     with pytest.raises(ValueError, match='no solution above') as first:
         pei.pei_parameters(zeta, 0.45, 3)
-    evaluations = []
-    conditions = pei._conditions
-
-    def counted(*args, **kwargs):
-        evaluations.append(args)
-        return conditions(*args, **kwargs)
-    monkeypatch.setattr(pei, '_conditions', counted)
+    evaluations = cold_evaluations
+    evaluations.clear()  # count from here on
     with pytest.raises(ValueError, match='no solution above') as again:
         pei.pei_parameters(zeta, 0.4567, 3)
     assert evaluations == []

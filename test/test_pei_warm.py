@@ -26,19 +26,6 @@ def forget():
     pei._forget()
 
 
-@pytest.fixture
-def cold_evaluations(monkeypatch):
-    """Count the cold solver's evaluations of the hump conditions."""
-    calls = []
-    conditions = pei._conditions
-
-    def counted(*args, **kwargs):
-        calls.append(args)
-        return conditions(*args, **kwargs)
-    monkeypatch.setattr(pei, '_conditions', counted)
-    return calls
-
-
 def _prv(train, zeta, ratio):
     """Residual vibration from its definition (independent of the package's PRV)."""
     w = WN * np.atleast_1d(ratio)[:, None]

@@ -51,14 +51,6 @@ class NoSpinEventsExecutor:
 
 
 @pytest.fixture
-def context(ros_domain_id):
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=ros_domain_id)
-    yield context
-    rclpy.try_shutdown(context=context)
-
-
-@pytest.fixture
 def no_spin(monkeypatch):
     """Make every EventsExecutor spinning.spin creates a NoSpinEventsExecutor; return them."""
     made = []
