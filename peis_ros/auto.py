@@ -4,7 +4,7 @@
 Pure core, no ROS. The band is ``[omega_n (1 - u), omega_n (1 + u)]`` for a fractional
 frequency uncertainty ``u``. Every candidate of :data:`CANDIDATES` (ZV, ZVD^k, the exact EI
 family, the exact PEI-IS1/2/3, and the SI shaper for that band) is designed at (zeta, omega_n,
-vtol) and its worst V over the band computed (:func:`peis_ros.sensitivity.worst_vibration`).
+vtol) and its worst V over the band computed (:func:`peis_ros.si_refine.band_worst`).
 Among those with worst V <= vtol (1 + 1e-6) the shortest wins, ties (durations within 1e-9
 relative) broken by the largest margin (smallest worst V). The SI shaper is designed last,
 started from the grid LP and from the candidates that already meet the band, so it is never
@@ -16,8 +16,8 @@ from typing import Callable, List, NamedTuple, Optional, Tuple
 
 import numpy as np
 from peis_ros import shapers
-from peis_ros.sensitivity import worst_vibration
 from peis_ros.si import design_si, single_threaded_blas
+from peis_ros.si_refine import band_worst
 
 __all__ = ['Candidate', 'CANDIDATES', 'Evaluation', 'AutoChoice', 'choose_shaper',
            'si_shaper', 'band_of', 'auto_table', 'format_auto_table', 'TABLE_UNCERTAINTIES',
@@ -49,6 +49,10 @@ class Candidate(NamedTuple):
         Design parameters used.
     build : callable
         ``build(zeta, omega_n, vtol) -> ImpulseTrain`` (raises ValueError where undefined).
+    duration : callable or None
+        ``duration(zeta, omega_n) -> s`` where the duration is known before the design
+        (PEI-IS_k lasts (k + 1) tau_d, as ZVD^k): auto designs such a candidate only where it
+        could be as short as the SI shaper.
 
     """
 
@@ -56,6 +60,7 @@ class Candidate(NamedTuple):
     label: str
     parameters: Tuple[str, ...]
     build: Callable
+    duration: Optional[Callable] = None
 
 
 def _build(shaper, humps):
@@ -66,6 +71,13 @@ def _build(shaper, humps):
     return build
 
 
+def _half_periods(count):
+    """``duration(zeta, omega_n)``: ``count`` damped half periods tau_d, in s."""
+    def duration(zeta, omega_n):
+        return count * math.pi / (omega_n * math.sqrt(1.0 - zeta * zeta))
+    return duration
+
+
 def _candidates():
     """Every registered shaper of fixed humps, then each hump count of the others (PEI)."""
     rows = [kind for kind in shapers.SHAPERS if kind.humps] + [
@@ -74,8 +86,9 @@ def _candidates():
     for kind in rows:
         for humps in (shapers.HUMP_COUNTS if kind.humps is None else (kind.humps,)):
             parameters = tuple(p for p in ('zeta', 'omega_n', 'vtol') if p in kind.uses)
+            known = _half_periods(humps + 1) if kind.name == 'pei' else None
             out.append(Candidate(kind.train_name(humps), kind.label_for(humps), parameters,
-                                 _build(kind.name, humps)))
+                                 _build(kind.name, humps), known))
     return tuple(out)
 
 
@@ -84,7 +97,12 @@ CANDIDATES = _candidates()
 
 
 class Evaluation(NamedTuple):
-    """One candidate's result: its train (or None and why), duration s, worst V, meets."""
+    """
+    One candidate's result: its train (or None and why), duration s, worst V, meets.
+
+    ``designed`` is False for a candidate left out because its known duration is longer than
+    the SI shaper's (its worst V is then unknown: inf).
+    """
 
     name: str
     label: str
@@ -93,6 +111,7 @@ class Evaluation(NamedTuple):
     worst: float
     meets: bool
     reason: str
+    designed: bool = True
 
 
 class AutoChoice(NamedTuple):
@@ -129,7 +148,10 @@ def band_of(uncertainty: float) -> Tuple[float, float]:
 
 
 def _evaluate(name, label, train, zeta, omega_n, vtol, band):
-    worst, _ = worst_vibration(train, zeta, omega_n, *band)
+    # The band's maxima by Newton, all at once (sensitivity.worst_vibration's golden sections
+    # find the same to 1e-12, one maximum at a time: a fifth of auto's time).
+    worst, _ = band_worst(zeta, np.asarray(train.amplitudes, float),
+                          np.asarray(train.times, float) * omega_n, *band)
     meets = worst <= vtol * (1.0 + MEET_RTOL)
     return Evaluation(name, label, train, train.duration, worst, meets,
                       '' if meets else f'worst V {100.0 * worst:.4g} % > vtol')
@@ -176,15 +198,22 @@ def _choose(zeta, omega_n, vtol, uncertainty, include_si):
     vtol = shapers._check_vtol(vtol)
     band = band_of(uncertainty)
     evaluations: List[Evaluation] = []
-    for candidate in CANDIDATES:
+
+    def design(candidate):
         try:
             train = candidate.build(zeta, omega_n, vtol)
         except ValueError as error:
             evaluations.append(Evaluation(candidate.name, candidate.label, None, math.inf,
                                           math.inf, False, str(error)))
-            continue
+            return
         evaluations.append(_evaluate(candidate.name, candidate.label, train, zeta, omega_n,
                                      vtol, band))
+
+    # With SI, the candidates of known duration wait for it: one longer than SI cannot win.
+    later = [c for c in CANDIDATES if include_si and c.duration is not None]
+    for candidate in CANDIDATES:
+        if candidate not in later:
+            design(candidate)
     if include_si:
         meeting = sorted((e for e in evaluations if e.meets), key=lambda e: e.duration)
         # The SI design starts from its own LP search and, besides, from the best registry
@@ -196,6 +225,19 @@ def _choose(zeta, omega_n, vtol, uncertainty, include_si):
         except ValueError as error:
             evaluations.append(Evaluation('si', 'SI', None, math.inf, math.inf, False,
                                           str(error)))
+        si = evaluations[-1]
+        for candidate in later:
+            known = candidate.duration(zeta, omega_n)
+            if si.meets and known > si.duration * (1.0 + _TIE_RTOL):
+                evaluations.append(Evaluation(
+                    candidate.name, candidate.label, None, known, math.inf, False,
+                    f'not designed: its {known:.6g} s is longer than the SI shaper '
+                    f'({si.duration:.6g} s)', designed=False))
+            else:
+                design(candidate)
+    # Registry order among equals (the SI design came after the fixed families).
+    evaluations.sort(key=lambda e: [c.name for c in CANDIDATES].index(e.name)
+                     if e.name != 'si' else len(CANDIDATES))
     ranked = sorted(evaluations, key=lambda e: (not e.meets, e.duration, e.worst))
     # Durations equal to within _TIE_RTOL: the larger margin first.
     best = ranked[0]

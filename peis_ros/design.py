@@ -160,7 +160,9 @@ def report(train: ImpulseTrain, *, shaper: str, zeta: float, omega_n: float, vto
             'runners_up': [{'name': e.name, 'label': e.label, 'duration_s': e.duration,
                             'worst_v': e.worst} for e in choice.runners_up],
             'not_meeting': [{'name': e.name, 'label': e.label, 'reason': e.reason}
-                            for e in choice.evaluations if not e.meets],
+                            for e in choice.evaluations if not e.meets and e.designed],
+            'not_designed': [{'name': e.name, 'label': e.label, 'reason': e.reason}
+                             for e in choice.evaluations if not e.designed],
         }
     if rate_hz is not None:
         discrete = discretize(train, 1.0 / rate_hz, method=discretization)
@@ -218,6 +220,8 @@ def format_text(data: Dict) -> str:
                          f"{_percent(e['worst_v'])}")
         for e in auto['not_meeting']:
             lines.append(f"  not meeting the band: {e['label']}: {e['reason']}")
+        for e in auto.get('not_designed', ()):
+            lines.append(f"  {e['label']}: {e['reason']}")
     if data['eps'] is not None:
         lines.append(f"eps = {data['eps']:.9f}")
     if data['delta'] is not None:

@@ -29,7 +29,7 @@ import math
 from typing import NamedTuple, Sequence, Tuple
 
 import numpy as np
-from peis_ros.si_refine import refine_train, RefineFailed
+from peis_ros.si_refine import band_maxima, band_worst, refine_train, RefineFailed
 from scipy import optimize
 from threadpoolctl import ThreadpoolController
 
@@ -49,7 +49,6 @@ DIRECTIONS = 8
 _GRID_PER_PERIOD = 12
 # Band samples of the LP and of the nonlinear program.
 _LP_SAMPLES = 30
-_NLP_SAMPLES = 30
 _CHECK_SAMPLES = 2001
 # Bisection steps on the LP's duration (the refinement makes the result grid-independent).
 # LP search: at most this many LPs, stopping once the optimum is within _LP_WINDOW x vtol
@@ -57,6 +56,8 @@ _CHECK_SAMPLES = 2001
 _LP_TRIES = 6
 _LP_WINDOW = (0.75, 1.1)
 _RTOL = 1e-6
+# LP directions of the fallback's polish (|c| under-read by at most 2 %).
+_POLISH_DIRECTIONS = 16
 
 
 # SLSQP (scipy >= 1.16 calls BLAS/LAPACK) gives last bits that depend on how many threads
@@ -102,12 +103,15 @@ def _vibration(amplitudes, times, zeta, ratios):
                                     np.asarray(ratios, float)), amplitudes))
 
 
-def _lp(zeta, duration, ratios):
-    """LP optimum (v, amplitudes, times) of the grid design of ``duration``."""
-    count = max(int(math.ceil(_GRID_PER_PERIOD * duration / (2.0 * math.pi))), 4)
-    times = np.linspace(0.0, duration, count + 1)
+def _lp(zeta, duration, ratios, fractions=None, directions=DIRECTIONS):
+    """LP optimum (v, amplitudes, times) of the grid design of ``duration`` (or its fractions)."""
+    if fractions is None:
+        count = max(int(math.ceil(_GRID_PER_PERIOD * duration / (2.0 * math.pi))), 4)
+        times = np.linspace(0.0, duration, count + 1)
+    else:
+        times = duration * fractions
     h = _matrix(zeta, times, ratios)
-    theta = 2.0 * math.pi * np.arange(DIRECTIONS) / DIRECTIONS
+    theta = 2.0 * math.pi * np.arange(directions) / directions
     rows = (np.exp(1j * theta)[:, None, None] * h[None]).real.reshape(-1, times.size)
     a_ub = np.hstack((rows, -np.ones((rows.shape[0], 1))))
     b_ub = np.zeros(rows.shape[0])
@@ -144,114 +148,11 @@ def _merge_grid(amplitudes, times, threshold=1e-5):
     return out_a / out_a.sum(), out_t
 
 
-def _band_maxima(amplitudes, times, zeta, lo, hi, samples=400):
-    """Frequencies of the local maxima of V on [lo, hi] (and the edges), refined."""
-    r = np.linspace(lo, hi, samples)
-    v = _vibration(amplitudes, times, zeta, r)
-    inner = v[1:-1]
-    peaks = np.flatnonzero((inner >= v[:-2]) & (inner >= v[2:])) + 1
-    a, b = r[peaks - 1], r[peaks + 1]
-    golden = (math.sqrt(5.0) - 1.0) / 2.0
-    # 30 golden steps, all maxima at once: each maximum's frequency to 1e-6 of a grid step.
-    for _ in range(30 if peaks.size else 0):
-        m1, m2 = b - golden * (b - a), a + golden * (b - a)
-        v12 = _vibration(amplitudes, times, zeta, np.concatenate((m1, m2)))
-        rising = v12[:peaks.size] < v12[peaks.size:]
-        a = np.where(rising, m1, a)
-        b = np.where(rising, b, m2)
-    return np.concatenate(([lo, hi], 0.5 * (a + b)))
-
-
-def _refine(zeta, vtol, amplitudes, times, lo, hi):
-    """Minimize t_N with V <= vtol on the band (SLSQP); the train or None."""
-    n = times.size
-    if n < 2:
-        return None
-    s = math.sqrt(1.0 - zeta * zeta)
-    lam = complex(zeta, s)
-    period = 2.0 * math.pi
-    base = np.linspace(lo, hi, _NLP_SAMPLES)
-    scale = 1.0 / (vtol * vtol)
-    x = np.concatenate((amplitudes, times[1:]))
-    # Times bounded near the start's duration (the objective only shortens a feasible start;
-    # an infeasible one may need a little more room).
-    longest = 1.25 * float(times[-1])
-    extra = _band_maxima(amplitudes, times, zeta, lo, hi)
-    for _ in range(4):
-        ratios = np.concatenate((base, extra))
-
-        def split(x):
-            return x[:n], np.concatenate(([0.0], x[n:]))
-
-        def vib_constraint(x, ratios=ratios):
-            a, t = split(x)
-            d = _response(_matrix(zeta, t, ratios), a)
-            # Scaled to O(1): 1 - (V / vtol)^2 >= 0.
-            return 1.0 - (d.real ** 2 + d.imag ** 2) * scale
-
-        def vib_jacobian(x, ratios=ratios):
-            a, t = split(x)
-            g = _matrix(zeta, t, ratios)
-            d = _response(g, a)
-            jac = np.empty((ratios.size, x.size))
-            jac[:, :n] = -2.0 * (d.conjugate()[:, None] * g).real
-            dd_dt = ratios[:, None] * lam * a[1:] * g[:, 1:]
-            dd_dt[:, -1] -= zeta * ratios * d
-            jac[:, n:] = -2.0 * (d.conjugate()[:, None] * dd_dt).real
-            return jac * scale
-
-        order = np.zeros((n - 1, x.size))
-        for i in range(n - 1):
-            order[i, n + i] = 1.0
-            if i:
-                order[i, n + i - 1] = -1.0
-        objective = np.zeros(x.size)
-        objective[-1] = 1.0
-        constraints = [
-            {'type': 'ineq', 'fun': vib_constraint, 'jac': vib_jacobian},
-            {'type': 'eq', 'fun': lambda x: np.array([np.sum(x[:n]) - 1.0]),
-             'jac': lambda x: np.concatenate((np.ones(n), np.zeros(n - 1)))[None, :]},
-            {'type': 'ineq', 'fun': lambda x: np.diff(x[n:], prepend=0.0),
-             'jac': lambda x: order},
-        ]
-        result = optimize.minimize(
-            lambda x: x[-1] / period, x, jac=lambda x: objective / period, method='SLSQP',
-            bounds=[(0.0, 1.0)] * n + [(0.0, longest)] * (n - 1), constraints=constraints,
-            options={'maxiter': 100, 'ftol': 1e-13})
-        if not np.all(np.isfinite(result.x)):
-            return None
-        x = result.x
-        a, t = split(x)
-        extra = _band_maxima(a, t, zeta, lo, hi)
-        worst = np.max(_vibration(a, t, zeta, extra))
-        if worst <= vtol * (1.0 + 0.1 * _RTOL):
-            break
-    return _clean(*split(x))
-
-
-def _clean(amplitudes, times):
-    """Drop vanishing impulses, merge coinciding ones, renormalize; (amplitudes, times)."""
-    keep = amplitudes > 1e-10
-    a, t = amplitudes[keep], times[keep]
-    order = np.argsort(t, kind='stable')
-    a, t = a[order], t[order]
-    merged_a, merged_t = [a[0]], [t[0]]
-    for ai, ti in zip(a[1:], t[1:]):
-        if ti - merged_t[-1] <= 1e-9 * max(t[-1], 1.0):
-            merged_a[-1] += ai
-        else:
-            merged_a.append(ai)
-            merged_t.append(ti)
-    merged_t = np.array(merged_t) - merged_t[0]
-    merged_a = np.array(merged_a)
-    return merged_a / merged_a.sum(), merged_t
-
-
 def _verified_worst(amplitudes, times, zeta, lo, hi):
+    """Largest V on the band: a fine sample grid and every maximum refined by Newton."""
     ratios = np.linspace(lo, hi, _CHECK_SAMPLES)
-    extra = _band_maxima(amplitudes, times, zeta, lo, hi)
     return float(max(np.max(_vibration(amplitudes, times, zeta, ratios)),
-                     np.max(_vibration(amplitudes, times, zeta, extra))))
+                     band_worst(zeta, amplitudes, times, lo, hi)[0]))
 
 
 def design_si(zeta: float, vtol: float, lo: float, hi: float,
@@ -375,30 +276,25 @@ def _design_si(zeta, vtol, lo, hi, starts):
         return False
 
     # The exact refinement from the LP design nearest the shortest feasible duration (then
-    # from the next one).
+    # from the next one, unless the first ran out of steps: the next would cost as much).
     for _, _, grid_a, grid_t in grid[:2]:
         try:
             if verified(*refine_train(zeta, vtol, *_merge_grid(grid_a, grid_t), lo, hi)):
                 break
-        except RefineFailed:
-            continue
-    for _, _, grid_a, grid_t in grid[:2]:
-        if results:
-            break
-        # Neither converged: the general nonlinear program (SLSQP) from the LP designs.
-        _fallback(zeta, vtol, lo, hi, _merge_grid(grid_a, grid_t), verified)
-    exact = bool(results)
+        except RefineFailed as error:
+            if error.exhausted:
+                break
     if not results and grid:
+        # No refinement converged: the shortest grid design that verifies.
         _grid_design(zeta, vtol, lo, hi, grid, verified)
     shortest = min((item[0] for item in results), default=math.inf)
     for a, t in meeting:
-        # A start shorter than what the LP led to (or than the grid design, where no
-        # refinement converged): refined itself (it stays a candidate).
-        if float(t[-1]) < shortest or not exact:
+        # A start shorter than what the LP led to: refined itself (it stays a candidate).
+        if float(t[-1]) < shortest:
             try:
                 verified(*refine_train(zeta, vtol, a, t, lo, hi))
             except RefineFailed:
-                _fallback(zeta, vtol, lo, hi, (a, t), verified)
+                pass
             results.append((float(t[-1]), _verified_worst(a, t, zeta, lo, hi), a, t))
     if not results:
         raise ValueError(f'the SI design for [{lo:g}, {hi:g}] omega_n at vtol={vtol:g} did '
@@ -407,29 +303,92 @@ def _design_si(zeta, vtol, lo, hi, starts):
     return SIDesign(a, t, worst)
 
 
-def _grid_design(zeta, vtol, lo, hi, grid, verified):
-    """Last resort: a grid design itself, at a duration where it verifies between its samples."""
-    ratios = np.linspace(lo, hi, _LP_SAMPLES)
-    feasible = max(item[0] for item in grid)
-    for factor in (1.0, 1.05, 1.1, 1.2, 1.35, 1.5):
-        duration = min(factor * feasible, SI_MAX_PERIODS * 2.0 * math.pi)
-        found = _lp(zeta, duration, ratios)
-        if found is not None and found[0] <= vtol:
-            keep = found[1] > 1e-12
-            a, t = found[1][keep], found[2][keep]
-            if verified(a / a.sum(), t - t[0]):
-                return
+def _grid_design(zeta, vtol, lo, hi, grid, verified, tries=12):
+    """
+    Fallback: the shortest grid design that verifies between its samples (LP bisection).
 
+    An LP optimum <= vtol cos(pi / DIRECTIONS) keeps V <= vtol at the LP's samples; the
+    shortest such duration is bracketed from the search's LPs and bisected to 0.2 %. A band
+    maximum above vtol between the samples joins them (a cutting plane) and the LP is solved
+    again at that duration.
+    """
+    ratios = [np.linspace(lo, hi, _LP_SAMPLES)]
+    limit = vtol * math.cos(math.pi / DIRECTIONS)
+    longest = SI_MAX_PERIODS * 2.0 * math.pi
+    solved = {item[0]: (item[1], item[2], item[3]) for item in grid}
 
-def _fallback(zeta, vtol, lo, hi, start, verified):
-    """SLSQP refinement (twice if the first ends off the band); the grid design last."""
-    refined = _refine(zeta, vtol, *start, lo, hi)
-    tries = [start]
-    if refined is not None:
-        tries.insert(0, refined)
-        again = _refine(zeta, vtol, *refined, lo, hi)
-        if again is not None:
-            tries.insert(0, again)
-    for a, t in tries:
-        if verified(a, t):
+    def lp(duration):
+        if duration not in solved:
+            found = _lp(zeta, duration, ratios[0])
+            solved[duration] = (math.inf, None, None) if found is None else found
+        return solved[duration]
+
+    high = _bisect(solved, lp, limit, longest, tries)
+    if high is None:
+        return
+    # Polish: the grid refined fourfold around the design's impulses (fractions of the
+    # duration), bisected again from there.
+    value, amplitudes, times = lp(high)
+    spacing = float(np.min(np.diff(times))) / high
+    support = times[amplitudes > 1e-9] / high
+    fractions = np.unique(np.clip(np.concatenate(
+        [support + spacing * k / 4.0 for k in range(-3, 4)] + [[0.0, 1.0]]), 0.0, 1.0))
+    fine = {}
+
+    def lp_fine(duration):
+        if duration not in fine:
+            found = _lp(zeta, duration, ratios[0], fractions, _POLISH_DIRECTIONS)
+            fine[duration] = (math.inf, None, None) if found is None else found
+        return fine[duration]
+
+    fine_limit = vtol * math.cos(math.pi / _POLISH_DIRECTIONS)
+    lp_fine(high)
+    lp_fine(0.97 * high)
+    polished = _bisect(fine, lp_fine, fine_limit, longest, tries)
+    for table, solve, top, bound in ((fine, lp_fine, polished, fine_limit),
+                                     (solved, lp, high, limit)):
+        if top is not None and _verify_lp(zeta, vtol, lo, hi, table, solve, top, bound,
+                                          longest, verified, ratios):
             return
+
+
+def _bisect(solved, lp, limit, longest, tries):
+    """Return the shortest duration with an LP optimum <= limit (``solved`` bisected, 0.2 %)."""
+    feasible = [d for d, item in solved.items() if item[0] <= limit]
+    high = min(feasible, default=None)
+    while high is None:
+        duration = min(1.25 * max(solved), longest)
+        if lp(duration)[0] <= limit:
+            high = duration
+        elif duration >= longest:
+            return None
+    below = [d for d, item in solved.items() if d < high and item[0] > limit]
+    low = max(below, default=0.8 * high)
+    for _ in range(tries):
+        if high - low <= 2e-3 * high:
+            break
+        middle = 0.5 * (low + high)
+        if lp(middle)[0] <= limit:
+            high = middle
+        else:
+            low = middle
+    return high
+
+
+def _verify_lp(zeta, vtol, lo, hi, solved, lp, high, limit, longest, verified, ratios):
+    """Verify the LP design at ``high`` (or a little longer) between its samples; True if."""
+    for _ in range(4):
+        value, amplitudes, times = lp(high)
+        if value <= limit:
+            keep = amplitudes > 1e-12
+            a, t = amplitudes[keep], times[keep]
+            a, t = a / a.sum(), t - t[0]
+            if verified(a, t):
+                return True
+            # Between the samples above vtol: those maxima become samples too.
+            points, values, _ = band_maxima(zeta, a, t, lo, hi)
+            ratios[0] = np.unique(np.concatenate((ratios[0], points[values > vtol])))
+            solved.clear()
+        else:
+            high = min(1.02 * high, longest)
+    return False

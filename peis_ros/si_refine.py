@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-__all__ = ['refine_train', 'band_maxima', 'RefineFailed']
+__all__ = ['refine_train', 'band_maxima', 'band_worst', 'RefineFailed', 'STEP_BUDGET']
 
 # KKT residual below which Newton has converged (log V and the stationarity are O(1)).
 _KKT_TOL = 1e-12
@@ -37,19 +37,37 @@ _SQP_VIOLATION = 1e-6
 _JOIN_FACTOR = 1.02
 # The initial working set: band maxima at least this fraction of the highest.
 _START_FRACTION = 0.5
+# SQP iterations plus KKT systems a refinement may spend (see refine_train): converging ones
+# spend 10 to 60 on the docs' auto table (one 165, one 455), failing ones thousands.
+STEP_BUDGET = 200
 # A stuck refinement drops an impulse below this fraction of the largest, or merges two
 # closer than this fraction of the duration.
 _VANISHING = 0.1
 _MERGING = 0.02
 
 
+class _Budget:
+    """A count of the refinement's expensive steps (SQP iterations, KKT systems): fail fast."""
+
+    def __init__(self, limit):
+        self.limit = limit
+        self.spent = 0
+
+    def spend(self, count=1):
+        self.spent += count
+        if self.spent > self.limit:
+            raise RefineFailed('step budget exhausted', exhausted=True)
+
+
 class RefineFailed(Exception):
     """The refinement did not converge from this start (the caller tries another)."""
 
-    def __init__(self, message, last=None):
+    def __init__(self, message, last=None, exhausted=False):
         super().__init__(message)
         # The last admissible iterate (amplitudes, times), where there was one.
         self.last = last
+        # True where it ran out of its step budget (another start would likely cost as much).
+        self.exhausted = exhausted
 
 
 def _lam(zeta):
@@ -83,20 +101,46 @@ def band_maxima(zeta, a, t, lo, hi, newton=8):
     restricted to it); interior maxima are located on a grid fine for the train's duration,
     then by Newton on dc/dr = 0 within their grid bracket.
     """
+    return _scan(zeta, a, t, lo, hi, newton)[:3]
+
+
+def band_worst(zeta, a, t, lo, hi):
+    """
+    Return ``(V, r)``: the largest V on [lo, hi] and where (``r = omega / omega_n``).
+
+    The largest of the scan's samples and of its maxima refined by Newton (to machine
+    precision in r), so never below what the samples show.
+    """
+    points, values, _, r, v = _scan(zeta, a, t, lo, hi, 8)
+    i = int(np.argmax(v))
+    if values.size and values.max() > v[i]:
+        k = int(np.argmax(values))
+        return float(values[k]), float(points[k])
+    return float(v[i]), float(r[i])
+
+
+def _scan(zeta, a, t, lo, hi, newton):
+    """band_maxima's points, values and flags, and the scan's samples (r, V)."""
     samples = int(min(4000, max(300, math.ceil(60.0 * (hi - lo) * t[-1] / (2.0 * math.pi)))))
     r = np.linspace(lo, hi, samples)
     v = _vibration(zeta, a, t, r)
     i = np.flatnonzero((v[1:-1] >= v[:-2]) & (v[1:-1] > v[2:])) + 1
     left, right, p = r[i - 1], r[i + 1], r[i].copy()
-    for _ in range(newton):
+    for _ in range(newton if p.size else 0):
         _, c1, c2 = _r_derivatives(zeta, a, t, p)
         concave = c2 < 0.0
-        p = np.clip(p + np.where(concave, -c1 / np.where(concave, c2, -1.0), 0.0), left, right)
+        moved = np.clip(p + np.where(concave, -c1 / np.where(concave, c2, -1.0), 0.0),
+                        left, right)
+        # Converged (quadratically, from within a grid step): no further Newton step.
+        done = np.all(np.abs(moved - p) <= 1e-14 * np.abs(p))
+        p = moved
+        if done:
+            break
     _, slope, _ = _r_derivatives(zeta, a, t, np.array([lo, hi]))
     edges = [r0 for r0, keep in ((lo, slope[0] < 0.0), (hi, slope[1] > 0.0)) if keep]
     points = np.concatenate((edges, p))
     interior = np.concatenate((np.zeros(len(edges), bool), np.ones(p.size, bool)))
-    return points, _vibration(zeta, a, t, points), interior
+    return points, _vibration(zeta, a, t, points), interior, r, v
 
 
 def _derivatives(zeta, a, t, r, hessian=True):
@@ -218,7 +262,7 @@ def _trust_region_solve(b, g, radius):
     return q @ (-gq / (lam + x))
 
 
-def _kkt_newton(zeta, log_vtol, a, t, points, interior, mu, iterations=40):
+def _kkt_newton(zeta, log_vtol, a, t, points, interior, mu, budget, iterations=40):
     """
     Newton on the KKT conditions of the active set; (a, t, points, mu) or RefineFailed.
 
@@ -240,6 +284,7 @@ def _kkt_newton(zeta, log_vtol, a, t, points, interior, mu, iterations=40):
         return aa, tt, rr, z[ny + nk:]
 
     def system(z):
+        budget.spend()
         aa, tt, rr, m = unpack(z)
         c, g, h = _derivatives(zeta, aa, tt, rr)
         f = np.empty(ny + nk + k)
@@ -283,7 +328,7 @@ def _kkt_newton(zeta, log_vtol, a, t, points, interior, mu, iterations=40):
     raise RefineFailed('KKT Newton did not converge')
 
 
-def _sqp(zeta, log_vtol, a, t, points, interior, lo, hi, iterations=80):
+def _sqp(zeta, log_vtol, a, t, points, interior, lo, hi, budget, iterations=80):
     """
     Trust-region SQP on the working set; (a, t, points, mu, interior) near the KKT point.
 
@@ -302,6 +347,7 @@ def _sqp(zeta, log_vtol, a, t, points, interior, lo, hi, iterations=80):
     c, g, h, points = _constraints(zeta, log_vtol, y, n, points, interior, lo, hi)
     mu = np.linalg.lstsq(g.T, -e_t, rcond=None)[0]
     for _ in range(iterations):
+        budget.spend()
         k = points.size
         w = np.einsum('k,kij->ij', mu, h)
         basis = np.linalg.qr(g.T, mode='complete')[0][:, k:]
@@ -321,11 +367,13 @@ def _sqp(zeta, log_vtol, a, t, points, interior, lo, hi, iterations=80):
             continue
         if stationarity < 0.1 and violation < 0.02 and np.all(mu > 0.0):
             try:
-                found = _kkt_newton(zeta, log_vtol, a_now, t_now, points, interior, mu, 10)
+                found = _kkt_newton(zeta, log_vtol, a_now, t_now, points, interior, mu,
+                                    budget, 10)
                 if np.all(found[3] > 0.0):
                     return found + (interior,)
             except RefineFailed:
-                pass
+                if budget.spent > budget.limit:
+                    raise
         # Byrd-Omojokun: a normal step towards the constraints, then the tangential one.
         normal = np.linalg.lstsq(g, -c, rcond=None)[0]
         length = np.linalg.norm(normal)
@@ -397,28 +445,34 @@ def _one_impulse_less(a, t):
     return a / a.sum(), t - t[0]
 
 
-def refine_train(zeta, vtol, amplitudes, times, lo, hi, rounds=12):
+def refine_train(zeta, vtol, amplitudes, times, lo, hi, rounds=12, steps=STEP_BUDGET):
     """
     Return the locally shortest train near the start (amplitudes, times) with V <= vtol.
 
-    Raises RefineFailed where it does not converge from this start. The result's every band
-    maximum is <= vtol (1 + 1e-9), its active ones equal vtol to ~1e-12.
+    Raises RefineFailed where it does not converge from this start, or within ``steps`` SQP
+    iterations and KKT systems (converging refinements take far fewer; a start that needs
+    more leads nowhere: the caller's fallback is cheaper). The result's every band maximum is
+    <= vtol (1 + 1e-9), its active ones equal vtol to ~1e-12.
     """
     a = np.array(amplitudes, float)
     t = np.array(times, float)
     if a.size < 2:
         raise RefineFailed('fewer than two impulses')
     log_vtol = math.log(vtol)
+    budget = _Budget(steps)
     points, values, interior = band_maxima(zeta, a, t, lo, hi)
     chosen = _start_set(values, a.size)
     points, interior = points[chosen], interior[chosen]
     feasible, seen = [], set()
     for _ in range(rounds):
         try:
-            a1, t1, r1, mu, interior = _sqp(zeta, log_vtol, a, t, points, interior, lo, hi)
+            a1, t1, r1, mu, interior = _sqp(zeta, log_vtol, a, t, points, interior, lo, hi,
+                                            budget)
         except RefineFailed as error:
             # Stuck against a bound: an impulse vanishing (or two merging) means the
             # solution has one impulse less; start again without it.
+            if budget.spent > budget.limit:
+                break
             fewer = _one_impulse_less(*error.last) if error.last is not None else None
             if fewer is None:
                 raise
@@ -427,7 +481,12 @@ def refine_train(zeta, vtol, amplitudes, times, lo, hi, rounds=12):
             chosen = _start_set(values, a.size)
             points, interior = points[chosen], interior[chosen]
             continue
-        a, t, points, mu = _kkt_newton(zeta, log_vtol, a1, t1, r1, interior, mu)
+        try:
+            a, t, points, mu = _kkt_newton(zeta, log_vtol, a1, t1, r1, interior, mu, budget)
+        except RefineFailed:
+            if budget.spent > budget.limit:
+                break
+            raise
         inside = ~interior | ((points > lo) & (points < hi))
         if not inside.all():
             # An interior maximum left the band: the edge takes its place.
@@ -456,4 +515,6 @@ def refine_train(zeta, vtol, amplitudes, times, lo, hi, rounds=12):
         # working set found on the way.
         _, a, t = min(feasible, key=lambda item: item[0])
         return a, t
+    if budget.spent > budget.limit:
+        raise RefineFailed('step budget exhausted', exhausted=True)
     raise RefineFailed('active set did not settle')
