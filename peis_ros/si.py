@@ -12,10 +12,14 @@ Pure numpy/scipy, no ROS (Singhose, Derezinski and Singer 1996; formulation in
    (at most _LP_TRIES LPs).
 3. Exact refinement (:mod:`peis_ros.si_refine`): from the merged grid impulses, a trust-region
    SQP and Newton on the KKT conditions of the band's active maxima minimize t_N with
-   V <= vtol on the band, to solver precision. Where it does not converge, the nonlinear
-   program by SLSQP (the band samples and maxima as constraints), and last the grid design
-   itself at a duration where it verifies. The result is checked on a fine grid of the band:
-   V <= vtol (1 + 1e-6) everywhere.
+   V <= vtol on the band, to solver precision, within a step budget.
+4. Where it does not converge (a degenerate optimum: about one design in six of the docs'
+   table), the shortest grid design that verifies: the LP's duration bisected (to 0.2 %) for
+   an optimum <= vtol cos(pi / DIRECTIONS), then again on a fourfold finer grid around the
+   design's impulses with _POLISH_DIRECTIONS directions; a maximum above vtol between the
+   samples joins them. Within about 1 % of the refined optimum where both exist.
+The result is checked on a fine grid of the band and at its maxima (Newton):
+V <= vtol (1 + 1e-6) everywhere.
 Further starts (e.g. a known shaper that meets the band) can be given: each is a candidate and,
 where shorter than the refined grid design, is refined itself; the shortest verified design
 wins. The search ignores the starts, so a design with starts is never longer than one without.
@@ -47,10 +51,9 @@ SI_MAX_RATIO = 20.0
 DIRECTIONS = 8
 # Grid points per undamped period of the LP's candidate impulse times.
 _GRID_PER_PERIOD = 12
-# Band samples of the LP and of the nonlinear program.
+# Band samples of the LP; of the final check.
 _LP_SAMPLES = 30
 _CHECK_SAMPLES = 2001
-# Bisection steps on the LP's duration (the refinement makes the result grid-independent).
 # LP search: at most this many LPs, stopping once the optimum is within _LP_WINDOW x vtol
 # (the refinement converges from there).
 _LP_TRIES = 6
@@ -60,8 +63,8 @@ _RTOL = 1e-6
 _POLISH_DIRECTIONS = 16
 
 
-# SLSQP (scipy >= 1.16 calls BLAS/LAPACK) gives last bits that depend on how many threads
-# OpenBLAS uses, and the optimizer turns them into different designs (1e-11 s and more): every
+# LAPACK solves (and SLSQP, as the design used it) give last bits that depend on how many
+# threads OpenBLAS uses, and optimizers turn them into different designs (1e-11 s): every
 # design runs with one BLAS thread, so it is a pure function of its arguments in any process.
 _BLAS = ThreadpoolController()
 
@@ -376,8 +379,8 @@ def _bisect(solved, lp, limit, longest, tries):
 
 
 def _verify_lp(zeta, vtol, lo, hi, solved, lp, high, limit, longest, verified, ratios):
-    """Verify the LP design at ``high`` (or a little longer) between its samples; True if."""
-    for _ in range(4):
+    """Verify the LP design at ``high`` (or up to 4 % longer) between its samples; True if."""
+    for _ in range(8):
         value, amplitudes, times = lp(high)
         if value <= limit:
             keep = amplitudes > 1e-12
@@ -390,5 +393,5 @@ def _verify_lp(zeta, vtol, lo, hi, solved, lp, high, limit, longest, verified, r
             ratios[0] = np.unique(np.concatenate((ratios[0], points[values > vtol])))
             solved.clear()
         else:
-            high = min(1.02 * high, longest)
+            high = min(1.005 * high, longest)
     return False

@@ -197,6 +197,28 @@ def test_si_meets_its_band_and_is_no_longer_than_any_registry_shaper(zeta, vtol,
             assert train.duration <= other.duration * (1 + 1e-9), label
 
 
+@pytest.mark.parametrize('zeta', auto.TABLE_ZETAS)
+def test_si_over_the_docs_table_grid_meets_its_band_and_beats_the_registry(zeta):
+    # Every row of the README's auto table: SI alone (no registry starts) meets the band on a
+    # fine grid and is no longer than any registry shaper that meets it. The two rows that
+    # regressed (+-20 % at zeta 0: 1.207 periods, +-55 % at zeta 0.1: 2.512, longer than
+    # +-60 %) stay near their optimum: within 2 % of 1.002 and below the +-60 % design.
+    vtol, period = 0.05, 2 * math.pi / WN
+    durations = {}
+    for u in auto.TABLE_UNCERTAINTIES:
+        train = auto.si_shaper(zeta, WN, vtol, u)
+        r = np.linspace(1 - u, 1 + u, 20001)
+        assert np.all(train.amplitudes > 0)
+        assert np.max(sensitivity.sensitivity_curve(train, zeta, WN, r)) <= vtol * (1 + 1e-6)
+        for label, other in registry_trains(zeta, vtol):
+            if np.max(sensitivity.sensitivity_curve(other, zeta, WN, r)) <= vtol * (1 + 1e-6):
+                assert train.duration <= other.duration * (1 + 1e-9), (u, label)
+        durations[u] = train.duration / period
+    if zeta == 0.0:
+        assert durations[0.2] <= 1.002 * 1.02
+    assert durations[0.55] <= durations[0.6]
+
+
 @pytest.mark.parametrize('zeta, u', [(0.0, 0.1), (0.06, 0.378), (0.0, 0.5)])
 def test_si_refinement_is_exact_and_a_pure_function(zeta, u):
     # The refined design touches vtol at its active band maxima to solver precision, and the
@@ -265,6 +287,24 @@ def test_auto_picks_the_shortest_that_meets_the_band(zeta, u):
     report = choice.train.design['auto_report']
     assert choice.chosen.label in report and 'worst V' in report
     assert all(e.meets for e in choice.runners_up)
+
+
+def test_auto_leaves_out_only_candidates_longer_than_its_choice():
+    # PEI-IS_k's duration is known before its design ((k + 1) tau_d): auto designs it only
+    # where it could be as short as SI. What it leaves out is longer than the choice, by the
+    # duration of the real design; without SI everything is designed.
+    choice = auto.choose_shaper(0.05, WN, 0.05, 0.3)
+    skipped = [e for e in choice.evaluations if not e.designed]
+    assert {e.name for e in skipped} == {'pei2', 'pei3'}
+    for e in skipped:
+        real = shapers.make_shaper(e.name[:3], zeta=0.05, omega_n=WN, vtol=0.05,
+                                   humps=int(e.name[3:]))
+        assert e.duration == pytest.approx(real.duration, rel=1e-12)
+        assert e.duration > choice.chosen.duration and not e.meets and e.train is None
+        assert 'not designed' in e.reason
+    fixed = auto.choose_shaper(0.05, WN, 0.05, 0.3, include_si=False)
+    assert all(e.designed for e in fixed.evaluations)
+    assert len(fixed.evaluations) == len(auto.CANDIDATES)
 
 
 def test_auto_without_si_picks_among_the_fixed_families():
