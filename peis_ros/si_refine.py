@@ -44,6 +44,9 @@ STEP_BUDGET = 200
 # closer than this fraction of the duration.
 _VANISHING = 0.1
 _MERGING = 0.02
+# An inadmissible SQP step with an impulse below this fraction of the largest (or a gap below
+# this fraction of the duration) ends the SQP there: the impulse is dropped (or merged).
+_BLOCKED = 0.01
 
 
 class _Budget:
@@ -397,6 +400,11 @@ def _sqp(zeta, log_vtol, a, t, points, interior, lo, hi, budget, iterations=80):
             merit = y[-1] + penalty * np.sum(np.abs(c))
             actual = merit - (yn[-1] + penalty * np.sum(np.abs(cn)))
             ratio = actual / predicted if predicted > 0.0 else -1.0
+        elif (np.min(a_now) < _BLOCKED * np.max(a_now)
+              or np.min(np.diff(t_now)) < _BLOCKED * t_now[-1]):
+            # The step leaves the admissible set through an impulse that is nearly gone (or
+            # two that nearly coincide): shrinking the region would only creep to that bound.
+            raise RefineFailed('an impulse vanishes', (a_now, t_now))
         step = np.linalg.norm(d)
         if ratio > 0.75 and step > 0.9 * radius:
             radius *= 2.0
@@ -405,7 +413,7 @@ def _sqp(zeta, log_vtol, a, t, points, interior, lo, hi, budget, iterations=80):
         if ratio > 0.1:
             y, c, g, h, points = yn, cn, gn, hn, pn
             # A maximum outside the working set that rises above vtol joins it.
-            cand, values, flags = band_maxima(zeta, an, tn, lo, hi, newton=3)
+            cand, values, flags = band_maxima(zeta, an, tn, lo, hi, newton=1)
             new = [i for i in range(cand.size) if values[i] > vtol * _JOIN_FACTOR
                    and np.min(np.abs(points - cand[i])) > 1e-3]
             if new and points.size + len(new) <= ny:
