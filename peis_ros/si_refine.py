@@ -16,7 +16,9 @@ second derivative is analytic (Re of the derivatives of ``log S``).
 2. Once close, Newton on the KKT conditions of the active set (the train, the interior peak
    frequencies and the multipliers): quadratic convergence to ``|c| < 1e-12``.
 3. Active-set corrections: a negative multiplier leaves, a maximum above vtol joins, and the
-   system is solved again.
+   system is solved again. An SQP that runs into a nearly vanished impulse (or two nearly
+   coinciding) restarts without it; the whole refinement gives up after STEP_BUDGET SQP
+   iterations and KKT systems (the caller then falls back to a verified grid design).
 
 Every step is plain numpy (small dense solves under one BLAS thread, see
 :func:`peis_ros.si.single_threaded_blas`), so a refinement is a pure function of its start.
