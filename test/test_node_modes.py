@@ -114,8 +114,10 @@ def test_topics_show_every_distinct_shaper_and_what_it_serves(node):
         columns = table['shaper'] == index
         assert dims[2 + index].size == columns.sum() == len(shaper)
         np.testing.assert_array_equal(table['delay_samples'][columns], shaper.delays)
+        # 1e-12, the design's own accuracy: a warm-started exact design (pei) is equal to the
+        # cold one to rounding only, and the node's worker and this process have other histories.
         np.testing.assert_allclose(table['weight'][columns], shaper.weights, rtol=0,
-                                   atol=1e-15)
+                                   atol=1e-12)
     trains = _table(node.trains[-1])
     assert list(trains) == ['shaper', 'time_s', 'amplitude']
     for index, shaper in enumerate(node.shapers):
