@@ -1131,7 +1131,7 @@ def bench_params(driver, domain_id, args):
         for round_index in range(args.rounds):
             for calls in (None,) + PARAMETER_CALLS:
                 for root, label in nodes:
-                    row = timer_trial(driver, domain_id, 'shaper', DEFAULT_EXECUTOR,
+                    row = timer_trial(driver, domain_id, 'shaper', args.params_executor,
                                       args.params_seconds, calls is not None, root=root,
                                       label=label, calls=calls)
                     row.update(calls=calls or '-', round=round_index)
@@ -1316,6 +1316,8 @@ def main():
                         help='timer runs of the executor options and the passthrough')
     parser.add_argument('--params-seconds', type=float, default=10.0,
                         help='timer runs of the params section')
+    parser.add_argument('--params-executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR,
+                        help='the node executor of the params section')
     parser.add_argument('--shutdown-repeat', type=int, default=2)
     parser.add_argument('--baseline', metavar='GIT_REF',
                         help='also time the shaper of this commit (git archive) in the timer '
