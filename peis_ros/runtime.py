@@ -37,6 +37,12 @@ RATE_CHECK_EVERY = 10
 PAUSE_PERIODS = 10
 # Timer mode: a tick later than this fraction of a period counts as a timer overrun.
 OVERRUN_FRACTION = 0.5
+# Timer mode: an input taken this fraction of a period after a tick was due runs the tick
+# itself (the executor is busy with queued inputs: the events executor serves a burst of
+# messages before a timer that fell due meanwhile), and a timer tick this fraction of a period
+# after the last tick is the one an input already ran.
+LATE_TICK_FRACTION = 0.25
+RAN_TICK_FRACTION = 0.5
 # Most memory the streams' input histories may take (a StreamingShaper keeps 2 (span + 1)
 # float64 rows per shaped value): a slow mode at a high rate (omega_n=1e-3 rad/s is a
 # 6283 s period) would otherwise make the node allocate gigabytes.
@@ -105,11 +111,18 @@ class TickCounter:
 
     Missed ticks are periods of the timer's grid without a tick (rcl skips the periods a late
     timer missed): the slots since the grid's first tick minus the ticks since.
+
+    It also says when a tick is overdue (``overdue``: an input should run it) and when a timer
+    tick comes too soon after the last one (``ran``: an input ran it): under a flood of input
+    the ticks keep coming, one per period, whichever callback gets there first.
     """
 
     def __init__(self, period_ns: int):
         self.period_ns = period_ns
+        self._late_ns = (1.0 + LATE_TICK_FRACTION) * period_ns
+        self._ran_ns = RAN_TICK_FRACTION * period_ns
         self.ticks = 0
+        self.ticks_run_by_input = 0
         self.timer_overruns = 0
         self.missed_ticks = 0
         self._last_tick_ns: Optional[int] = None
@@ -117,9 +130,18 @@ class TickCounter:
         self._grid_ticks = 0
         self._missed_before_grid = 0
 
-    def tick(self, now_ns: int) -> None:
-        """Count a tick at ``now_ns``."""
+    def overdue(self, now_ns: int) -> bool:
+        """Return whether the timer is late enough at ``now_ns`` that an input runs its tick."""
+        return self._last_tick_ns is not None and now_ns - self._last_tick_ns >= self._late_ns
+
+    def ran(self, now_ns: int) -> bool:
+        """Return whether a timer tick at ``now_ns`` is one an input has already run."""
+        return self._last_tick_ns is not None and 0 <= now_ns - self._last_tick_ns < self._ran_ns
+
+    def tick(self, now_ns: int, by_input: bool = False) -> None:
+        """Count a tick at ``now_ns`` (``by_input``: run by an input, the timer being late)."""
         self.ticks += 1
+        self.ticks_run_by_input += by_input
         if self._last_tick_ns is not None:
             if now_ns - self._last_tick_ns > (1.0 + OVERRUN_FRACTION) * self.period_ns:
                 self.timer_overruns += 1

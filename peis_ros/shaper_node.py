@@ -309,6 +309,10 @@ class ShaperNode(Node):
     def _on_input(self, channel: Channel, msg) -> None:
         started = time.perf_counter()
         with self._lock:
+            now_ns = self._now_ns()
+            if self._ticks.overdue(now_ns):
+                # The timer is stuck behind queued inputs: the tick is due before this input.
+                self._tick(now_ns, by_input=True)
             try:
                 values = channel.codec.decode(msg)
             except InputRejected as rejected:
@@ -319,7 +323,7 @@ class ShaperNode(Node):
                 sum(c.values for c in self._channels if c is not channel)
             if not channel.admit(values, channel.axis_shapers, self._budget, others):
                 return
-            output = channel.take(values, self._now_ns())
+            output = channel.take(values, now_ns)
             if output is not None:
                 channel.publisher.publish(channel.codec.encode(
                     output, self._stamp() if channel.codec.stamped else None))
@@ -330,14 +334,19 @@ class ShaperNode(Node):
         started = time.perf_counter()
         with self._lock:
             tick_ns = self._now_ns()
-            self._ticks.tick(tick_ns)
-            stamp = self._stamp() if self._stamped else None
-            for channel in self._timer_channels:
-                output = channel.tick(tick_ns, self._input_timeout_ns,
-                                      self._publish_when_settled)
-                if output is not None:
-                    channel.publisher.publish(channel.codec.encode(output, stamp))
+            if self._ticks.ran(tick_ns):
+                return  # an input ran this tick while the timer waited in the executor's queue
+            self._tick(tick_ns)
         self._longest_sample_s = max(self._longest_sample_s, time.perf_counter() - started)
+
+    def _tick(self, tick_ns: int, by_input: bool = False) -> None:
+        """Step every timer channel at ``tick_ns``; publish what moved (``self._lock`` held)."""
+        self._ticks.tick(tick_ns, by_input)
+        stamp = self._stamp() if self._stamped else None
+        for channel in self._timer_channels:
+            output = channel.tick(tick_ns, self._input_timeout_ns, self._publish_when_settled)
+            if output is not None:
+                channel.publisher.publish(channel.codec.encode(output, stamp))
 
     def _on_matched(self, channel: Channel, info) -> None:
         with self._lock:
@@ -421,6 +430,7 @@ class ShaperNode(Node):
             'rate_hz': repr(self._rate_hz), 'mode': self._mode, 'executor': self.executor_name,
             'timer_overruns': str(ticks.timer_overruns), 'ticks': str(ticks.ticks),
             'missed_ticks': str(ticks.missed_ticks),
+            'ticks_run_by_input': str(ticks.ticks_run_by_input),
             'longest_sample_s': repr(self._longest_sample_s),
             'longest_retune_s': repr(self._changes.longest_retune_s),
             'designs_cached': str(len(self._designs)),

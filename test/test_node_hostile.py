@@ -102,6 +102,7 @@ class HostileNode:
             graph.wait_for_publisher(f'/{channel}_shaped')
             self.publishers[channel] = graph.publisher(msg_type, f'/{channel}', BURST_QOS)
         self.status = {}
+        self.reports = []  # (stamp (s), {channel: counts}) of every diagnostics message
         graph.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                        BURST_QOS)
         # Every channel at rest at a good value.
@@ -121,6 +122,25 @@ class HostileNode:
     def _on_diagnostics(self, msg):
         for status in msg.status:
             self.status[status.name] = {kv.key: kv.value for kv in status.values}
+        stamp = msg.header.stamp
+        self.reports.append((stamp.sec + 1e-9 * stamp.nanosec,
+                             {c: self.counts(c) for c in TYPES}))
+
+    def busy_until(self, channel, expected, since_s):
+        """
+        Return the latest time (s, the node's clock) the node surely still had input to take.
+
+        The node reports its counts every second: the input that brought ``channel``'s counts
+        to ``expected`` was taken between the report before the first one showing it and that
+        one. The earlier bound, unless it is before ``since_s`` (a flood over in under a
+        report's period): then the later one.
+        """
+        previous = since_s
+        for stamp_s, counts in self.reports:
+            if all(counts[channel].get(k, 0) >= v for k, v in expected.items()):
+                return previous if previous > since_s else stamp_s
+            previous = stamp_s
+        raise AssertionError(f'no report shows {expected}')
 
     def publish(self, channel, msg):
         """Publish ``msg`` on the input of ``channel``."""
@@ -235,30 +255,50 @@ def test_encode_refills_one_message():
 # ----------------------------------------------------------------------------------------------
 # The node.
 
-def _quiet_rates(node, seconds=2.0):
+def _tick_times(node, start):
+    """Return the node's tick times (s, system time) from the stamped outputs since ``start``."""
+    return np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                     for m in node.outputs['stamped'][start:]])
+
+
+def _quiet_rate(node, seconds=2.0):
     """
-    Return {channel: output rate (Hz)} seen by the test over ``seconds`` of quiet.
+    Return the node's tick rate (Hz) over ``seconds`` of quiet.
 
     The baseline for ``_kept_ticking``, measured in the same test under the same machine load
     (on a busy 2-core machine both the node and the test get a fraction of a core).
     """
-    starts = {c: len(node.outputs[c]) for c in TYPES}
-    started = time.monotonic()
+    start = len(node.outputs['stamped'])
     node.graph.spin(seconds)
-    elapsed = time.monotonic() - started
-    return {c: (len(node.outputs[c]) - starts[c]) / elapsed for c in TYPES}
+    ticks = _tick_times(node, start)
+    return (len(ticks) - 1) / (ticks[-1] - ticks[0])
 
 
-def _kept_ticking(node, channel, start, seconds, quiet_hz):
-    """Check that outputs kept coming while the node was flooded; return their rate (Hz)."""
-    count = len(node.outputs[channel]) - start
-    rate = count / seconds
-    print(f'{channel}: {count} outputs in {seconds:.2f} s ({rate:.0f} Hz; {quiet_hz:.0f} Hz '
-          f'before the flood, nominal {RATE_HZ:g} Hz)')
+def _kept_ticking(node, start, flood_s, quiet_hz):
+    """
+    Check that the node kept ticking while it was flooded; return its tick rate (Hz).
+
+    ``start``: the stamped channel's output count when the flood began; ``flood_s``: the
+    flood's (first, last) wall-clock times (s). Every tick is stamped with the node's time,
+    so the rate is the node's own, not how fast DDS brought its outputs here: a reliable
+    stream held back while a lost sample is repaired arrives late but whole.
+    """
+    first, last = flood_s
+    node.graph.spin_until(lambda: len(node.outputs['stamped']) > start
+                          and _tick_times(node, len(node.outputs['stamped']) - 1)[0] > last,
+                          30.0, 'the outputs of the flood to arrive')
+    ticks = _tick_times(node, start)
+    during = ticks[(ticks >= first) & (ticks <= last)]
+    rate = len(during) / (last - first)
+    gap = np.max(np.diff(np.concatenate(([first], during, [last]))))
+    print(f'{len(during)} ticks in {last - first:.2f} s of flood ({rate:.0f} Hz, longest gap '
+          f'{1e3 * gap:.0f} ms; {quiet_hz:.0f} Hz before the flood, nominal {RATE_HZ:g} Hz)')
     # Liveness, not a performance figure (those are in docs/benchmarks.md): the timer was not
-    # starved by the flood. Decoding the flood takes its share of the node's one thread, so the
-    # bound is a fraction of the rate measured just before, under the same load.
-    assert rate > 0.1 * min(quiet_hz, RATE_HZ), f'{count} outputs in {seconds:.2f} s'
+    # starved by the flood. The events executor serves a burst of queued messages before a
+    # timer that fell due meanwhile; the node then runs the tick from the inputs a quarter period
+    # late (runtime.TickCounter), so a flood keeps 1 / 1.25 of the rate. Half of the rate
+    # measured just before, under the same load, leaves room for a loaded machine.
+    assert rate > 0.5 * min(quiet_hz, RATE_HZ), f'{len(during)} ticks in {last - first:.2f} s'
     return rate
 
 
@@ -304,13 +344,14 @@ def _bad_messages():
 
 def test_every_bad_message_is_counted_and_none_reaches_the_output(node):
     bad = _bad_messages()
-    quiet = _quiet_rates(node)
+    quiet = _quiet_rate(node)
     before = {c: node.counts(c) for c in TYPES}
     starts = {c: len(node.outputs[c]) for c in TYPES}
-    started = time.monotonic()
+    started = time.time()
     for channel, messages in bad.items():
         for _, msg in messages:
             node.publish(channel, msg)
+    busy = []
     for channel, messages in bad.items():
         expected = {}
         for reason, _ in messages:
@@ -319,10 +360,10 @@ def test_every_bad_message_is_counted_and_none_reaches_the_output(node):
         expected['dropped'] = before[channel].get('dropped', 0) + len(messages)
         counts = node.wait_counts(channel, expected)
         assert counts['received'] == before[channel]['received'], 'a bad message was taken'
-    seconds = time.monotonic() - started
+        busy.append(node.busy_until(channel, expected, started))
     for channel in TYPES:
         node.assert_held(channel, starts[channel])
-        _kept_ticking(node, channel, starts[channel], seconds, quiet[channel])
+    _kept_ticking(node, starts['stamped'], (started, max(busy)), quiet)
     # The layout of the good input is the one still sent.
     assert list(node.outputs['array'][-1].layout.dim) == []
     assert node.outputs['joints'][-1].name == JOINTS
@@ -333,32 +374,31 @@ def test_every_bad_message_is_counted_and_none_reaches_the_output(node):
 def test_burst_of_10000_bad_messages_is_counted_whole(node):
     before = node.counts('array')
     burst = [_array([math.nan, float(i), 0.0]) for i in range(10000)]
-    quiet = _quiet_rates(node)
+    quiet = _quiet_rate(node)
     start = len(node.outputs['array'])
-    started = time.monotonic()
+    ticks = len(node.outputs['stamped'])
+    started = time.time()
     for msg in burst:
         node.publish('array', msg)
-    node.wait_counts('array', {
-        'dropped_non_finite': before['dropped_non_finite'] + 10000,
-        'received': before['received']})
-    seconds = time.monotonic() - started
+    expected = {'dropped_non_finite': before['dropped_non_finite'] + 10000,
+                'received': before['received']}
+    node.wait_counts('array', expected)
     node.assert_held('array', start)
-    _kept_ticking(node, 'array', start, seconds, quiet['array'])
+    _kept_ticking(node, ticks, (started, node.busy_until('array', expected, started)), quiet)
 
 
 def test_burst_of_good_messages_is_taken_whole(node):
     before = node.counts('array')
     rng = np.random.default_rng(1000)
     rows = rng.uniform(-1.0, 1.0, (1000, 3))
-    quiet = _quiet_rates(node)
-    start = len(node.outputs['array'])
-    started = time.monotonic()
+    quiet = _quiet_rate(node)
+    ticks = len(node.outputs['stamped'])
+    started = time.time()
     for row in rows:
         node.publish('array', _array(row))
-    node.wait_counts('array', {'received': before['received'] + len(rows),
-                               'dropped': before['dropped']})
-    seconds = time.monotonic() - started
-    _kept_ticking(node, 'array', start, seconds, quiet['array'])
+    expected = {'received': before['received'] + len(rows), 'dropped': before['dropped']}
+    node.wait_counts('array', expected)
+    _kept_ticking(node, ticks, (started, node.busy_until('array', expected, started)), quiet)
     # Timer mode holds the latest: once the shaper's span has passed, the output is the last
     # input of the burst, bit for bit.
     node.rest['array'] = rows[-1]

@@ -53,6 +53,23 @@ def test_ticks_overruns_and_missed_ticks():
     assert ticks.missed_ticks == 4
 
 
+def test_an_input_runs_the_tick_a_late_timer_owes_and_the_timer_then_skips_it():
+    ticks = runtime.TickCounter(PERIOD_NS)
+    assert not ticks.overdue(0) and not ticks.ran(0)  # no tick yet: the timer starts the grid
+    ticks.tick(0)
+    late = (1.0 + runtime.LATE_TICK_FRACTION) * PERIOD_NS
+    assert not ticks.overdue(late - 1) and ticks.overdue(late)
+    ticks.tick(round(late), by_input=True)
+    # The timer's tick, queued behind the inputs, comes right after: already run.
+    soon = round(late + runtime.RAN_TICK_FRACTION * PERIOD_NS)
+    assert ticks.ran(round(late) + 1) and ticks.ran(soon - 1) and not ticks.ran(soon)
+    assert (ticks.ticks, ticks.ticks_run_by_input, ticks.missed_ticks) == (2, 1, 0)
+    # A clock jump back: a tick before the last one is never taken for one already run.
+    assert not ticks.ran(round(late) - 1)
+    ticks.forget()
+    assert not ticks.overdue(10 ** 12) and not ticks.ran(round(late))
+
+
 def test_timer_channel_holds_the_input_and_publishes_when_it_moves(shaper):
     arm = channel('timer')
     budget = runtime.MemoryBudget()
