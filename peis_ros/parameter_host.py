@@ -13,6 +13,7 @@ from typing import Callable, List
 
 from peis_ros.compat import ServiceNode, spin_events_once
 from peis_ros.params import ConfigError, format_value, integers_as_doubles
+from peis_ros.spinning import add_node_signals_held
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
@@ -66,7 +67,10 @@ class ParameterHost:
         # rcl_wait; the counts are in docs/reliability.md); this one did not.
         from rclpy.experimental import EventsExecutor
         self.executor = EventsExecutor(context=node.context)
-        self.executor.add_node(self.helper)
+        # Its first pass, which registers the services and the helper's QoS event handlers,
+        # here and with signals held: a signal during it could leave them registered
+        # unrecorded, and the executor's destruction would abort the process (spinning).
+        add_node_signals_held(self.executor, self.helper)
         self._closing = False
         self.thread = threading.Thread(target=self._serve, name='peis_shaper parameters',
                                        daemon=True)

@@ -16,7 +16,9 @@ So this module, which imports only the standard library, takes SIGINT and SIGTER
   calls afterwards) shuts the context down, which ends the spin; the node then closes its
   design worker and parameter thread and ``main`` returns 0. This handler does nothing more
   then, so a second or third signal during that shutdown is absorbed instead of raising in
-  the middle of it.
+  the middle of it;
+- while spinning.spin has rclpy's handlers out (the events executor's first pass registers
+  the node's entities), this handler holds a signal for spin to raise again afterwards.
 
 ``ros2 run peis_ros peis_shaper`` and ``python -m peis_ros.shaper_main`` start here.
 """
@@ -25,15 +27,18 @@ import os
 import signal
 import sys
 
-__all__ = ['main', 'take_signals', 'ros_started']
+__all__ = ['main', 'take_signals', 'ros_started', 'signals_taken', 'hold_signals',
+           'release_signals']
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_state = {'ros_started': False, 'installed': False}
+_state = {'ros_started': False, 'installed': False, 'held': None}
 
 
 def _on_signal(signum, frame) -> None:
     if not _state['ros_started']:
         os._exit(0)
+    if _state['held'] is not None:
+        _state['held'].append(signum)
     # rclpy's handler has already shut the context down; the node ends from there.
 
 
@@ -49,6 +54,22 @@ def take_signals() -> None:
 def ros_started() -> None:
     """Say that rclpy.init has run: from now on a signal is rclpy's to act on."""
     _state['ros_started'] = True
+
+
+def signals_taken() -> bool:
+    """Return True when this module's handler is Python's for SIGINT and SIGTERM."""
+    return all(signal.getsignal(signum) is _on_signal for signum in _STOP_SIGNALS)
+
+
+def hold_signals() -> None:
+    """Note every SIGINT and SIGTERM from now on, for release_signals (spinning.spin)."""
+    _state['held'] = []
+
+
+def release_signals() -> list:
+    """Stop noting signals; return those noted since hold_signals (each number once)."""
+    held, _state['held'] = _state['held'] or [], None
+    return list(dict.fromkeys(held))
 
 
 def main(args=None) -> int:

@@ -4,6 +4,7 @@ How the peis_shaper node is spun: its executor, chosen by the ``executor`` param
 rclpy's internals this relies on are in :mod:`peis_ros.compat`.
 """
 
+import signal
 import sys
 from typing import Callable, Optional, Sequence
 
@@ -13,8 +14,10 @@ from peis_ros.config import ConfigError, DEFAULT_EXECUTOR, EXECUTORS
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import get_current_signal_handlers_options, install_signal_handlers
+from rclpy.signals import SignalHandlerOptions, uninstall_signal_handlers
 
-__all__ = ['run_node', 'spin']
+__all__ = ['add_node_signals_held', 'run_node', 'spin']
 
 
 def run_node(name: str, build: Callable[[], Node], run: Callable[[Node], None],
@@ -76,11 +79,12 @@ def spin(node: Node, executor_name: str = DEFAULT_EXECUTOR) -> None:
             raise
         return
     try:
-        executor.add_node(node)
         if executor_name == 'events':
+            add_node_signals_held(executor, node)
             while context.ok():
                 spin_events_once(executor)
         else:
+            executor.add_node(node)
             executor.spin()
     except Exception:
         # rclpy's signal handler shuts the context down from its own thread, wherever the
@@ -90,3 +94,39 @@ def spin(node: Node, executor_name: str = DEFAULT_EXECUTOR) -> None:
             raise
     finally:
         executor.shutdown()
+
+
+def add_node_signals_held(executor, node: Node) -> None:
+    """
+    Add ``node`` to an events executor; a first pass registers its entities, signals held.
+
+    rclpy's signal handler shuts the context down from a thread of its own. If that happens
+    while the executor's first pass registers the node's entities, the wait set it makes for
+    a QoS event handler (a Waitable) fails on the dead context after the handlers before it
+    were registered but before the executor records them: its shutdown() then leaves their
+    callbacks behind and its destruction aborts the process ("Destroying callback manager
+    with callbacks remaining", exit -6; docs/reliability.md). So, in a process whose Python
+    handlers are shaper_main's, rclpy's handlers are taken out for that pass (uninstalling
+    them joins rclpy's thread: a signal before it has shut the context down, and then
+    nothing is registered), a SIGINT or SIGTERM meanwhile is held by shaper_main's handler,
+    and once rclpy's handlers are back it is raised again: rclpy then ends the spin as for
+    any signal. Elsewhere the node is added as it is. Used by spin and by the parameter
+    thread's executor (parameter_host), before that thread starts.
+    """
+    options = get_current_signal_handlers_options()
+    if options != SignalHandlerOptions.ALL or not shaper_main.signals_taken():
+        executor.add_node(node)
+        return
+    shaper_main.hold_signals()
+    try:
+        uninstall_signal_handlers()
+        try:
+            if node.context.ok():
+                executor.add_node(node)
+                # The registration is queued first: a pass without waiting runs it.
+                spin_events_once(executor, timeout_sec=0.0)
+        finally:
+            install_signal_handlers(options)
+    finally:
+        for number in shaper_main.release_signals():
+            signal.raise_signal(number)

@@ -6,9 +6,14 @@ callbacks in this rclpy (test_compat.py checks that the defect is still there, a
 a release fixes it). Checked here for both executors: spinning.spin never calls an
 EventsExecutor's ``spin()``, runs timers (on the steady clock and on simulated time from
 /clock, through a jump back), subscriptions and services, and returns when the context shuts
-down.
+down; and a signal while the events executor registers a node's entities ends the process
+cleanly (it used to abort it).
 """
 
+import os
+import re
+import subprocess
+import sys
 import threading
 import time
 
@@ -179,3 +184,56 @@ def test_spin_runs_sim_time_timers_on_clock_through_a_jump_back(context, no_spin
     assert not errors, errors
     node.destroy_node()
     clock_node.destroy_node()
+
+
+# A process that spins a node with spinning.run_node/spin (the executables' way) and sends
+# itself SIGTERM from inside the events executor's first pass, while it registers the node's
+# QoS event handlers (Waitables: each publisher has some), then waits long enough for rclpy's
+# signal thread to act. Unheld, that thread shut the context down under the registration and
+# the process aborted at exit ("Destroying callback manager with callbacks remaining", -6).
+SIGNAL_DURING_REGISTRATION = """
+import os, signal, sys, time
+import rclpy
+from rclpy.event_handler import EventHandler
+from std_msgs.msg import Float64
+from peis_ros import spinning
+
+calls = []
+registered = EventHandler.get_num_entities
+
+def get_num_entities(self):
+    calls.append(rclpy.ok())
+    if len(calls) == 2:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.3)
+    return registered(self)
+
+def build():
+    node = rclpy.create_node('registration_signal')
+    for index in range(3):
+        node.create_publisher(Float64, f'out{index}', 10)
+    EventHandler.get_num_entities = get_num_entities
+    return node
+
+code = spinning.run_node('registration_signal', build,
+                         lambda node: spinning.spin(node, 'events'))
+print(f'exit {code}; waitables registered {len(calls)}, context ok at each {calls}; '
+      f'ok at the end {rclpy.ok()}', flush=True)
+sys.exit(code)
+"""
+
+
+def test_a_signal_while_the_entities_are_registered_ends_the_node_cleanly(ros_domain_id,
+                                                                          tmp_path):
+    """SIGTERM during the events executor's first pass: held, then raised: exit 0, no abort."""
+    script = tmp_path / 'registration_signal.py'
+    script.write_text(SIGNAL_DURING_REGISTRATION)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=120, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    output = done.stdout + done.stderr
+    assert done.returncode == 0, output
+    assert 'Destroying callback manager' not in output, output
+    # Every waitable was registered on a live context (the signal was held meanwhile), and
+    # the held signal then ended the spin.
+    assert re.search(r'exit 0; waitables registered [2-9]\d*, context ok at each '
+                     r'\[True(, True)+\]; ok at the end False', done.stdout), output
