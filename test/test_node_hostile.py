@@ -296,9 +296,14 @@ def _kept_ticking(node, start, flood_s, quiet_hz):
     # Liveness, not a performance figure (those are in docs/benchmarks.md): the timer was not
     # starved by the flood. The events executor serves a burst of queued messages before a
     # timer that fell due meanwhile; the node then runs the tick from the inputs a quarter period
-    # late (runtime.TickCounter), so a flood keeps 1 / 1.25 of the rate. Half of the rate
-    # measured just before, under the same load, leaves room for a loaded machine.
-    assert rate > 0.5 * min(quiet_hz, RATE_HZ), f'{len(during)} ticks in {last - first:.2f} s'
+    # late (runtime.TickCounter), so a flood keeps 1 / 1.25 of the rate (78 Hz idle); starved,
+    # it kept 3 ticks in 0.65 s (5 % of the rate). The bound is a quarter of the rate measured
+    # just before, under the same load: a flood window is short (0.5 s for the 10,000 messages)
+    # and the flood loads the machine further (this process publishing, DDS delivering), so
+    # one 100 ms stretch without CPU weighs heavily: beside two busy loops (load 6) it kept
+    # 37 Hz, longest gap 100 ms, against 99 Hz quiet (docs/reliability.md). A quarter still
+    # fails the starved timer five times over.
+    assert rate > 0.25 * min(quiet_hz, RATE_HZ), f'{len(during)} ticks in {last - first:.2f} s'
     return rate
 
 

@@ -260,8 +260,10 @@ class TestDefaultConfigTimerMode:
         The bounds hold on a loaded machine: the stop is timed here (the node is stopped at
         least from SIGSTOP's return to SIGCONT, at most from before SIGSTOP to after SIGCONT's
         return), and what the load makes the node miss anyway is measured over as many
-        reports just before (the baseline), allowed twice (load varies from window to window).
-        A count of one per stop, or of every tick twice, still fails on a quiet machine.
+        reports just before (the baseline), allowed three times over (load varies from window
+        to window: beside two busy loops, load 6, a window missed 12 against a baseline of 4,
+        docs/reliability.md). A count of one per stop, or of every tick twice, still fails on a
+        quiet machine.
         """
         graph = node['graph']
         rate_hz = 100.0
@@ -295,7 +297,7 @@ class TestDefaultConfigTimerMode:
         overruns = int(after['timer_overruns']) - int(before['timer_overruns'])
         counted = missed(after) - missed(before)
         low = int((inner_end - inner_start) * rate_hz) - 2
-        high = int((outer_end - outer_start) * rate_hz) + 2 * background + 3
+        high = int((outer_end - outer_start) * rate_hz) + 3 * background + 3
         assert overruns >= 1
         assert low <= counted <= high, (counted, low, high, background)
         assert int(after['ticks']) > int(before['ticks'])
