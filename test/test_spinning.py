@@ -237,3 +237,41 @@ def test_a_signal_while_the_entities_are_registered_ends_the_node_cleanly(ros_do
     # the held signal then ended the spin.
     assert re.search(r'exit 0; waitables registered [2-9]\d*, context ok at each '
                      r'\[True(, True)+\]; ok at the end False', done.stdout), output
+
+
+# The same signal from inside the first registration of the peis_shaper process: its
+# parameter thread's executor (parameter_host), which registers the services and its helper
+# node's QoS event handlers while the node is built. Unheld, it aborted the same way.
+SIGNAL_DURING_PARAMETER_REGISTRATION = """
+import os, signal, sys, time
+from rclpy.event_handler import EventHandler
+from peis_ros import shaper_main
+
+calls = []
+registered = EventHandler.get_num_entities
+
+def get_num_entities(self):
+    calls.append(self)
+    if len(calls) == 2:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.3)
+    return registered(self)
+
+EventHandler.get_num_entities = get_num_entities
+code = shaper_main.main([])
+print(f'exit {code}; waitables registered {len(calls)}', flush=True)
+sys.exit(code)
+"""
+
+
+def test_a_signal_while_the_parameter_services_are_registered_ends_the_node_cleanly(
+        ros_domain_id, tmp_path):
+    """The same for the shaper's parameter thread: exit 0, no abort, no traceback."""
+    script = tmp_path / 'parameter_registration_signal.py'
+    script.write_text(SIGNAL_DURING_PARAMETER_REGISTRATION)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=120, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    output = done.stdout + done.stderr
+    assert done.returncode == 0, output
+    assert 'Destroying callback manager' not in output and 'Traceback' not in output, output
+    assert re.search(r'exit 0; waitables registered [2-9]', done.stdout), output
