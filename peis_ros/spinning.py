@@ -107,11 +107,12 @@ def add_node_signals_held(executor, node: Node) -> None:
     callbacks behind and its destruction aborts the process ("Destroying callback manager
     with callbacks remaining", exit -6; docs/reliability.md). So, in a process whose Python
     handlers are shaper_main's, rclpy's handlers are taken out for that pass (uninstalling
-    them joins rclpy's thread: a signal before it has shut the context down, and then
-    nothing is registered), a SIGINT or SIGTERM meanwhile is held by shaper_main's handler,
-    and once rclpy's handlers are back it is raised again: rclpy then ends the spin as for
-    any signal. Elsewhere the node is added as it is. Used by spin and by the parameter
-    thread's executor (parameter_host), before that thread starts.
+    them ends rclpy's thread: no shutdown comes from it afterwards, and a signal it had not
+    acted on yet is dropped), a SIGINT or SIGTERM from just before that on is held by
+    shaper_main's handler (rclpy calls it after its own), and once rclpy's handlers are back
+    it is raised again: rclpy then ends the spin as for any signal. Elsewhere the node is
+    added as it is. Used by spin and by the parameter thread's executor (parameter_host),
+    before that thread starts.
     """
     options = get_current_signal_handlers_options()
     if options != SignalHandlerOptions.ALL or not shaper_main.signals_taken():

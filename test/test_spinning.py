@@ -275,3 +275,42 @@ def test_a_signal_while_the_parameter_services_are_registered_ends_the_node_clea
     assert done.returncode == 0, output
     assert 'Destroying callback manager' not in output and 'Traceback' not in output, output
     assert re.search(r'exit 0; waitables registered [2-9]', done.stdout), output
+
+
+# A SIGTERM just before spin takes rclpy's handlers out: rclpy's thread may not act on it
+# any more (uninstalling ends it), so shaper_main's handler, which rclpy calls after its own,
+# must hold it too; lost, the node would spin on.
+SIGNAL_BEFORE_THE_HANDLERS_GO = """
+import os, signal, sys
+import rclpy
+from std_msgs.msg import Float64
+from peis_ros import spinning
+
+uninstall = spinning.uninstall_signal_handlers
+
+def signal_then_uninstall():
+    os.kill(os.getpid(), signal.SIGTERM)
+    uninstall()
+
+def build():
+    node = rclpy.create_node('signal_before_uninstall')
+    node.create_publisher(Float64, 'out', 10)
+    spinning.uninstall_signal_handlers = signal_then_uninstall
+    return node
+
+code = spinning.run_node('signal_before_uninstall', build,
+                         lambda node: spinning.spin(node, 'events'))
+print(f'exit {code}; ok at the end {rclpy.ok()}', flush=True)
+sys.exit(code)
+"""
+
+
+def test_a_signal_just_before_the_registration_still_ends_the_node(ros_domain_id, tmp_path):
+    """SIGTERM as rclpy's handlers are taken out: held as well, the node ends (exit 0)."""
+    script = tmp_path / 'signal_before_uninstall.py'
+    script.write_text(SIGNAL_BEFORE_THE_HANDLERS_GO)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=120, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    output = done.stdout + done.stderr
+    assert done.returncode == 0, output
+    assert 'exit 0; ok at the end False' in done.stdout, output
