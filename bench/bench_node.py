@@ -86,6 +86,7 @@ from std_msgs.msg import Float64MultiArray
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PASSTHROUGH = os.path.join(REPO, 'bench', 'passthrough_node.py')
+TRACED_SHAPER = os.path.join(REPO, 'bench', 'traced_shaper.py')
 SECTIONS = ('latency', 'cpu', 'workloads', 'capacity', 'axes', 'timer', 'params',
             'shutdown')
 # The executor the node runs unless told otherwise, and the other one(s) it offers.
@@ -123,14 +124,24 @@ class Target:
     are the passthrough's own flags, ``ros_args`` follow ``--ros-args``.
     """
 
+    # --trace: run the shaper with bench/traced_shaper.py (its parameter thread's spans).
+    trace = False
+
     def __init__(self, kind, domain_id, ros_args=(), options=(), root=None):
         self.kind = kind
-        if kind == 'shaper':
+        self.trace_path = None
+        if kind == 'shaper' and Target.trace:
+            command = [sys.executable, TRACED_SHAPER]
+            handle, self.trace_path = tempfile.mkstemp(prefix='bench_trace_', suffix='.json')
+            os.close(handle)
+        elif kind == 'shaper':
             command = [sys.executable, '-m', 'peis_ros.shaper_node']
         else:
             command = [sys.executable, PASSTHROUGH] + list(options)
         self.args = command + ['--ros-args'] + list(ros_args)
         self.env = node_env(domain_id)
+        if self.trace_path:
+            self.env['BENCH_TRACE'] = self.trace_path
         # ``root``: run the peis_ros of another tree (an exported commit) instead of this one.
         self.root = root or REPO
         if root:
@@ -184,6 +195,19 @@ class Target:
             self.stop()
         finally:
             self.log.close()
+
+    def take_trace(self):
+        """Return the spans traced_shaper.py wrote at the end (None without); delete them."""
+        if not self.trace_path:
+            return None
+        try:
+            with open(self.trace_path) as trace:
+                return json.load(trace)
+        except (OSError, ValueError):
+            return None
+        finally:
+            with contextlib.suppress(OSError):
+                os.remove(self.trace_path)
 
     def output(self):
         """Return everything the process wrote so far."""
@@ -433,6 +457,13 @@ def percentiles(values, scale=1.0):
 def load():
     """Return the 1-minute load average."""
     return os.getloadavg()[0]
+
+
+def steal_seconds():
+    """Return the CPU time the hypervisor took from this guest so far (all CPUs, /proc/stat)."""
+    with open('/proc/stat') as stat:
+        fields = stat.readline().split()
+    return int(fields[8]) / os.sysconf('SC_CLK_TCK') if len(fields) > 8 else 0.0
 
 
 def machine():
@@ -1027,8 +1058,11 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
         settle_children(driver, target)
         before = driver.fresh_status(target.tick_status_name, target=target)
         cpu_before = target.cpu_seconds(), target.children_cpu_seconds()
+        steal_before = steal_seconds()
         stream.clear()
         retunes = {'sent': 0, 'accepted': 0, 'refused': 0, 'round_trip_s': []}
+        # [send, answer] of every call, ns of the system clock (answer None until it comes).
+        call_times = []
         every = None
         if retune:
             client = AsyncParameterClient(driver.node, 'peis_shaper')
@@ -1036,8 +1070,9 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
             changes = retune_cycle(np.random.default_rng(11), calls)
             next_time = [time.perf_counter() + 0.1]
 
-            def done(future, sent):
+            def done(future, sent, call):
                 retunes['round_trip_s'].append(time.perf_counter() - sent)
+                call[1] = time.time_ns()
                 result = future.result()
                 if result is None:
                     return
@@ -1048,11 +1083,17 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
 
             def every(now):  # noqa: F811 (the retune hook that replaces None)
                 if now >= next_time[0]:
-                    next_time[0] += 0.1
                     sent = time.perf_counter()
+                    # On the clock of the output stamps (the node's system time): sent,
+                    # answered, and when it was due (a stall of the machine delays the send
+                    # too: phases are measured from the due times).
+                    wall = time.time_ns()
+                    call = [wall, None, wall - round(1e9 * (sent - next_time[0]))]
+                    next_time[0] += 0.1
+                    call_times.append(call)
                     future = read_all(client) if calls == 'read' else \
                         client.set_parameters(changes())
-                    future.add_done_callback(lambda f, sent=sent: done(f, sent))
+                    future.add_done_callback(lambda f, sent=sent, call=call: done(f, sent, call))
                     retunes['sent'] += 1
 
         driver.drive(stream, input_hz, int(seconds * input_hz), make, every=every)
@@ -1060,10 +1101,12 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
         after = driver.fresh_status(target.tick_status_name, target=target)
         cpu = (target.cpu_seconds() - cpu_before[0],
                target.children_cpu_seconds() - cpu_before[1])
+        steal = steal_seconds() - steal_before
         stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
                            for m in stream.messages], dtype=np.int64)
         stream.clear()
         alive = target.running()
+    trace = target.take_trace()
     _wait_exit_free(driver, stream)
     intervals = np.diff(stamps)
     late = int(np.sum(intervals > 1.5 * period_ns))
@@ -1082,6 +1125,11 @@ def timer_trial(driver, domain_id, kind, executor, seconds, retune, root=None, l
         'retunes': {k: v for k, v in retunes.items() if k != 'round_trip_s'},
         'retune_round_trip_ms': percentiles(retunes['round_trip_s'], 1e3),
         'alive': alive, 'load': load(), 'cpu_node_s': cpu[0], 'cpu_worker_s': cpu[1],
+        'steal_s': steal,
+        # Without calls: the same on a grid of virtual calls (answered at once), the null case.
+        'attribution': attribute_missed(stamps, period_ns, call_times or virtual_calls(stamps)),
+        'virtual_calls': not call_times,
+        'trace': charge_spans(trace, stamps, period_ns),
     }
     print(f'  timer {kind} {executor} retune={retune}: {result}', flush=True)
     return result
@@ -1108,6 +1156,111 @@ def bench_timer(driver, domain_id, args):
     return rows
 
 
+# Windows in which the ticks missed are charged to the parameter call before them (ns): a
+# fixed one from the call's send, and one from its send to its answer plus a margin (what
+# the node does after the answer, e.g. publishing ~/impulse_train). A call without an answer
+# keeps its window to the next call.
+CALL_WINDOW_NS = 20_000_000
+ANSWER_MARGIN_NS = 5_000_000
+CALL_PERIOD_NS = 100_000_000
+# Missed ticks by time since the last call's send: bins of this width (ns) over a period.
+PHASE_BIN_NS = 5_000_000
+
+
+def missed_tick_times(stamps, period_ns):
+    """Return the grid times (ns) of the ticks missing between consecutive output stamps."""
+    stamps = np.sort(np.asarray(stamps, dtype=np.int64))
+    counts = np.rint(np.diff(stamps) / period_ns).astype(np.int64) - 1
+    gaps = np.flatnonzero(counts > 0)
+    if not len(gaps):
+        return np.empty(0), np.empty(0)
+    times = np.concatenate([stamps[i] + period_ns * np.arange(1, counts[i] + 1)
+                            for i in gaps])
+    # A stall (one gap, however many ticks it took) starts at its first missing tick.
+    return times, stamps[gaps] + period_ns
+
+
+def _union(starts, ends, begin, end):
+    """Return the union of the intervals [starts, ends) clipped to [begin, end): arrays."""
+    order = np.argsort(starts)
+    merged = []
+    for start, stop in zip(np.clip(starts[order], begin, end), np.clip(ends[order], begin, end)):
+        if stop <= start:
+            continue
+        if merged and start <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], stop)
+        else:
+            merged.append([start, stop])
+    merged = np.array(merged, dtype=np.float64).reshape(-1, 2)
+    return merged[:, 0], merged[:, 1]
+
+
+def _inside(times, starts, ends):
+    """Return a mask of ``times`` inside the disjoint sorted intervals [starts, ends)."""
+    index = np.searchsorted(starts, times, side='right') - 1
+    return (index >= 0) & (times < ends[np.maximum(index, 0)])
+
+
+def virtual_calls(stamps):
+    """Return calls every CALL_PERIOD_NS over the stamps, answered at once: a null control."""
+    if len(stamps) < 2:
+        return []
+    sends = np.arange(float(np.min(stamps)) + CALL_PERIOD_NS, float(np.max(stamps)),
+                      CALL_PERIOD_NS)
+    return [[send, send, send] for send in sends]
+
+
+def attribute_missed(stamps, period_ns, calls):
+    """
+    Charge the ticks missed right after each parameter call to it, against a within-run control.
+
+    ``calls``: [send, answer or None, due] of every call (ns, the stamps' clock). For each
+    kind of window (CALL_WINDOW_NS from the send; the send to the answer + ANSWER_MARGIN_NS):
+    the missed ticks (and stalls: gaps with any) inside the windows, the same outside, and
+    the number expected inside at the outside rate; the excess over it per call is what the
+    calls cost, robust to slow episodes of the machine's own noise (they hit inside and
+    outside alike). The fixed window is the fair one: a stall of the node that is not the
+    call's still delays the answer, stretching the answer's window over it. ``phase``:
+    missed ticks by time since the last call fell due (a stall that delays the driver delays
+    the send as well: measured from the sends, the machine's stalls would pile up just
+    before them).
+    """
+    if len(stamps) < 2 or not calls:
+        return None
+    stamps = np.sort(np.asarray(stamps, dtype=np.int64))
+    begin, end = float(stamps[0]), float(stamps[-1])
+    missed, stalls = missed_tick_times(stamps, period_ns)
+    sends = np.array([call[0] for call in calls], dtype=np.float64)
+    following = np.append(sends[1:], sends[-1] + CALL_PERIOD_NS)
+    answers = np.array([call[1] + ANSWER_MARGIN_NS if call[1] is not None else following[i]
+                        for i, call in enumerate(calls)], dtype=np.float64)
+    result = {'calls': len(calls), 'answered': sum(call[1] is not None for call in calls),
+              'missed': int(len(missed)), 'stalls': int(len(stalls)),
+              'answer_ms': percentiles([(c[1] - c[0]) * 1e-6 for c in calls if c[1]], 1.0)}
+    for name, ends in (('fixed', sends + CALL_WINDOW_NS), ('answer', np.maximum(answers, sends))):
+        starts, stops = _union(sends, ends, begin, end)
+        inside_ns = float(np.sum(stops - starts))
+        outside_ns = (end - begin) - inside_ns
+        row = {'window_s': inside_ns * 1e-9, 'outside_s': outside_ns * 1e-9}
+        for what, times in (('missed', missed), ('stalls', stalls)):
+            inside = int(np.sum(_inside(times, starts, stops))) if len(times) else 0
+            outside = len(times) - inside
+            expected = outside * inside_ns / outside_ns if outside_ns > 0 else float('nan')
+            row.update({f'{what}_in': inside, f'{what}_out': outside,
+                        f'{what}_expected_in': expected,
+                        f'{what}_excess_per_call': (inside - expected) / len(calls)})
+        result[name] = row
+    # Time of every missed tick since the latest call due before it (none before the first).
+    dues = np.array([call[2] for call in calls], dtype=np.float64)
+    latest = np.searchsorted(dues, missed, side='right') - 1
+    since = missed[latest >= 0] - dues[latest[latest >= 0]]
+    bins = np.arange(0, CALL_PERIOD_NS + PHASE_BIN_NS, PHASE_BIN_NS)
+    result['phase_bin_ms'] = PHASE_BIN_NS * 1e-6
+    result['phase'] = [int(n) for n in np.histogram(np.minimum(since, CALL_PERIOD_NS - 1),
+                                                     bins)[0]]
+    return result
+
+
 PARAMETER_CALLS = ('read', 'none', 'fresh', 'zeta')
 
 
@@ -1129,7 +1282,7 @@ def bench_params(driver, domain_id, args):
             nodes.append((root, f'shaper @ {args.baseline}'))
         rows = []
         for round_index in range(args.rounds):
-            for calls in (None,) + PARAMETER_CALLS:
+            for calls in (None,) + tuple(args.params_calls):
                 for root, label in nodes:
                     row = timer_trial(driver, domain_id, 'shaper', args.params_executor,
                                       args.params_seconds, calls is not None, root=root,
@@ -1142,9 +1295,12 @@ def bench_params(driver, domain_id, args):
 def params_table(rows):
     """Return the Markdown lines of the missed ticks per parameter call."""
     lines = ['| node | calls every 100 ms | runs | calls sent / answered | missed ticks '
-             '(stamps), sum | excess over no calls, per call | call round trip p50 / max '
-             '(ms) | CPU per call over no calls, node / design worker (ms) | load |',
-             '|---|---|---:|---|---:|---:|---|---|---:|']
+             '(stamps), sum | excess over no calls, per call | missed in 20 ms after the '
+             'calls / expected at the rate outside, excess per call | the same, send to '
+             'answer + 5 ms | stalls (gaps) in 20 ms after / expected, per call | call round '
+             'trip p50 / max (ms) | CPU per call over no calls, node / design worker (ms) | '
+             'steal (s) | load |',
+             '|---|---|---:|---|---:|---:|---|---|---|---|---|---:|---:|']
     for label in dict.fromkeys(row['kind'] for row in rows):
         mine = [row for row in rows if row['kind'] == label]
         quiet = {row['round']: row['missed_stamps'] for row in mine if row['calls'] == '-'}
@@ -1164,16 +1320,94 @@ def params_table(rows):
             trip = (f'{np.median([t[0] for t in trips]):.1f} / {max(t[2] for t in trips):.1f}'
                     if trips else '-')
             loads = ', '.join(f'{row["load"]:.1f}' for row in runs)
+            steal = sum(row.get('steal_s', 0.0) for row in runs)
             cpu = '-'
             if sent:
                 extra = [sum(row.get(key, 0.0) - quiet_cpu.get(row['round'], (0.0, 0.0))[i]
                              for row in runs) for i, key in enumerate(('cpu_node_s',
                                                                        'cpu_worker_s'))]
                 cpu = f'{1e3 * extra[0] / sent:+.2f} / {1e3 * extra[1] / sent:+.2f}'
+            attributed = [attributed_cell(runs, window, what) for window, what in
+                          (('fixed', 'missed'), ('answer', 'missed'), ('fixed', 'stalls'))]
             lines.append(f'| {label} | {calls} | {len(runs)} | '
                          f'{sent} / {answered if sent else "-"} | {missed} | {per_call} | '
-                         f'{trip} | {cpu} | {loads} |')
+                         f'{" | ".join(attributed)} | {trip} | {cpu} | {steal:.2f} | '
+                         f'{loads} |')
+    bins = CALL_PERIOD_NS // PHASE_BIN_NS
+    lines += ['', f'Missed ticks by time since the last call fell due ({PHASE_BIN_NS * 1e-6:g} '
+              'ms bins; without calls: since the last virtual call):', '',
+              '| node | calls | ' + ' | '.join(f'{k * PHASE_BIN_NS * 1e-6:g}' for k in
+                                             range(bins)) + ' |',
+              '|---|---|' + '---:|' * bins]
+    for label in dict.fromkeys(row['kind'] for row in rows):
+        for calls in ('-',) + PARAMETER_CALLS:
+            runs = [row for row in rows if row['kind'] == label and row['calls'] == calls
+                    and row.get('attribution')]
+            if runs:
+                phase = np.sum([row['attribution']['phase'] for row in runs], axis=0)
+                lines.append(f'| {label} | {calls} | ' + ' | '.join(str(n) for n in phase)
+                             + ' |')
+    if any(row.get('trace') for row in rows):
+        lines += ['', "The node's parameter thread, traced (bench/traced_shaper.py; spans nest: "
+                  'a request holds its design and apply):', '',
+                  '| node | calls | span | count | p50 / max (ms) | total (ms) | missed ticks '
+                  'in it / expected at the rate outside every span |',
+                  '|---|---|---|---:|---|---:|---|']
+        for row in rows:
+            for name, span in (row.get('trace') or {}).items():
+                lines.append(f'| {row["kind"]} | {row["calls"]} | {name} | {span["count"]} | '
+                             f'{span["p50_ms"]:.3f} / {span["max_ms"]:.3f} | '
+                             f'{span["total_ms"]:.1f} | {span["missed_in"]} / '
+                             f'{span["expected_in"]:.1f} |')
     return lines
+
+
+def charge_spans(trace, stamps, period_ns):
+    """
+    Return, per kind of span of a traced_shaper.py trace, its time and the ticks missed in it.
+
+    Per name: count, p50 / max duration (ms), total (ms), the missed ticks whose grid time
+    falls inside one, and the number expected there at the rate of the run outside every
+    span. None without a trace.
+    """
+    if not trace or len(stamps) < 2:
+        return None
+    spans = trace['spans']
+    missed, _ = missed_tick_times(stamps, period_ns)
+    begin, end = float(np.min(stamps)), float(np.max(stamps))
+    every = _union(np.array([s[2] for s in spans], dtype=np.float64),
+                   np.array([s[3] for s in spans], dtype=np.float64), begin, end) \
+        if spans else (np.empty(0), np.empty(0))
+    busy_ns = float(np.sum(every[1] - every[0]))
+    outside = len(missed) - (int(np.sum(_inside(missed, *every))) if len(every[0]) else 0)
+    rate = outside / ((end - begin) - busy_ns) if end - begin > busy_ns else float('nan')
+    result = {}
+    for name in dict.fromkeys(s[0] for s in spans):
+        mine = [s for s in spans if s[0] == name]
+        starts = np.array([s[2] for s in mine], dtype=np.float64)
+        stops = np.array([s[3] for s in mine], dtype=np.float64)
+        union = _union(starts, stops, begin, end)
+        inside_ns = float(np.sum(union[1] - union[0]))
+        durations = (stops - starts) * 1e-6
+        result[name] = {
+            'count': len(mine), 'p50_ms': float(np.median(durations)),
+            'max_ms': float(durations.max()), 'total_ms': float(durations.sum()),
+            'threads': sorted(set(s[1] for s in mine)),
+            'missed_in': int(np.sum(_inside(missed, *union))) if len(union[0]) else 0,
+            'expected_in': rate * inside_ns}
+    return result
+
+
+def attributed_cell(runs, window, what):
+    """Return 'inside / expected, excess per call' of attribute_missed over ``runs``."""
+    found = [row['attribution'][window] for row in runs if row.get('attribution')]
+    calls = sum(row['attribution']['calls'] for row in runs if row.get('attribution'))
+    if not calls:
+        return '-'
+    inside = sum(f[f'{what}_in'] for f in found)
+    expected = sum(f[f'{what}_expected_in'] for f in found)
+    virtual = ' (virtual calls)' if all(row.get('virtual_calls') for row in runs) else ''
+    return f'{inside} / {expected:.1f}, {(inside - expected) / calls:+.3f}{virtual}'
 
 
 def export_tree(ref, directory):
@@ -1318,7 +1552,14 @@ def main():
                         help='timer runs of the params section')
     parser.add_argument('--params-executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR,
                         help='the node executor of the params section')
+    parser.add_argument('--params-calls', nargs='+', choices=PARAMETER_CALLS,
+                        default=list(PARAMETER_CALLS),
+                        help='the kinds of call of the params section (each against a run '
+                             'without calls)')
     parser.add_argument('--shutdown-repeat', type=int, default=2)
+    parser.add_argument('--trace', action='store_true',
+                        help="run the shaper under bench/traced_shaper.py: its parameter "
+                             "thread's spans and the ticks missed in them (params section)")
     parser.add_argument('--baseline', metavar='GIT_REF',
                         help='also time the shaper of this commit (git archive) in the timer '
                              'section, e.g. d170b81 (before issue 6)')
@@ -1335,6 +1576,7 @@ def main():
                              '(root only): to tell the losses the driver causes')
     parser.add_argument('--json', help='also write the raw results to this file')
     args = parser.parse_args()
+    Target.trace = args.trace
     if args.driver_nice:
         os.setpriority(os.PRIO_PROCESS, 0, args.driver_nice)
     if args.quick:
