@@ -174,7 +174,7 @@ class ImpulseTrain:
         if not (np.all(np.isfinite(times)) and np.all(np.isfinite(amplitudes))):
             raise ValueError('impulse times and amplitudes must be finite')
         if times[0] != 0.0:
-            raise ValueError(f'the first impulse must be at t=0, got {times[0]!r}')
+            raise ValueError(f'the first impulse must be at t=0, got {float(times[0])!r}')
         if np.any(np.diff(times) <= 0.0):
             raise ValueError('impulse times must be strictly increasing')
         total = float(np.sum(amplitudes))

@@ -317,7 +317,8 @@ def test_eq14_property(zeta, vtol):
 
 # --- ZV, ZVD^k -------------------------------------------------------------------------------
 
-@pytest.mark.parametrize('k', [0, 1, 2, 3, 5])
+# k = 9: ten factors, 1024 impulses before collecting, so collected as they are multiplied.
+@pytest.mark.parametrize('k', [0, 1, 2, 3, 5, 9])
 def test_zvd_k_is_binomial_and_cancels(k):
     zeta = 0.07
     a1, a2 = zv_amplitudes(zeta)
@@ -441,6 +442,114 @@ def test_impulse_train_is_immutable_and_validated():
             ImpulseTrain(times, amplitudes)
     identity = ImpulseTrain.identity()
     assert len(identity) == 1 and identity.duration == 0.0 and identity.factors == ()
+
+
+@pytest.mark.parametrize('times, amplitudes, message', [
+    ([0.0, 1.0], [1.0], 'times and amplitudes must be non-empty 1-D arrays of equal length'),
+    ([[0.0, 1.0]], [[0.5, 0.5]],
+     'times and amplitudes must be non-empty 1-D arrays of equal length'),
+    ([], [], 'times and amplitudes must be non-empty 1-D arrays of equal length'),
+    ([0.0, np.inf], [0.5, 0.5], 'impulse times and amplitudes must be finite'),
+    ([0.0, 1.0], [np.nan, 1.0], 'impulse times and amplitudes must be finite'),
+    ([0.1], [1.0], 'the first impulse must be at t=0, got 0.1'),
+    ([0.25, 1.0], [0.5, 0.5], 'the first impulse must be at t=0, got 0.25'),
+    ([0.0, 2.0, 1.0], [0.25, 0.25, 0.5], 'impulse times must be strictly increasing'),
+    ([0.0, 1.0], [0.5, 0.6], 'amplitudes must sum to 1 (unity DC gain), got 1.1'),
+])
+def test_impulse_train_refusals_say_exactly_why(times, amplitudes, message):
+    with pytest.raises(ValueError) as error:
+        ImpulseTrain(times, amplitudes)
+    assert str(error.value) == message
+
+
+def test_impulse_train_stores_float64_vectors_and_names():
+    # Integers and scalars are accepted and stored as float64 vectors: an integer train equals
+    # (and, as equal objects must, hashes like) the same train written in floats.
+    ints = ImpulseTrain([0, 2], [1, 0])
+    floats = ImpulseTrain([0.0, 2.0], [1.0, 0.0])
+    assert ints.times.dtype == np.float64 and ints.amplitudes.dtype == np.float64
+    assert ints == floats and hash(ints) == hash(floats)
+    for scalar in (ImpulseTrain(0.0, 1.0), ImpulseTrain(0, 1), ImpulseTrain([0.0], 1.0)):
+        assert len(scalar) == 1 and scalar.times.shape == (1,) and scalar.amplitudes.shape == (1,)
+        assert scalar == ImpulseTrain([0.0], [1.0])
+    assert ImpulseTrain([0.0], [1.0]).name == 'custom'
+    assert ImpulseTrain.identity().name == 'none'
+    assert ImpulseTrain.identity() == shapers.make_shaper('none', zeta=0.1, omega_n=WN)
+    factor = shapers.ZVFactor(WN, 0.1)
+    assert ImpulseTrain.from_factors([factor]).name == 'product'
+    assert ImpulseTrain.from_factors([factor], name='zv') == shapers.zv(zeta=0.1, omega_n=WN)
+
+
+def test_impulse_train_equality_needs_equal_impulses_factors_and_name():
+    train = ImpulseTrain([0.0, 1.0], [0.5, 0.5])
+    assert train == ImpulseTrain([0.0, 1.0], [0.5, 0.5])
+    assert train != ImpulseTrain([0.0, 2.0], [0.5, 0.5])
+    assert train != ImpulseTrain([0.0, 1.0], [0.25, 0.75])
+    assert train != ImpulseTrain([0.0, 1.0], [0.5, 0.5], name='other')
+    assert train != ImpulseTrain([0.0, 1.0], [0.5, 0.5], factors=[(math.pi, 0.0)])
+    assert ImpulseTrain([0.0, 1.0], [0.5, 0.5], factors=[(math.pi, 0.0)]) == \
+        ImpulseTrain([0.0, 1.0], [0.5, 0.5], factors=[shapers.ZVFactor(math.pi, 0.0)])
+    assert train != 'train' and train.__eq__('train') is NotImplemented
+
+
+def test_convolve_collects_times_within_1e_12_of_the_duration():
+    # Impulses of a product closer than 1e-12 of the product's duration are one impulse; any
+    # farther apart stay two (ZV-like trains with delays x and y: impulses at 0, x, y, x + y).
+    def product(x, y):
+        return ImpulseTrain([0.0, x], [0.5, 0.5]).convolve(ImpulseTrain([0.0, y], [0.5, 0.5]))
+
+    for x in (0.01, 1.0, 1000.0):
+        merged = product(x, x * (1.0 + 1.5e-12))  # 0.75e-12 of the duration 2x apart
+        assert len(merged) == 3
+        assert merged.times[1] == x and merged.amplitudes[1] == 0.5
+        np.testing.assert_array_equal(merged.amplitudes, [0.25, 0.5, 0.25])
+        assert len(product(x, x * (1.0 + 3e-12))) == 4  # 1.5e-12 of the duration apart
+    # The tolerance is relative for short trains too: 1e-13 s apart in a 0.02 s train is
+    # 5e-12 of it, two impulses.
+    assert len(product(0.01, 0.01 + 1e-13)) == 4
+
+
+def test_convolve_normalizes_names_and_counts_modes():
+    # Hand-made trains may sum to 1 within 1e-9; their product is renormalized to sum to 1
+    # (not off by the two errors compounded, which the constructor would refuse).
+    loose = ImpulseTrain([0.0, 1.0], [0.5, 0.5 + 0.9e-9])
+    product = loose.convolve(loose)
+    assert math.fsum(product.amplitudes) == pytest.approx(1.0, abs=1e-15)
+    np.testing.assert_allclose(product.amplitudes, np.array([0.25, 0.5, 0.25]), rtol=2e-9)
+    a = shapers.zv(zeta=0.1, omega_n=WN)
+    b = shapers.zvd(1, zeta=0.05, omega_n=2.0 * WN)
+    c = shapers.zv(zeta=0.0, omega_n=3.0 * WN)
+    assert a.convolve(b).name == 'zv*zvd' and dict(a.convolve(b).design) == {'modes': 2}
+    assert a.convolve(b).convolve(c).design['modes'] == 3
+    assert c.convolve(a.convolve(b)).design['modes'] == 3
+    assert a.convolve(b).convolve(a.convolve(c)).design['modes'] == 4
+    assert a.convolve(b).convolve(c).name == 'zv*zvd*zv'
+    with pytest.raises(TypeError) as error:
+        a.convolve([0.0, 1.0])
+    assert str(error.value) == 'convolve takes an ImpulseTrain'
+
+
+@pytest.mark.parametrize('call, message', [
+    (lambda: shapers.pei(1, zeta=math.nan, omega_n=WN), 'zeta must be finite, got nan'),
+    (lambda: shapers.pei(1, zeta='0.1', omega_n=WN), "zeta must be a real number, got '0.1'"),
+    (lambda: shapers.pei(1, zeta=1.0, omega_n=WN),
+     'zeta=1 is outside [0, 1): the damping ratio of an underdamped mode'),
+    (lambda: shapers.ei(0.05, 'fit', zeta=0.45, omega_n=WN),
+     "zeta=0.45 is above 0.4, the largest damping this shaper's design formulas are valid for"),
+    (lambda: shapers.zvd(1, zeta=0.1, omega_n=math.inf), 'omega_n must be finite, got inf'),
+    (lambda: shapers.zvd(1, zeta=0.1, omega_n=0.0),
+     'omega_n=0 rad/s must be > 0 (natural frequency in rad/s; 2*pi*f for f in Hz)'),
+    (lambda: shapers.pei(1, math.nan, zeta=0.1, omega_n=WN), 'vtol must be finite, got nan'),
+    (lambda: shapers.pei(1, 0.0, zeta=0.1, omega_n=WN),
+     'vtol=0 is outside (0, 1): the tolerable residual vibration as a fraction (0.05 for 5 %)'),
+    (lambda: shapers.pei(1, 0.05, 'newton', zeta=0.1, omega_n=WN),
+     "method='newton' must be 'exact' (numerical design) or 'fit' (the published formulas)"),
+    (lambda: shapers.pei(4, zeta=0.1, omega_n=WN), 'humps=4 must be 1, 2 or 3'),
+])
+def test_argument_refusals_say_exactly_why(call, message):
+    with pytest.raises(ValueError) as error:
+        call()
+    assert str(error.value) == message
 
 
 # --- argument checks -------------------------------------------------------------------------
