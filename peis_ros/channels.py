@@ -120,7 +120,7 @@ def _check_finite(values: np.ndarray, what: str) -> np.ndarray:
     if not (all(map(math.isfinite, values.tolist())) if values.size <= 32
             else np.isfinite(values).all()):
         bad = int(np.flatnonzero(~np.isfinite(values))[0])
-        raise InputRejected('non_finite', f'{what}[{bad}] is {values[bad]!r}')
+        raise InputRejected('non_finite', f'{what}[{bad}] is {float(values[bad])!r}')
     return values
 
 
@@ -253,8 +253,9 @@ class _TwistValues:
 
     @staticmethod
     def read(twist: Twist) -> np.ndarray:
+        # float64 even when the message holds ints (built without field checks).
         values = np.array([twist.linear.x, twist.linear.y, twist.linear.z,
-                           twist.angular.x, twist.angular.y, twist.angular.z])
+                           twist.angular.x, twist.angular.y, twist.angular.z], dtype=np.float64)
         return _check_finite(values, 'twist (linear x y z, angular x y z)')
 
     @staticmethod

@@ -7,9 +7,11 @@ No ROS graph: messages are built and read in-process.
 import math
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped, Vector3
 import numpy as np
-from peis_ros.channels import InputRejected, make_codec
+from peis_ros.channels import Codec, Float64Codec, Float64MultiArrayCodec, InputRejected
+from peis_ros.channels import JointStateCodec, make_codec, MAX_LAYOUT_DIMS, MAX_NAME_CHARS
+from peis_ros.channels import STAMP_RESYNC_AFTER, StampOrder, TwistCodec, TwistStampedCodec
 from peis_ros.params import build_shaper, channel_parameters, check_channel_name
 from peis_ros.params import CHANNEL_TYPES, interface_parameter, known_parameter_names
 from peis_ros.params import ConfigError, NODE_PARAMETERS, ShaperConfig
@@ -131,6 +133,245 @@ def test_make_codec_refuses_impossible_layouts():
         make_codec('joint_state', joints=['a', 'a'])
     with pytest.raises(ValueError, match='axes=3'):
         make_codec('joint_state', axes=3, joints=['a', 'b'])
+
+
+def _stamped_twist(sec=0, nanosec=0, frame_id=''):
+    msg = TwistStamped()
+    msg.header.stamp = Time(sec=sec, nanosec=nanosec)
+    msg.header.frame_id = frame_id
+    return msg
+
+
+def _label_dims(count, label='x'):
+    return [MultiArrayDimension(label=label, size=1, stride=1) for _ in range(count)]
+
+
+def _array(data, dims=()):
+    msg = Float64MultiArray(data=data)
+    msg.layout.dim = list(dims)
+    return msg
+
+
+LONG = 'n' * (MAX_NAME_CHARS + 1)
+ABC = ['a', 'b', 'c']
+
+# (codec factory, message, reason, the detail the node logs): every refusal of every codec.
+REFUSALS = [
+    (lambda: make_codec('float64'), Float64(data=math.nan), 'non_finite', 'data[0] is nan'),
+    (lambda: make_codec('twist'), Twist(linear=Vector3(y=-math.inf)),
+     'non_finite', 'twist (linear x y z, angular x y z)[1] is -inf'),
+    (lambda: make_codec('twist_stamped'), _stamped_twist(frame_id=LONG), 'too_large',
+     'frame_id has 1025 characters, more than 1024'),
+    (lambda: make_codec('float64_multi_array', max_axes=4), Float64MultiArray(), 'empty',
+     'data is empty'),
+    (lambda: make_codec('float64_multi_array', max_axes=4), _array([0.0] * 5), 'too_large',
+     'data has 5 values, more than max_axes=4'),
+    (lambda: make_codec('float64_multi_array', axes=3), _array([0.0] * 2), 'wrong_length',
+     'data has 2 values, the channel shapes 3'),
+    (lambda: make_codec('float64_multi_array'), _array([0.0, 1.0, math.nan]), 'non_finite',
+     'data[2] is nan'),
+    (lambda: make_codec('float64_multi_array'),
+     _array([0.0], _label_dims(MAX_LAYOUT_DIMS + 1)), 'too_large',
+     'layout has 17 dimensions, more than 16'),
+    (lambda: make_codec('float64_multi_array'), _array([0.0], _label_dims(1, LONG)),
+     'too_large', 'a layout label has 1025 characters, more than 1024'),
+    (lambda: make_codec('joint_state'), JointState(), 'empty',
+     'the message has no names, positions or velocities'),
+    (lambda: make_codec('joint_state'), JointState(name=['a']), 'empty',
+     'the message has no positions or velocities'),
+    (lambda: make_codec('joint_state', max_axes=2), JointState(position=[0.0] * 3), 'too_large',
+     'position/velocity has 3 values, more than max_axes=2'),
+    (lambda: make_codec('joint_state', max_axes=2), JointState(name=ABC, position=[0.0] * 3),
+     'too_large', 'name has 3 joints, more than max_axes=2'),
+    (lambda: make_codec('joint_state', axes=2), JointState(name=ABC, position=[0.0] * 3),
+     'wrong_length', 'name has 3 values, the channel shapes 2'),
+    (lambda: make_codec('joint_state'), JointState(name=['b', 'a', 'a'], position=[0.0] * 3),
+     'duplicate_joint', "joint 'a' is named twice"),
+    (lambda: make_codec('joint_state'), JointState(name=['a', LONG], position=[0.0] * 2),
+     'too_large', 'a joint name has 1025 characters, more than 1024'),
+    (lambda: make_codec('joint_state'),
+     JointState(header=_stamped_twist(frame_id=LONG).header, position=[0.0]), 'too_large',
+     'frame_id has 1025 characters, more than 1024'),
+    (lambda: make_codec('joint_state', joints=ABC),
+     JointState(name=['a', 'x', 'b'], position=[0.0] * 3), 'unknown_joint',
+     "joints ['x'] are not shaped by the channel (it shapes ['a', 'b', 'c'])"),
+    (lambda: make_codec('joint_state', joints=ABC),
+     JointState(name=['b', 'a'], position=[0.0] * 2), 'missing_joint', "joints ['c'] are missing"),
+    # A configured channel maps by name from the start: an unnamed first message is refused.
+    (lambda: make_codec('joint_state', joints=ABC), JointState(position=[0.0] * 3),
+     'missing_joint', "the message names no joints; the channel shapes ['a', 'b', 'c']"),
+    (lambda: make_codec('joint_state'), JointState(position=[0.0, math.nan]), 'non_finite',
+     'position[1] is nan'),
+]
+
+
+@pytest.mark.parametrize('factory, msg, reason, detail', REFUSALS)
+def test_every_refusal_says_exactly_why(factory, msg, reason, detail):
+    with pytest.raises(InputRejected) as error:
+        factory().decode(msg)
+    assert (error.value.reason, error.value.detail, str(error.value)) == (reason, detail, detail)
+
+
+def test_joint_state_refusals_after_the_first_message_say_exactly_why():
+    by_index = make_codec('joint_state')
+    by_index.decode(JointState(position=[1.0, 2.0]))
+    with pytest.raises(InputRejected) as error:
+        by_index.decode(JointState(name=['a', 'b'], position=[1.0, 2.0]))
+    assert error.value.reason == 'unknown_joint'
+    assert error.value.detail == ("the message names joints ['a', 'b']; the channel was set up "
+                                  'by index (its first message named no joints)')
+    velocity = make_codec('joint_state')
+    velocity.decode(JointState(name=['x', 'y'], velocity=[1.0, 2.0]))
+    for msg, detail in [
+            (JointState(name=['x', 'y'], position=[0.0] * 2, velocity=[0.0] * 2),
+             'position has 2 values for 2 joints; the channel does not shape position'),
+            (JointState(name=['x', 'y'], position=[0.0] * 2),
+             'position has 2 values for 2 joints; the channel does not shape position'),
+            (JointState(name=['x', 'y'], velocity=[0.0] * 3),
+             'velocity has 3 values for 2 joints; the channel shapes velocity')]:
+        with pytest.raises(InputRejected) as error:
+            velocity.decode(msg)
+        assert (error.value.reason, error.value.detail) == ('wrong_length', detail)
+
+
+def test_limits_are_inclusive():
+    # Exactly MAX_NAME_CHARS characters, MAX_LAYOUT_DIMS dimensions and max_axes values (or
+    # joints) are accepted; one more is refused (REFUSALS).
+    name = 'n' * MAX_NAME_CHARS
+    codec = make_codec('twist_stamped')
+    codec.decode(_stamped_twist(frame_id=name))
+    assert codec.encode(np.zeros(6)).header.frame_id == name
+    codec = make_codec('float64_multi_array', max_axes=3)
+    codec.decode(_array([1.0, 2.0, 3.0], _label_dims(MAX_LAYOUT_DIMS, name)))
+    assert len(codec.encode(np.zeros(3)).layout.dim) == MAX_LAYOUT_DIMS
+    codec = make_codec('joint_state', max_axes=3)
+    np.testing.assert_array_equal(
+        codec.decode(JointState(name=['a', 'b', name], position=[1.0, 2.0, 3.0])), [1, 2, 3])
+    assert make_codec('joint_state', max_axes=3, joints=ABC).size is None
+    with pytest.raises(ValueError) as error:
+        make_codec('joint_state', max_axes=2, joints=ABC)
+    assert str(error.value) == 'joints names 3 joints, more than max_axes=2'
+    np.testing.assert_array_equal(
+        make_codec('joint_state', max_axes=3).decode(JointState(position=[1.0, 2.0, 3.0])),
+        [1.0, 2.0, 3.0])
+
+
+def test_default_and_passed_sizes():
+    # 256 values at most unless told otherwise, by make_codec and by every codec class; the
+    # fixed-size types keep their size and still take the max_axes passed.
+    assert make_codec('float64_multi_array').decode(_array([0.0] * 256)).size == 256
+    assert _rejected(make_codec('float64_multi_array'), _array([0.0] * 257)) == 'too_large'
+    for codec_type in (Codec, Float64Codec, Float64MultiArrayCodec, JointStateCodec,
+                       TwistCodec, TwistStampedCodec):
+        assert codec_type().max_axes == 256 and codec_type(max_axes=7).max_axes == 7
+    assert Codec().size is None and Float64MultiArrayCodec().size is None
+    assert JointStateCodec().size is None
+    assert Float64Codec().size == 1 and TwistCodec().size == 6 and TwistStampedCodec().size == 6
+    assert make_codec('float64', axes=1).size == 1
+    assert make_codec('twist', axes=6).size == 6 and make_codec('twist_stamped', axes=6).size == 6
+    for type_name, fixed, axes in (('float64', 1, 2), ('twist_stamped', 6, 3)):
+        with pytest.raises(ValueError) as error:
+            make_codec(type_name, axes=axes)
+        assert str(error.value) == \
+            f'axes={axes} but a {type_name} message has {fixed} values (use 0 or {fixed})'
+    with pytest.raises(ValueError) as error:
+        make_codec('pose')
+    assert str(error.value) == \
+        "type 'pose' is not one of: float64, float64_multi_array, joint_state, twist, " \
+        'twist_stamped'
+
+
+def test_decoded_and_encoded_values_are_float64():
+    # A message built without field checks (rclpy's default) may hold ints; the shaper gets
+    # float64 vectors anyway, and integer arrays are encoded as their float values.
+    assert make_codec('float64').decode(Float64(data=3, check_fields=False)).dtype == np.float64
+    twist = Twist(linear=Vector3(x=1, y=2, z=3, check_fields=False),
+                  angular=Vector3(x=4, y=5, z=6, check_fields=False))
+    values = make_codec('twist').decode(twist)
+    assert values.dtype == np.float64
+    np.testing.assert_array_equal(values, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    codec = make_codec('float64_multi_array', axes=3)
+    for ints in (np.array([1, 2, 3]), np.array([1, 2, 3], dtype=np.float32)):
+        assert list(codec.encode(ints).data) == [1.0, 2.0, 3.0]
+    joints = make_codec('joint_state', joints=['a', 'b'])
+    joints.decode(JointState(name=['a', 'b'], position=[0.0, 0.0]))
+    assert list(joints.encode(np.array([1, 2])).position) == [1.0, 2.0]
+
+
+def test_outputs_before_the_first_input_are_well_formed():
+    # encode works before any input too (a channel of known size): empty frame_id and layout;
+    # a zero stamp unless one is given, and the stamp given otherwise.
+    codec = make_codec('float64_multi_array', axes=2)
+    out = codec.encode(np.array([1.0, 2.0]))
+    assert list(out.data) == [1.0, 2.0] and list(out.layout.dim) == []
+    twist = make_codec('twist_stamped').encode(np.arange(6.0))
+    assert twist.header.frame_id == '' and twist.header.stamp == Time()
+    assert make_codec('twist_stamped').encode(np.zeros(6), Time(sec=3)).header.stamp == \
+        Time(sec=3)
+    joints = make_codec('joint_state')
+    joints.decode(JointState(name=['a'], position=[0.0]))
+    out = joints.encode(np.array([0.5]), Time(sec=4, nanosec=6))
+    assert out.header.stamp == Time(sec=4, nanosec=6)
+    assert joints.encode(np.array([0.5])).header.stamp == Time()
+
+
+def test_stamp_order_judges_older_stamps_and_resyncs():
+    order = StampOrder()
+    assert (order.newest_ns, order.stale_run, order.resyncs) == (None, 0, 0)
+    assert order.check(Time(sec=2, nanosec=5)) == 2_000_000_005
+    order.accept(2_000_000_005)
+    assert order.check(Time(sec=2, nanosec=5)) == 2_000_000_005  # equal is not older
+    order.accept(2_000_000_005)
+    assert order.resyncs == 0
+    assert order.check(Time(sec=0)) == 0 and order.check(Time(sec=-1)) == -1_000_000_000
+    with pytest.raises(InputRejected) as error:
+        order.check(Time(sec=1))
+    assert error.value.reason == 'out_of_order'
+    assert error.value.detail == \
+        'stamp 1.000000000 s is older than the newest accepted, 2.000000005 s'
+    with pytest.raises(InputRejected):
+        order.check(Time(nanosec=1))  # 1 ns is a stamp, and older
+    # Zero and negative stamps are accepted without becoming the reference.
+    order.accept(0)
+    order.accept(-5)
+    assert order.newest_ns == 2_000_000_005
+    # STAMP_RESYNC_AFTER older ones in a row are refused, the next is taken as a new timeline.
+    for _ in range(STAMP_RESYNC_AFTER - 2):
+        with pytest.raises(InputRejected):
+            order.check(Time(sec=1))
+    assert order.stale_run == STAMP_RESYNC_AFTER
+    assert order.check(Time(sec=1)) == 1_000_000_000
+    order.accept(1_000_000_000)
+    assert (order.newest_ns, order.stale_run, order.resyncs) == (1_000_000_000, 0, 1)
+    # ... and the count starts again from the new reference.
+    for _ in range(STAMP_RESYNC_AFTER):
+        with pytest.raises(InputRejected):
+            order.check(Time(nanosec=500))
+    order.accept(order.check(Time(nanosec=500)))
+    assert order.resyncs == 2
+    # forget: the next stamp is judged afresh, and a stale run in progress starts over.
+    order.accept(order.check(Time(sec=9)))
+    for _ in range(3):
+        with pytest.raises(InputRejected):
+            order.check(Time(sec=8))
+    order.forget()
+    assert (order.newest_ns, order.stale_run) == (None, 0)
+    order.accept(order.check(Time(sec=5)))
+    assert order.resyncs == 2
+    for _ in range(STAMP_RESYNC_AFTER):
+        with pytest.raises(InputRejected):
+            order.check(Time(sec=4))
+
+
+def test_codecs_forget_stamps():
+    codec = make_codec('twist_stamped')
+    codec.decode(_stamped_twist(sec=5))
+    assert _rejected(codec, _stamped_twist(sec=1)) == 'out_of_order'
+    codec.forget_stamps()
+    np.testing.assert_array_equal(codec.decode(_stamped_twist(sec=1)), np.zeros(6))
+    assert _rejected(codec, _stamped_twist(nanosec=1)) == 'out_of_order'
+    make_codec('float64').forget_stamps()  # no header: nothing to forget
+    assert make_codec('float64').stamps is None
 
 
 # ----------------------------------------------------------------------------------------------
