@@ -338,10 +338,13 @@ def test_zv_name_and_constructor():
 
 # --- EI family -------------------------------------------------------------------------------
 
+@pytest.mark.parametrize('method', ['exact', 'fit'])
 @pytest.mark.parametrize('vtol', [0.02, 0.05, 0.1])
-def test_ei_undamped_closed_form(vtol):
-    train = shapers.ei(vtol, zeta=0.0, omega_n=WN)
-    np.testing.assert_allclose(train.amplitudes, [(1 + vtol) / 4, (1 - vtol) / 2, (1 + vtol) / 4])
+def test_ei_undamped_closed_form(vtol, method):
+    train = shapers.ei(vtol, method, zeta=0.0, omega_n=WN)
+    np.testing.assert_allclose(train.amplitudes, [(1 + vtol) / 4, (1 - vtol) / 2, (1 + vtol) / 4],
+                               rtol=1e-12)
+    np.testing.assert_allclose(train.times, [0.0, math.pi / WN, 2.0 * math.pi / WN], rtol=1e-12)
     assert prv(train, 0.0, 1.0)[0] == pytest.approx(vtol, rel=1e-12)
     assert peak_between(train, 0.0, 0.9, 1.1) == pytest.approx(vtol, rel=1e-9)
 
@@ -586,6 +589,67 @@ def test_make_shaper_covers_every_name():
         shapers.make_shaper('zvx', zeta=0.05, omega_n=WN)
     with pytest.raises(ValueError, match='k=-1'):
         shapers.zvd(-1, zeta=0.05, omega_n=WN)
+
+
+def test_registry_defaults_names_and_refusals():
+    kwargs = {'zeta': 0.1, 'omega_n': WN}
+    # make_shaper's defaults: vtol 5 %, one hump, the exact design; zvd's: k = 1.
+    assert shapers.make_shaper('pei', **kwargs) == shapers.pei(1, 0.05, 'exact', **kwargs)
+    assert shapers.make_shaper('ei', **kwargs) == shapers.ei(0.05, **kwargs)
+    assert shapers.zvd(**kwargs) == shapers.zvd(1, **kwargs)
+    assert [shapers.zvd(k, **kwargs).name for k in range(6)] == \
+        ['zv', 'zvd', 'zvdd', 'zvddd', 'zvd4', 'zvd5']
+    assert dict(shapers.zvd(2, **kwargs).design) == {'zeta': 0.1, 'omega_n': WN, 'k': 2}
+    for k in (True, 1.5, -1):
+        with pytest.raises(ValueError) as error:
+            shapers.zvd(k, **kwargs)
+        assert str(error.value) == f'k={k!r} must be an integer >= 0 (0 ZV, 1 ZVD, 2 ZVDD, ...)'
+    with pytest.raises(ValueError) as error:
+        shapers.ei(0.25, 'fit', **kwargs)
+    assert str(error.value) == \
+        'vtol=0.25 is above 0.2, the largest tolerance the EI design fit covers'
+    for bad in ('zvx', ['pei'], None):
+        with pytest.raises(ValueError) as error:
+            shapers.shaper_kind(bad)
+        assert str(error.value) == (f'shaper={bad!r} is not one of: pei, zv, zvd, zvdd, zvddd, '
+                                    'ei, ei2, ei3, si, auto, none')
+
+
+def test_registry_hump_counts_labels_and_train_names():
+    kind = shapers.shaper_kind
+    assert [kind('pei').hump_count(h) for h in (1, 2, 3)] == [1, 2, 3]
+    assert kind('pei').hump_count() == 1 and kind('si').hump_count(2) == 2
+    assert [kind(name).hump_count(3) for name in ('zv', 'zvdd', 'ei2', 'none')] == [1, 2, 2, 0]
+    assert kind('pei').label_for() == 'PEI-IS1' and kind('pei').label_for(3) == 'PEI-IS3'
+    assert kind('zvddd').label_for(1) == 'ZVDDD' and kind('ei3').label_for(1) == '3H-EI'
+    assert kind('pei').train_name() == 'pei1' and kind('pei').train_name(2) == 'pei2'
+    assert [kind(name).train_name(2) for name in ('zv', 'ei2', 'si', 'auto', 'none')] == \
+        ['zv', 'ei2', 'si', 'auto', 'none']
+    assert [shapers.shaper_label(name) for name in
+            ('pei2', 'pei3', 'zv', 'zvdd', 'ei', 'ei2', 'si', 'auto', 'none', 'pei2*zv')] == \
+        ['PEI-IS2', 'PEI-IS3', 'ZV', 'ZVDD', 'EI', '2H-EI', 'SI', 'auto', 'no shaping', 'pei2*zv']
+    assert shapers.shaper_family('zvd', 2) is kind('zvdd')
+    assert shapers.shaper_family('ei', 3) is kind('ei3')
+    assert shapers.shaper_family('pei', 3) is kind('pei')
+    assert shapers.shaper_family('zvd', 4) is None and shapers.shaper_family('xx', 1) is None
+
+
+def test_by_design_shapers_count_the_humps_of_their_train():
+    kwargs = {'zeta': 0.1, 'omega_n': WN}
+    auto, si = shapers.shaper_kind('auto'), shapers.shaper_kind('si')
+    # A train of a registered shaper (auto's choice): that shaper's humps.
+    assert auto.hump_count(1, shapers.pei(2, **kwargs)) == 2
+    assert auto.hump_count(1, shapers.pei(3, **kwargs)) == 3
+    assert auto.hump_count(1, shapers.zvd(2, **kwargs)) == 2
+    assert si.hump_count(3, shapers.zv(**kwargs)) == 1
+    assert si.hump_count(1, shapers.ei3(**kwargs)) == 3
+    # Any other train (an SI design): the EI shaper with as many impulses, 1 to 3 humps.
+    for impulses, humps in ((1, 1), (2, 1), (3, 1), (4, 2), (5, 3), (8, 3)):
+        times = np.arange(impulses, dtype=float)
+        train = ImpulseTrain(times, np.full(impulses, 1.0 / impulses), name='si')
+        assert si.hump_count(1, train) == humps, impulses
+    # A shaper with its own humps ignores the train.
+    assert shapers.shaper_kind('pei').hump_count(3, shapers.zv(**kwargs)) == 3
 
 
 def test_hump_peaks_agrees_with_dense_grid():
