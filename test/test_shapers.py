@@ -600,6 +600,11 @@ def test_registry_defaults_names_and_refusals():
     assert [shapers.zvd(k, **kwargs).name for k in range(6)] == \
         ['zv', 'zvd', 'zvdd', 'zvddd', 'zvd4', 'zvd5']
     assert dict(shapers.zvd(2, **kwargs).design) == {'zeta': 0.1, 'omega_n': WN, 'k': 2}
+    fit = shapers.ei(0.1, 'fit', **kwargs)
+    assert fit.name == 'ei'
+    assert dict(fit.design) == {'zeta': 0.1, 'omega_n': WN, 'vtol': 0.1, 'method': 'fit'}
+    assert shapers.ei2(**kwargs) == shapers.ei2(0.05, 'exact', **kwargs)
+    assert shapers.ei3(**kwargs) == shapers.ei3(0.05, 'exact', **kwargs)
     for k in (True, 1.5, -1):
         with pytest.raises(ValueError) as error:
             shapers.zvd(k, **kwargs)
@@ -664,5 +669,7 @@ def test_hump_peaks_agrees_with_dense_grid():
 
 def test_ei_fit_breakdown_is_reported():
     # At the corner of its domain the EI fit's middle impulse leaves the shaper: say so.
-    with pytest.raises(ValueError, match='EI fit breaks down'):
+    with pytest.raises(ValueError) as error:
         shapers.ei(0.2, 'fit', zeta=0.4, omega_n=WN)
+    assert str(error.value) == ('the EI fit breaks down at zeta=0.4, vtol=0.2 (its middle '
+                                'impulse leaves the shaper); lower vtol or zeta')
