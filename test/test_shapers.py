@@ -620,6 +620,28 @@ def test_registry_defaults_names_and_refusals():
                                     'ei, ei2, ei3, si, auto, none')
 
 
+def test_ei_family_names_design_values_and_refusals():
+    kwargs = {'zeta': 0.1, 'omega_n': WN}
+    expected = {'zeta': 0.1, 'omega_n': WN, 'vtol': 0.05}
+    for train, name, extra in [
+            (shapers.ei(**kwargs), 'ei', {'method': 'exact'}),
+            (shapers.ei2(**kwargs), 'ei2', {'method': 'exact', 'humps': 2}),
+            (shapers.ei3(**kwargs), 'ei3', {'method': 'exact', 'humps': 3}),
+            (shapers.ei2(0.05, 'fit', **kwargs), 'ei2', {'method': 'fit', 'humps': 2}),
+            (shapers.ei3(0.05, 'fit', **kwargs), 'ei3', {'method': 'fit', 'humps': 3})]:
+        assert train.name == name and dict(train.design) == {**expected, **extra}, name
+        assert math.fsum(train.amplitudes) == pytest.approx(1.0, abs=1e-15)
+    with pytest.raises(ValueError) as error:
+        shapers.ei2(0.0001, **kwargs)
+    assert str(error.value) == ('vtol=0.0001 is below 0.001, the smallest tolerance the exact '
+                                'EI designs are solved for')
+    with pytest.raises(ValueError) as error:
+        shapers.ei3(0.1, 'fit', **kwargs)
+    assert str(error.value) == ("vtol=0.1: the published 3-hump EI fit is for 5 % only; use the "
+                                "exact design for other tolerances (method='exact': the node's "
+                                "design parameter exact, the tools' --design exact)")
+
+
 def test_registry_hump_counts_labels_and_train_names():
     kind = shapers.shaper_kind
     assert [kind('pei').hump_count(h) for h in (1, 2, 3)] == [1, 2, 3]
