@@ -637,7 +637,7 @@ def test_ei_family_names_design_values_and_refusals():
                                 'EI designs are solved for')
     with pytest.raises(ValueError) as error:
         shapers.ei3(0.1, 'fit', **kwargs)
-    assert str(error.value) == ("vtol=0.1: the published 3-hump EI fit is for 5 % only; use the "
+    assert str(error.value) == ('vtol=0.1: the published 3-hump EI fit is for 5 % only; use the '
                                 "exact design for other tolerances (method='exact': the node's "
                                 "design parameter exact, the tools' --design exact)")
 
