@@ -539,6 +539,8 @@ def test_convolve_normalizes_names_and_counts_modes():
      'zeta=1 is outside [0, 1): the damping ratio of an underdamped mode'),
     (lambda: shapers.ei(0.05, 'fit', zeta=0.45, omega_n=WN),
      "zeta=0.45 is above 0.4, the largest damping this shaper's design formulas are valid for"),
+    (lambda: shapers.ei3(0.01, zeta=0.55, omega_n=WN),
+     "zeta=0.55 is above 0.5, the largest damping this shaper's design formulas are valid for"),
     (lambda: shapers.zvd(1, zeta=0.1, omega_n=math.inf), 'omega_n must be finite, got inf'),
     (lambda: shapers.zvd(1, zeta=0.1, omega_n=0.0),
      'omega_n=0 rad/s must be > 0 (natural frequency in rad/s; 2*pi*f for f in Hz)'),
