@@ -10,8 +10,9 @@ the test selection set to the module's line of ``[mutmut:tests]``. mutmut keeps 
 and verdicts in ``mutants/<module>/mutants/``; a rerun resumes (only mutants without a verdict,
 or of functions changed since, run again).
 
-``--survivors`` runs the module's survivors again (mutmut keeps a verdict otherwise, even when
-the tests changed): after a test was added for them, mutmut's own verdict on each.
+``--survivors`` runs the module's survivors (and the mutants no test reached) again (mutmut
+keeps a verdict otherwise, even when the tests changed): after a test was added for them,
+mutmut's own verdict on each.
 
 Each run appends its wall time and the machine's load average (before, after) to
 ``mutants/<module>/runs.log`` (bench/mutation_summary.py prints them).
@@ -76,11 +77,11 @@ def _interruptible():
 
 
 def survivors(work, mutmut):
-    """Return the names of the surviving mutants in ``work``."""
+    """Return the names of the surviving mutants in ``work``, and of those no test reached."""
     out = subprocess.run([mutmut, 'results'], cwd=work, check=True, capture_output=True,
                          text=True).stdout
     return [line.split(': ')[0].strip() for line in out.splitlines()
-            if line.strip().endswith(': survived')]
+            if line.strip().endswith((': survived', ': no tests'))]
 
 
 def run(module, work, mutmut, max_children, names=()):
