@@ -266,6 +266,9 @@ def test_default_and_passed_sizes():
         assert codec_type().max_axes == 256 and codec_type(max_axes=7).max_axes == 7
     assert Codec().size is None and Float64MultiArrayCodec().size is None
     assert JointStateCodec().size is None
+    # Not fixed until the first message: any number of joints.
+    np.testing.assert_array_equal(JointStateCodec().decode(JointState(position=[1.0, 2.0])),
+                                  [1.0, 2.0])
     assert Float64Codec().size == 1 and TwistCodec().size == 6 and TwistStampedCodec().size == 6
     assert make_codec('float64', axes=1).size == 1
     assert make_codec('twist', axes=6).size == 6 and make_codec('twist_stamped', axes=6).size == 6
@@ -331,6 +334,10 @@ def test_stamp_order_judges_older_stamps_and_resyncs():
         'stamp 1.000000000 s is older than the newest accepted, 2.000000005 s'
     with pytest.raises(InputRejected):
         order.check(Time(nanosec=1))  # 1 ns is a stamp, and older
+    # 1 ns is the smallest stamp that becomes the reference.
+    tiny = StampOrder()
+    tiny.accept(1)
+    assert tiny.newest_ns == 1
     # Zero and negative stamps are accepted without becoming the reference.
     order.accept(0)
     order.accept(-5)
