@@ -737,10 +737,11 @@ def _solve_exact(humps, zeta, vtol):
 
 
 def _forget():
-    """Forget every solution (cached, kept for warm starts, memoized peaks): benchmarks."""
+    """Forget every solution (cached, kept for warm starts, memoized peaks, limits found)."""
     _solve_exact.cache_clear()
     _all_humps.cache_clear()
     _WARM_STARTS.clear()
+    _KNOWN_LIMITS.clear()
 
 
 # Limits found so far, (humps, zeta) -> vtol or None: a tolerance past a known limit is

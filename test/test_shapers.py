@@ -5,12 +5,20 @@ import re
 
 from hypothesis import example, given, settings, strategies as st
 import numpy as np
+from peis_ros import pei as pei_core
 from peis_ros import shapers
 from peis_ros.shapers import ImpulseTrain, PEIParameters
 import pytest
 from scipy import optimize
 
 WN = 2.0 * math.pi * 5.0  # a 5 Hz mode, rad/s
+
+
+@pytest.fixture(autouse=True)
+def cold_designs():
+    """Start every test with no PEI solution, peak or limit kept from an earlier test."""
+    pei_core._forget()
+    yield
 
 
 def prv(train, zeta, ratio, omega_n=WN):
@@ -222,14 +230,21 @@ def test_exact_matches_paper_conditions_inside_fit_region():
     assert p2.eps == pytest.approx(shapers.pei_parameters(zeta, vtol, 2, 'fit').eps, rel=0.05)
 
 
-def test_exact_design_refuses_unreachable_vtol_naming_the_limit():
-    with pytest.raises(ValueError, match=r'no solution above vtol=0\.\d+ at zeta=0\.1') as err:
-        shapers.pei_parameters(0.1, 0.3, 3)
-    limit = float(str(err.value).split('above vtol=')[1].split()[0])
-    # the limit is real: just below it a design exists, just above it none
-    shapers.pei_parameters(0.1, limit * 0.97, 3)
+@pytest.mark.parametrize('humps, vtol', [(1, 0.9), (2, 0.9), (3, 0.3)])
+def test_exact_design_refuses_unreachable_vtol_naming_a_real_limit(humps, vtol):
+    with pytest.raises(ValueError) as err:
+        shapers.pei_parameters(0.1, vtol, humps)
+    limit = pei_core._pei_limit(humps, 0.1)
+    assert str(err.value) == (
+        f'vtol={vtol:g}: {humps}-hump PEI has no solution above vtol={limit:.3g} at zeta=0.1 '
+        f'(its perturbation would pass {shapers.PERTURBATION_MAX:g}); lower vtol or use fewer '
+        'humps')
+    # The limit is real: just below it a design exists (its humps at vtol), just above none.
+    params = shapers.pei_parameters(0.1, limit * 0.99, humps)
+    assert max(shapers.hump_peaks(humps, 0.1, params)) == pytest.approx(limit * 0.99, rel=1e-6)
+    pei_core._forget()
     with pytest.raises(ValueError):
-        shapers.pei_parameters(0.1, limit * 1.03, 3)
+        shapers.pei_parameters(0.1, limit * 1.01, humps)
 
 
 domain = {'zeta': st.floats(0.0, 0.5), 'vtol': st.floats(0.001, 0.2),
@@ -591,6 +606,32 @@ def test_make_shaper_covers_every_name():
         shapers.make_shaper('zvx', zeta=0.05, omega_n=WN)
     with pytest.raises(ValueError, match='k=-1'):
         shapers.zvd(-1, zeta=0.05, omega_n=WN)
+
+
+@pytest.mark.parametrize('humps, eps, delta, message', [
+    (1, 'x', None, "eps must be a real number, got 'x'"),
+    (1, 1.0, None, 'eps=1 must be in [0, 1)'),
+    (2, -0.1, None, 'eps=-0.1 must be in [0, 1)'),
+    (3, 0.1, None, 'delta must be finite, got nan'),
+    (3, 0.1, True, 'delta must be a real number, got True'),
+    (3, 0.1, 0.1, 'eps=0.1, delta=0.1: need 0 <= eps < delta < 1'),
+    (3, 0.1, 1.0, 'eps=0.1, delta=1: need 0 <= eps < delta < 1'),
+    (3, 0.1, 1.5, 'eps=0.1, delta=1.5: need 0 <= eps < delta < 1'),
+])
+def test_pei_from_perturbations_refusals_say_exactly_why(humps, eps, delta, message):
+    with pytest.raises(ValueError) as error:
+        shapers.pei_from_perturbations(humps, eps, delta, zeta=0.1, omega_n=WN)
+    assert str(error.value) == message
+
+
+def test_pei_from_perturbations_design_values():
+    one = shapers.pei_from_perturbations(1, 0.1, zeta=0.1, omega_n=WN)
+    assert dict(one.design) == {'zeta': 0.1, 'omega_n': WN, 'humps': 1, 'eps': 0.1}
+    three = shapers.pei_from_perturbations(3, 0.0, 0.2, zeta=0.1, omega_n=WN)
+    assert dict(three.design) == {'zeta': 0.1, 'omega_n': WN, 'humps': 3, 'eps': 0.0,
+                                  'delta': 0.2}
+    assert shapers.pei_from_perturbations(3, 0.1, 0.999, zeta=0.1, omega_n=WN).design['delta'] \
+        == 0.999
 
 
 def test_registry_defaults_names_and_refusals():
