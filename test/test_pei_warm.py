@@ -164,6 +164,12 @@ def test_the_warm_starts_keep_the_newest_solutions():
     assert starts.nearest(1, 0.011, 0.05) is made[1]  # the oldest one went
     assert starts.nearest(1, 0.039, 0.0505) is made[3]
     assert starts.nearest(2, 0.039, 0.05) is None
+    # A fresh memory holds every hump count (the first design of a process, before any clear).
+    fresh = pei._WarmStarts(size=3)
+    for humps in (1, 2, 3):
+        assert fresh.nearest(humps, 0.039, 0.05) is None
+        fresh.add(humps, made[3])
+        assert fresh.nearest(humps, 0.039, 0.05) is made[3]
     starts.clear()
     assert starts.nearest(1, 0.04, 0.05) is None
 
