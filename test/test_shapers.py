@@ -634,6 +634,23 @@ def test_pei_from_perturbations_design_values():
         == 0.999
 
 
+def test_pei_defaults_design_values_and_fit_refusal():
+    kwargs = {'zeta': 0.1, 'omega_n': WN}
+    assert shapers.pei_parameters(0.1) == shapers.pei_parameters(0.1, 0.05, 1, 'exact')
+    assert shapers.pei(**kwargs) == shapers.pei(1, 0.05, 'exact', **kwargs)
+    train = shapers.pei(2, 0.04, **kwargs)
+    params = shapers.pei_parameters(0.1, 0.04, 2)
+    assert dict(train.design) == {'vtol': 0.04, 'zeta': 0.1, 'omega_n': WN, 'humps': 2,
+                                  'eps': params.eps}
+    (zlo, zhi), (vlo, vhi) = shapers.PEI_FIT_REGION[2]
+    with pytest.raises(ValueError) as error:
+        shapers.pei_parameters(0.45, 0.05, 2, 'fit')
+    assert str(error.value) == (
+        f"the paper's 2-hump PEI fit is only valid for zeta in [{zlo:g}, {zhi:g}] and vtol in "
+        f"[{vlo:g}, {vhi:g}] (got zeta=0.45, vtol=0.05); use the exact design "
+        "(method='exact': the node's design parameter exact, the tools' --design exact)")
+
+
 def test_registry_defaults_names_and_refusals():
     kwargs = {'zeta': 0.1, 'omega_n': WN}
     # make_shaper's defaults: vtol 5 %, one hump, the exact design; zvd's: k = 1.
