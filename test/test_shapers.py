@@ -647,7 +647,7 @@ def test_pei_defaults_design_values_and_fit_refusal():
         shapers.pei_parameters(0.45, 0.05, 2, 'fit')
     assert str(error.value) == (
         f"the paper's 2-hump PEI fit is only valid for zeta in [{zlo:g}, {zhi:g}] and vtol in "
-        f"[{vlo:g}, {vhi:g}] (got zeta=0.45, vtol=0.05); use the exact design "
+        f'[{vlo:g}, {vhi:g}] (got zeta=0.45, vtol=0.05); use the exact design '
         "(method='exact': the node's design parameter exact, the tools' --design exact)")
 
 
