@@ -5,12 +5,20 @@ import re
 
 from hypothesis import example, given, settings, strategies as st
 import numpy as np
+from peis_ros import pei as pei_core
 from peis_ros import shapers
 from peis_ros.shapers import ImpulseTrain, PEIParameters
 import pytest
 from scipy import optimize
 
 WN = 2.0 * math.pi * 5.0  # a 5 Hz mode, rad/s
+
+
+@pytest.fixture(autouse=True)
+def cold_designs():
+    """Start every test with no PEI solution, peak or limit kept from an earlier test."""
+    pei_core._forget()
+    yield
 
 
 def prv(train, zeta, ratio, omega_n=WN):
@@ -222,14 +230,21 @@ def test_exact_matches_paper_conditions_inside_fit_region():
     assert p2.eps == pytest.approx(shapers.pei_parameters(zeta, vtol, 2, 'fit').eps, rel=0.05)
 
 
-def test_exact_design_refuses_unreachable_vtol_naming_the_limit():
-    with pytest.raises(ValueError, match=r'no solution above vtol=0\.\d+ at zeta=0\.1') as err:
-        shapers.pei_parameters(0.1, 0.3, 3)
-    limit = float(str(err.value).split('above vtol=')[1].split()[0])
-    # the limit is real: just below it a design exists, just above it none
-    shapers.pei_parameters(0.1, limit * 0.97, 3)
+@pytest.mark.parametrize('humps, vtol', [(1, 0.9), (2, 0.9), (3, 0.3)])
+def test_exact_design_refuses_unreachable_vtol_naming_a_real_limit(humps, vtol):
+    with pytest.raises(ValueError) as err:
+        shapers.pei_parameters(0.1, vtol, humps)
+    limit = pei_core._pei_limit(humps, 0.1)
+    assert str(err.value) == (
+        f'vtol={vtol:g}: {humps}-hump PEI has no solution above vtol={limit:.3g} at zeta=0.1 '
+        f'(its perturbation would pass {shapers.PERTURBATION_MAX:g}); lower vtol or use fewer '
+        'humps')
+    # The limit is real: just below it a design exists (its humps at vtol), just above none.
+    params = shapers.pei_parameters(0.1, limit * 0.99, humps)
+    assert max(shapers.hump_peaks(humps, 0.1, params)) == pytest.approx(limit * 0.99, rel=1e-6)
+    pei_core._forget()
     with pytest.raises(ValueError):
-        shapers.pei_parameters(0.1, limit * 1.03, 3)
+        shapers.pei_parameters(0.1, limit * 1.01, humps)
 
 
 domain = {'zeta': st.floats(0.0, 0.5), 'vtol': st.floats(0.001, 0.2),
@@ -317,7 +332,8 @@ def test_eq14_property(zeta, vtol):
 
 # --- ZV, ZVD^k -------------------------------------------------------------------------------
 
-@pytest.mark.parametrize('k', [0, 1, 2, 3, 5])
+# k = 9: ten factors, 1024 impulses before collecting, so collected as they are multiplied.
+@pytest.mark.parametrize('k', [0, 1, 2, 3, 5, 9])
 def test_zvd_k_is_binomial_and_cancels(k):
     zeta = 0.07
     a1, a2 = zv_amplitudes(zeta)
@@ -337,10 +353,13 @@ def test_zv_name_and_constructor():
 
 # --- EI family -------------------------------------------------------------------------------
 
+@pytest.mark.parametrize('method', ['exact', 'fit'])
 @pytest.mark.parametrize('vtol', [0.02, 0.05, 0.1])
-def test_ei_undamped_closed_form(vtol):
-    train = shapers.ei(vtol, zeta=0.0, omega_n=WN)
-    np.testing.assert_allclose(train.amplitudes, [(1 + vtol) / 4, (1 - vtol) / 2, (1 + vtol) / 4])
+def test_ei_undamped_closed_form(vtol, method):
+    train = shapers.ei(vtol, method, zeta=0.0, omega_n=WN)
+    np.testing.assert_allclose(train.amplitudes, [(1 + vtol) / 4, (1 - vtol) / 2, (1 + vtol) / 4],
+                               rtol=1e-12)
+    np.testing.assert_allclose(train.times, [0.0, math.pi / WN, 2.0 * math.pi / WN], rtol=1e-12)
     assert prv(train, 0.0, 1.0)[0] == pytest.approx(vtol, rel=1e-12)
     assert peak_between(train, 0.0, 0.9, 1.1) == pytest.approx(vtol, rel=1e-9)
 
@@ -443,6 +462,116 @@ def test_impulse_train_is_immutable_and_validated():
     assert len(identity) == 1 and identity.duration == 0.0 and identity.factors == ()
 
 
+@pytest.mark.parametrize('times, amplitudes, message', [
+    ([0.0, 1.0], [1.0], 'times and amplitudes must be non-empty 1-D arrays of equal length'),
+    ([[0.0, 1.0]], [[0.5, 0.5]],
+     'times and amplitudes must be non-empty 1-D arrays of equal length'),
+    ([], [], 'times and amplitudes must be non-empty 1-D arrays of equal length'),
+    ([0.0, np.inf], [0.5, 0.5], 'impulse times and amplitudes must be finite'),
+    ([0.0, 1.0], [np.nan, 1.0], 'impulse times and amplitudes must be finite'),
+    ([0.1], [1.0], 'the first impulse must be at t=0, got 0.1'),
+    ([0.25, 1.0], [0.5, 0.5], 'the first impulse must be at t=0, got 0.25'),
+    ([0.0, 2.0, 1.0], [0.25, 0.25, 0.5], 'impulse times must be strictly increasing'),
+    ([0.0, 1.0], [0.5, 0.6], 'amplitudes must sum to 1 (unity DC gain), got 1.1'),
+])
+def test_impulse_train_refusals_say_exactly_why(times, amplitudes, message):
+    with pytest.raises(ValueError) as error:
+        ImpulseTrain(times, amplitudes)
+    assert str(error.value) == message
+
+
+def test_impulse_train_stores_float64_vectors_and_names():
+    # Integers and scalars are accepted and stored as float64 vectors: an integer train equals
+    # (and, as equal objects must, hashes like) the same train written in floats.
+    ints = ImpulseTrain([0, 2], [1, 0])
+    floats = ImpulseTrain([0.0, 2.0], [1.0, 0.0])
+    assert ints.times.dtype == np.float64 and ints.amplitudes.dtype == np.float64
+    assert ints == floats and hash(ints) == hash(floats)
+    for scalar in (ImpulseTrain(0.0, 1.0), ImpulseTrain(0, 1), ImpulseTrain([0.0], 1.0)):
+        assert len(scalar) == 1 and scalar.times.shape == (1,) and scalar.amplitudes.shape == (1,)
+        assert scalar == ImpulseTrain([0.0], [1.0])
+    assert ImpulseTrain([0.0], [1.0]).name == 'custom'
+    assert ImpulseTrain.identity().name == 'none'
+    assert ImpulseTrain.identity() == shapers.make_shaper('none', zeta=0.1, omega_n=WN)
+    factor = shapers.ZVFactor(WN, 0.1)
+    assert ImpulseTrain.from_factors([factor]).name == 'product'
+    assert ImpulseTrain.from_factors([factor], name='zv') == shapers.zv(zeta=0.1, omega_n=WN)
+
+
+def test_impulse_train_equality_needs_equal_impulses_factors_and_name():
+    train = ImpulseTrain([0.0, 1.0], [0.5, 0.5])
+    assert train == ImpulseTrain([0.0, 1.0], [0.5, 0.5])
+    assert train != ImpulseTrain([0.0, 2.0], [0.5, 0.5])
+    assert train != ImpulseTrain([0.0, 1.0], [0.25, 0.75])
+    assert train != ImpulseTrain([0.0, 1.0], [0.5, 0.5], name='other')
+    assert train != ImpulseTrain([0.0, 1.0], [0.5, 0.5], factors=[(math.pi, 0.0)])
+    assert ImpulseTrain([0.0, 1.0], [0.5, 0.5], factors=[(math.pi, 0.0)]) == \
+        ImpulseTrain([0.0, 1.0], [0.5, 0.5], factors=[shapers.ZVFactor(math.pi, 0.0)])
+    assert train != 'train' and train.__eq__('train') is NotImplemented
+
+
+def test_convolve_collects_times_within_1e_12_of_the_duration():
+    # Impulses of a product closer than 1e-12 of the product's duration are one impulse; any
+    # farther apart stay two (ZV-like trains with delays x and y: impulses at 0, x, y, x + y).
+    def product(x, y):
+        return ImpulseTrain([0.0, x], [0.5, 0.5]).convolve(ImpulseTrain([0.0, y], [0.5, 0.5]))
+
+    for x in (0.01, 1.0, 1000.0):
+        merged = product(x, x * (1.0 + 1.5e-12))  # 0.75e-12 of the duration 2x apart
+        assert len(merged) == 3
+        assert merged.times[1] == x and merged.amplitudes[1] == 0.5
+        np.testing.assert_array_equal(merged.amplitudes, [0.25, 0.5, 0.25])
+        assert len(product(x, x * (1.0 + 3e-12))) == 4  # 1.5e-12 of the duration apart
+    # The tolerance is relative for short trains too: 1e-13 s apart in a 0.02 s train is
+    # 5e-12 of it, two impulses.
+    assert len(product(0.01, 0.01 + 1e-13)) == 4
+
+
+def test_convolve_normalizes_names_and_counts_modes():
+    # Hand-made trains may sum to 1 within 1e-9; their product is renormalized to sum to 1
+    # (not off by the two errors compounded, which the constructor would refuse).
+    loose = ImpulseTrain([0.0, 1.0], [0.5, 0.5 + 0.9e-9])
+    product = loose.convolve(loose)
+    assert math.fsum(product.amplitudes) == pytest.approx(1.0, abs=1e-15)
+    np.testing.assert_allclose(product.amplitudes, np.array([0.25, 0.5, 0.25]), rtol=2e-9)
+    a = shapers.zv(zeta=0.1, omega_n=WN)
+    b = shapers.zvd(1, zeta=0.05, omega_n=2.0 * WN)
+    c = shapers.zv(zeta=0.0, omega_n=3.0 * WN)
+    assert a.convolve(b).name == 'zv*zvd' and dict(a.convolve(b).design) == {'modes': 2}
+    assert a.convolve(b).convolve(c).design['modes'] == 3
+    assert c.convolve(a.convolve(b)).design['modes'] == 3
+    assert a.convolve(b).convolve(a.convolve(c)).design['modes'] == 4
+    assert a.convolve(b).convolve(c).name == 'zv*zvd*zv'
+    with pytest.raises(TypeError) as error:
+        a.convolve([0.0, 1.0])
+    assert str(error.value) == 'convolve takes an ImpulseTrain'
+
+
+@pytest.mark.parametrize('call, message', [
+    (lambda: shapers.pei(1, zeta=math.nan, omega_n=WN), 'zeta must be finite, got nan'),
+    (lambda: shapers.pei(1, zeta='0.1', omega_n=WN), "zeta must be a real number, got '0.1'"),
+    (lambda: shapers.pei(1, zeta=1.0, omega_n=WN),
+     'zeta=1 is outside [0, 1): the damping ratio of an underdamped mode'),
+    (lambda: shapers.ei(0.05, 'fit', zeta=0.45, omega_n=WN),
+     "zeta=0.45 is above 0.4, the largest damping this shaper's design formulas are valid for"),
+    (lambda: shapers.ei3(0.01, zeta=0.55, omega_n=WN),
+     "zeta=0.55 is above 0.5, the largest damping this shaper's design formulas are valid for"),
+    (lambda: shapers.zvd(1, zeta=0.1, omega_n=math.inf), 'omega_n must be finite, got inf'),
+    (lambda: shapers.zvd(1, zeta=0.1, omega_n=0.0),
+     'omega_n=0 rad/s must be > 0 (natural frequency in rad/s; 2*pi*f for f in Hz)'),
+    (lambda: shapers.pei(1, math.nan, zeta=0.1, omega_n=WN), 'vtol must be finite, got nan'),
+    (lambda: shapers.pei(1, 0.0, zeta=0.1, omega_n=WN),
+     'vtol=0 is outside (0, 1): the tolerable residual vibration as a fraction (0.05 for 5 %)'),
+    (lambda: shapers.pei(1, 0.05, 'newton', zeta=0.1, omega_n=WN),
+     "method='newton' must be 'exact' (numerical design) or 'fit' (the published formulas)"),
+    (lambda: shapers.pei(4, zeta=0.1, omega_n=WN), 'humps=4 must be 1, 2 or 3'),
+])
+def test_argument_refusals_say_exactly_why(call, message):
+    with pytest.raises(ValueError) as error:
+        call()
+    assert str(error.value) == message
+
+
 # --- argument checks -------------------------------------------------------------------------
 
 @pytest.mark.parametrize('kwargs, match', [
@@ -479,6 +608,137 @@ def test_make_shaper_covers_every_name():
         shapers.zvd(-1, zeta=0.05, omega_n=WN)
 
 
+@pytest.mark.parametrize('humps, eps, delta, message', [
+    (1, 'x', None, "eps must be a real number, got 'x'"),
+    (1, 1.0, None, 'eps=1 must be in [0, 1)'),
+    (2, -0.1, None, 'eps=-0.1 must be in [0, 1)'),
+    (3, 0.1, None, 'delta must be finite, got nan'),
+    (3, 0.1, True, 'delta must be a real number, got True'),
+    (3, 0.1, 0.1, 'eps=0.1, delta=0.1: need 0 <= eps < delta < 1'),
+    (3, 0.1, 1.0, 'eps=0.1, delta=1: need 0 <= eps < delta < 1'),
+    (3, 0.1, 1.5, 'eps=0.1, delta=1.5: need 0 <= eps < delta < 1'),
+])
+def test_pei_from_perturbations_refusals_say_exactly_why(humps, eps, delta, message):
+    with pytest.raises(ValueError) as error:
+        shapers.pei_from_perturbations(humps, eps, delta, zeta=0.1, omega_n=WN)
+    assert str(error.value) == message
+
+
+def test_pei_from_perturbations_design_values():
+    one = shapers.pei_from_perturbations(1, 0.1, zeta=0.1, omega_n=WN)
+    assert dict(one.design) == {'zeta': 0.1, 'omega_n': WN, 'humps': 1, 'eps': 0.1}
+    three = shapers.pei_from_perturbations(3, 0.0, 0.2, zeta=0.1, omega_n=WN)
+    assert dict(three.design) == {'zeta': 0.1, 'omega_n': WN, 'humps': 3, 'eps': 0.0,
+                                  'delta': 0.2}
+    assert shapers.pei_from_perturbations(3, 0.1, 0.999, zeta=0.1, omega_n=WN).design['delta'] \
+        == 0.999
+
+
+def test_pei_defaults_design_values_and_fit_refusal():
+    kwargs = {'zeta': 0.1, 'omega_n': WN}
+    assert shapers.pei_parameters(0.1) == shapers.pei_parameters(0.1, 0.05, 1, 'exact')
+    assert shapers.pei(**kwargs) == shapers.pei(1, 0.05, 'exact', **kwargs)
+    train = shapers.pei(2, 0.04, **kwargs)
+    params = shapers.pei_parameters(0.1, 0.04, 2)
+    assert dict(train.design) == {'vtol': 0.04, 'zeta': 0.1, 'omega_n': WN, 'humps': 2,
+                                  'eps': params.eps}
+    (zlo, zhi), (vlo, vhi) = shapers.PEI_FIT_REGION[2]
+    with pytest.raises(ValueError) as error:
+        shapers.pei_parameters(0.45, 0.05, 2, 'fit')
+    assert str(error.value) == (
+        f"the paper's 2-hump PEI fit is only valid for zeta in [{zlo:g}, {zhi:g}] and vtol in "
+        f'[{vlo:g}, {vhi:g}] (got zeta=0.45, vtol=0.05); use the exact design '
+        "(method='exact': the node's design parameter exact, the tools' --design exact)")
+
+
+def test_registry_defaults_names_and_refusals():
+    kwargs = {'zeta': 0.1, 'omega_n': WN}
+    # make_shaper's defaults: vtol 5 %, one hump, the exact design; zvd's: k = 1.
+    assert shapers.make_shaper('pei', **kwargs) == shapers.pei(1, 0.05, 'exact', **kwargs)
+    assert shapers.make_shaper('ei', **kwargs) == shapers.ei(0.05, **kwargs)
+    assert shapers.zvd(**kwargs) == shapers.zvd(1, **kwargs)
+    assert [shapers.zvd(k, **kwargs).name for k in range(6)] == \
+        ['zv', 'zvd', 'zvdd', 'zvddd', 'zvd4', 'zvd5']
+    assert dict(shapers.zvd(2, **kwargs).design) == {'zeta': 0.1, 'omega_n': WN, 'k': 2}
+    fit = shapers.ei(0.1, 'fit', **kwargs)
+    assert fit.name == 'ei'
+    assert dict(fit.design) == {'zeta': 0.1, 'omega_n': WN, 'vtol': 0.1, 'method': 'fit'}
+    assert shapers.ei2(**kwargs) == shapers.ei2(0.05, 'exact', **kwargs)
+    assert shapers.ei3(**kwargs) == shapers.ei3(0.05, 'exact', **kwargs)
+    for k in (True, 1.5, -1):
+        with pytest.raises(ValueError) as error:
+            shapers.zvd(k, **kwargs)
+        assert str(error.value) == f'k={k!r} must be an integer >= 0 (0 ZV, 1 ZVD, 2 ZVDD, ...)'
+    with pytest.raises(ValueError) as error:
+        shapers.ei(0.25, 'fit', **kwargs)
+    assert str(error.value) == \
+        'vtol=0.25 is above 0.2, the largest tolerance the EI design fit covers'
+    for bad in ('zvx', ['pei'], None):
+        with pytest.raises(ValueError) as error:
+            shapers.shaper_kind(bad)
+        assert str(error.value) == (f'shaper={bad!r} is not one of: pei, zv, zvd, zvdd, zvddd, '
+                                    'ei, ei2, ei3, si, auto, none')
+
+
+def test_ei_family_names_design_values_and_refusals():
+    kwargs = {'zeta': 0.1, 'omega_n': WN}
+    expected = {'zeta': 0.1, 'omega_n': WN, 'vtol': 0.05}
+    for train, name, extra in [
+            (shapers.ei(**kwargs), 'ei', {'method': 'exact'}),
+            (shapers.ei2(**kwargs), 'ei2', {'method': 'exact', 'humps': 2}),
+            (shapers.ei3(**kwargs), 'ei3', {'method': 'exact', 'humps': 3}),
+            (shapers.ei2(0.05, 'fit', **kwargs), 'ei2', {'method': 'fit', 'humps': 2}),
+            (shapers.ei3(0.05, 'fit', **kwargs), 'ei3', {'method': 'fit', 'humps': 3})]:
+        assert train.name == name and dict(train.design) == {**expected, **extra}, name
+        assert math.fsum(train.amplitudes) == pytest.approx(1.0, abs=1e-15)
+    with pytest.raises(ValueError) as error:
+        shapers.ei2(0.0001, **kwargs)
+    assert str(error.value) == ('vtol=0.0001 is below 0.001, the smallest tolerance the exact '
+                                'EI designs are solved for')
+    with pytest.raises(ValueError) as error:
+        shapers.ei3(0.1, 'fit', **kwargs)
+    assert str(error.value) == ('vtol=0.1: the published 3-hump EI fit is for 5 % only; use the '
+                                "exact design for other tolerances (method='exact': the node's "
+                                "design parameter exact, the tools' --design exact)")
+
+
+def test_registry_hump_counts_labels_and_train_names():
+    kind = shapers.shaper_kind
+    assert [kind('pei').hump_count(h) for h in (1, 2, 3)] == [1, 2, 3]
+    assert kind('pei').hump_count() == 1 and kind('si').hump_count(2) == 2
+    assert [kind(name).hump_count(3) for name in ('zv', 'zvdd', 'ei2', 'none')] == [1, 2, 2, 0]
+    assert kind('pei').label_for() == 'PEI-IS1' and kind('pei').label_for(3) == 'PEI-IS3'
+    assert kind('zvddd').label_for(1) == 'ZVDDD' and kind('ei3').label_for(1) == '3H-EI'
+    assert kind('pei').train_name() == 'pei1' and kind('pei').train_name(2) == 'pei2'
+    assert [kind(name).train_name(2) for name in ('zv', 'ei2', 'si', 'auto', 'none')] == \
+        ['zv', 'ei2', 'si', 'auto', 'none']
+    assert [shapers.shaper_label(name) for name in
+            ('pei2', 'pei3', 'zv', 'zvdd', 'ei', 'ei2', 'si', 'auto', 'none', 'pei2*zv')] == \
+        ['PEI-IS2', 'PEI-IS3', 'ZV', 'ZVDD', 'EI', '2H-EI', 'SI', 'auto', 'no shaping', 'pei2*zv']
+    assert shapers.shaper_family('zvd', 2) is kind('zvdd')
+    assert shapers.shaper_family('ei', 3) is kind('ei3')
+    assert shapers.shaper_family('pei', 3) is kind('pei')
+    assert shapers.shaper_family('zvd', 4) is None and shapers.shaper_family('xx', 1) is None
+
+
+def test_by_design_shapers_count_the_humps_of_their_train():
+    kwargs = {'zeta': 0.1, 'omega_n': WN}
+    auto, si = shapers.shaper_kind('auto'), shapers.shaper_kind('si')
+    # A train of a registered shaper (auto's choice): that shaper's humps.
+    assert auto.hump_count(1, shapers.pei(2, **kwargs)) == 2
+    assert auto.hump_count(1, shapers.pei(3, **kwargs)) == 3
+    assert auto.hump_count(1, shapers.zvd(2, **kwargs)) == 2
+    assert si.hump_count(3, shapers.zv(**kwargs)) == 1
+    assert si.hump_count(1, shapers.ei3(**kwargs)) == 3
+    # Any other train (an SI design): the EI shaper with as many impulses, 1 to 3 humps.
+    for impulses, humps in ((1, 1), (2, 1), (3, 1), (4, 2), (5, 3), (8, 3)):
+        times = np.arange(impulses, dtype=float)
+        train = ImpulseTrain(times, np.full(impulses, 1.0 / impulses), name='si')
+        assert si.hump_count(1, train) == humps, impulses
+    # A shaper with its own humps ignores the train.
+    assert shapers.shaper_kind('pei').hump_count(3, shapers.zv(**kwargs)) == 3
+
+
 def test_hump_peaks_agrees_with_dense_grid():
     zeta = 0.1
     for humps in (1, 2, 3):
@@ -491,5 +751,7 @@ def test_hump_peaks_agrees_with_dense_grid():
 
 def test_ei_fit_breakdown_is_reported():
     # At the corner of its domain the EI fit's middle impulse leaves the shaper: say so.
-    with pytest.raises(ValueError, match='EI fit breaks down'):
+    with pytest.raises(ValueError) as error:
         shapers.ei(0.2, 'fit', zeta=0.4, omega_n=WN)
+    assert str(error.value) == ('the EI fit breaks down at zeta=0.4, vtol=0.2 (its middle '
+                                'impulse leaves the shaper); lower vtol or zeta')
