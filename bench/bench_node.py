@@ -41,8 +41,13 @@ Sections (``--only`` picks some):
   a zeta slider, a fresh solve each time), this
   tree's node and ``--baseline``'s alternating, ``--rounds`` rounds; the excess over the run
   without calls of the same round and node, per call, of the missed ticks and of the CPU time
-  of the node's process and of its design worker (its child processes). Target: <= 0.1 ticks
-  per call.
+  of the node's process and of its design worker (its child processes); and, within each
+  run, the ticks missed in a window after every call (20 ms from the send; the send to the
+  answer + 5 ms) against those expected there at the run's rate outside the windows, and
+  the missed ticks by time since the last call fell due (attribute_missed; ``--trace``:
+  the node's parameter thread's spans, charge_spans). ``--params-calls cached`` adds
+  retunes among four omega_n values (the design cache answers). Target: <= 0.1 ticks per
+  call.
 - shutdown: SIGINT and SIGTERM under 1 kHz traffic, per executor: time to exit, exit code,
   traceback or not.
 
@@ -1256,12 +1261,15 @@ def attribute_missed(stamps, period_ns, calls):
     since = missed[latest >= 0] - dues[latest[latest >= 0]]
     bins = np.arange(0, CALL_PERIOD_NS + PHASE_BIN_NS, PHASE_BIN_NS)
     result['phase_bin_ms'] = PHASE_BIN_NS * 1e-6
-    result['phase'] = [int(n) for n in np.histogram(np.minimum(since, CALL_PERIOD_NS - 1),
-                                                     bins)[0]]
+    counts, _ = np.histogram(np.minimum(since, CALL_PERIOD_NS - 1), bins)
+    result['phase'] = [int(n) for n in counts]
     return result
 
 
 PARAMETER_CALLS = ('read', 'none', 'fresh', 'zeta')
+# Also offered (--params-calls): omega_n among four values, designed once, then from the
+# node's design cache (the node's own handling of a retune, without the worker's design).
+OPTIONAL_CALLS = ('cached',)
 
 
 def bench_params(driver, domain_id, args):
@@ -1306,7 +1314,7 @@ def params_table(rows):
         quiet = {row['round']: row['missed_stamps'] for row in mine if row['calls'] == '-'}
         quiet_cpu = {row['round']: (row.get('cpu_node_s', 0.0), row.get('cpu_worker_s', 0.0))
                      for row in mine if row['calls'] == '-'}
-        for calls in ('-',) + PARAMETER_CALLS:
+        for calls in ('-',) + PARAMETER_CALLS + OPTIONAL_CALLS:
             runs = [row for row in mine if row['calls'] == calls]
             if not runs:
                 continue
@@ -1336,11 +1344,11 @@ def params_table(rows):
     bins = CALL_PERIOD_NS // PHASE_BIN_NS
     lines += ['', f'Missed ticks by time since the last call fell due ({PHASE_BIN_NS * 1e-6:g} '
               'ms bins; without calls: since the last virtual call):', '',
-              '| node | calls | ' + ' | '.join(f'{k * PHASE_BIN_NS * 1e-6:g}' for k in
-                                             range(bins)) + ' |',
+              '| node | calls | '
+              + ' | '.join(f'{k * PHASE_BIN_NS * 1e-6:g}' for k in range(bins)) + ' |',
               '|---|---|' + '---:|' * bins]
     for label in dict.fromkeys(row['kind'] for row in rows):
-        for calls in ('-',) + PARAMETER_CALLS:
+        for calls in ('-',) + PARAMETER_CALLS + OPTIONAL_CALLS:
             runs = [row for row in rows if row['kind'] == label and row['calls'] == calls
                     and row.get('attribution')]
             if runs:
@@ -1392,7 +1400,7 @@ def charge_spans(trace, stamps, period_ns):
         result[name] = {
             'count': len(mine), 'p50_ms': float(np.median(durations)),
             'max_ms': float(durations.max()), 'total_ms': float(durations.sum()),
-            'threads': sorted(set(s[1] for s in mine)),
+            'threads': sorted({s[1] for s in mine}),
             'missed_in': int(np.sum(_inside(missed, *union))) if len(union[0]) else 0,
             'expected_in': rate * inside_ns}
     return result
@@ -1552,14 +1560,14 @@ def main():
                         help='timer runs of the params section')
     parser.add_argument('--params-executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR,
                         help='the node executor of the params section')
-    parser.add_argument('--params-calls', nargs='+', choices=PARAMETER_CALLS,
+    parser.add_argument('--params-calls', nargs='+', choices=PARAMETER_CALLS + OPTIONAL_CALLS,
                         default=list(PARAMETER_CALLS),
                         help='the kinds of call of the params section (each against a run '
                              'without calls)')
     parser.add_argument('--shutdown-repeat', type=int, default=2)
     parser.add_argument('--trace', action='store_true',
-                        help="run the shaper under bench/traced_shaper.py: its parameter "
-                             "thread's spans and the ticks missed in them (params section)")
+                        help='run the shaper under bench/traced_shaper.py: the spans of its '
+                             'parameter thread and the ticks missed in them (params section)')
     parser.add_argument('--baseline', metavar='GIT_REF',
                         help='also time the shaper of this commit (git archive) in the timer '
                              'section, e.g. d170b81 (before issue 6)')
