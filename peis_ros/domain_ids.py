@@ -16,8 +16,11 @@ from typing import Iterable, Iterator
 
 __all__ = ['DOMAIN_IDS', 'NoFreeDomainId', 'reserved_domain_id']
 
-# Domain ids 1..200 are safe with the default DDS port mapping (0 is everyone's default).
-DOMAIN_IDS = range(1, 201)
+# Domain ids 1..101 (0 is everyone's default). The default DDS port mapping puts domain d's
+# discovery and data ports at 7400 + 250 d and up: past 101 they fall in Linux's ephemeral
+# range (32768-60999), where any outgoing socket may already hold one (the ROS 2 docs' "The
+# ROS_DOMAIN_ID" guidance).
+DOMAIN_IDS = range(1, 102)
 
 
 class NoFreeDomainId(RuntimeError):

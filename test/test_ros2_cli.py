@@ -57,8 +57,20 @@ def _flatten(tree, prefix=''):
     return flat
 
 
-def _listed(env, node='/peis_shaper'):
-    done = ros2(['param', 'list', node] + LIST, env)
+def _listed(env, node='/peis_shaper', tries=5):
+    """
+    Return the names ``ros2 param list node`` prints.
+
+    ``param list`` has no --timeout: it gives up with "Node not found" when discovery has not
+    shown the node within its spin time, so it is asked again, as a user would, a few times.
+    """
+    for _ in range(tries - 1):
+        done = ros2(['param', 'list', node] + LIST, env, check=False)
+        if done.returncode == 0 or 'Node not found' not in done.stdout + done.stderr:
+            break
+    else:
+        done = ros2(['param', 'list', node] + LIST, env)
+    assert done.returncode == 0, f'param list {node}: exit {done.returncode}\n{done.stderr}'
     return {line.strip() for line in done.stdout.splitlines() if line.strip()}
 
 
