@@ -186,6 +186,14 @@ def test_spin_runs_sim_time_timers_on_clock_through_a_jump_back(context, no_spin
     clock_node.destroy_node()
 
 
+def _run_script(path, text):
+    """Write ``text`` to ``path``, run it with this Python; return (CompletedProcess, output)."""
+    path.write_text(text)
+    done = subprocess.run([sys.executable, str(path)], capture_output=True, text=True,
+                          timeout=120, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    return done, done.stdout + done.stderr
+
+
 # A process that spins a node with spinning.run_node/spin (the executables' way) and sends
 # itself SIGTERM from inside the events executor's first pass, while it registers the node's
 # QoS event handlers (Waitables: each publisher has some), then waits long enough for rclpy's
@@ -226,11 +234,7 @@ sys.exit(code)
 def test_a_signal_while_the_entities_are_registered_ends_the_node_cleanly(ros_domain_id,
                                                                           tmp_path):
     """SIGTERM during the events executor's first pass: held, then raised: exit 0, no abort."""
-    script = tmp_path / 'registration_signal.py'
-    script.write_text(SIGNAL_DURING_REGISTRATION)
-    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                          timeout=120, env=dict(os.environ, PYTHONUNBUFFERED='1'))
-    output = done.stdout + done.stderr
+    done, output = _run_script(tmp_path / 'registration_signal.py', SIGNAL_DURING_REGISTRATION)
     assert done.returncode == 0, output
     assert 'Destroying callback manager' not in output, output
     # Every waitable was registered on a live context (the signal was held meanwhile), and
@@ -267,11 +271,8 @@ sys.exit(code)
 def test_a_signal_while_the_parameter_services_are_registered_ends_the_node_cleanly(
         ros_domain_id, tmp_path):
     """The same for the shaper's parameter thread: exit 0, no abort, no traceback."""
-    script = tmp_path / 'parameter_registration_signal.py'
-    script.write_text(SIGNAL_DURING_PARAMETER_REGISTRATION)
-    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                          timeout=120, env=dict(os.environ, PYTHONUNBUFFERED='1'))
-    output = done.stdout + done.stderr
+    done, output = _run_script(tmp_path / 'parameter_registration_signal.py',
+                               SIGNAL_DURING_PARAMETER_REGISTRATION)
     assert done.returncode == 0, output
     assert 'Destroying callback manager' not in output and 'Traceback' not in output, output
     assert re.search(r'exit 0; waitables registered [2-9]', done.stdout), output
@@ -307,10 +308,7 @@ sys.exit(code)
 
 def test_a_signal_just_before_the_registration_still_ends_the_node(ros_domain_id, tmp_path):
     """SIGTERM as rclpy's handlers are taken out: held as well, the node ends (exit 0)."""
-    script = tmp_path / 'signal_before_uninstall.py'
-    script.write_text(SIGNAL_BEFORE_THE_HANDLERS_GO)
-    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                          timeout=120, env=dict(os.environ, PYTHONUNBUFFERED='1'))
-    output = done.stdout + done.stderr
+    done, output = _run_script(tmp_path / 'signal_before_uninstall.py',
+                               SIGNAL_BEFORE_THE_HANDLERS_GO)
     assert done.returncode == 0, output
     assert 'exit 0; ok at the end False' in done.stdout, output
