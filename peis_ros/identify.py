@@ -664,15 +664,14 @@ def _identify(record, sample_rate_hz: float, command=None, max_modes: int = MAX_
     modes = []
     fit = static @ coefficients
     trend_part = basis @ coefficients[1:] if basis.size else np.zeros(n)
-    for candidate in candidates:
-        if len(accepted) >= max_modes:
-            break
-        poles, residual, jac = _io_fit(u, y, t, period, shared, basis,
-                                       np.vstack([accepted, [candidate]]))
+    nb = basis.shape[1]
+
+    def attempt(start):
+        """Fit from ``start``; return (poles, modes, model, trend, rss, reasons), None: out."""
+        poles, residual, jac = _io_fit(u, y, t, period, shared, basis, start)
         if not np.all(np.isfinite(poles)) or np.any(poles[:, 1] <= 0.0) or \
                 np.any(poles[:, 1] >= math.pi * rate):
-            rejected.append('a pole left the band 0..Nyquist')
-            break
+            return None
         trial, model, matrix, coefficients_io, _ = _io_statistics(
             u, y, t, period, shared, basis, poles, residual, jac, rate, confidence_tolerance)
         reasons = [_reject_reason(mode, -p[0] / math.hypot(*p), duration, rate,
@@ -681,14 +680,33 @@ def _identify(record, sample_rate_hz: float, command=None, max_modes: int = MAX_
         duplicate = _duplicate(trial)
         if duplicate is not None and not reasons[duplicate]:
             reasons[duplicate] = f'{trial[duplicate].frequency_hz:.4g} Hz: duplicate'
+        trend = matrix[:, matrix.shape[1] - nb:] @ coefficients_io[matrix.shape[1] - nb:] \
+            if nb else np.zeros(n)
+        return poles, trial, model, trend, float(residual @ residual), reasons
+
+    for candidate in candidates:
+        if len(accepted) >= max_modes:
+            break
+        tried = attempt(np.vstack([accepted, [candidate]]))
+        if tried is None:
+            rejected.append('a pole left the band 0..Nyquist')
+            break
+        poles, trial, model, trend, _, reasons = tried
         if any(reasons):
             # The candidates come strongest first: the next ones would fail too.
             rejected.extend(reason for reason in reasons if reason)
+            # The accepted modes, refined beside this candidate, may have moved to a better
+            # optimum than their own fit stopped in (a fit started from a spurious candidate
+            # can stop in a poorer one, by rounding alone: numpy 1.26 / scipy 1.11 did): refit
+            # them from there alone, and keep that fit where it passes and fits better.
+            kept = np.array([p for p, reason in zip(poles, reasons) if not reason])
+            if len(accepted) and len(kept) == len(accepted):
+                again = attempt(kept)
+                if again is not None and not any(again[5]) and \
+                        again[4] < float((y - fit) @ (y - fit)):
+                    accepted, modes, fit, trend_part = again[0], again[1], again[2], again[3]
             break
-        accepted, modes, fit = poles, trial, model
-        nb = basis.shape[1]
-        trend_part = matrix[:, matrix.shape[1] - nb:] @ coefficients_io[
-            matrix.shape[1] - nb:] if nb else np.zeros(n)
+        accepted, modes, fit, trend_part = poles, trial, model, trend
     residual = y - fit
     return Identification(
         modes=tuple(sorted(modes, key=lambda m: m.frequency_hz)), method='input_output',
