@@ -559,6 +559,9 @@ def shape_signal(shaper, signal, sample_period: float, initial=None,
     method = _check_method(discretization)
     try:
         x = np.array(signal, dtype=np.float64)
+    except OverflowError:
+        raise ValueError('signal must be finite, got an integer beyond the float range') \
+            from None
     except (TypeError, ValueError):
         raise ValueError('signal must be an array of numbers') from None
     if x.ndim not in (1, 2) or x.shape[0] == 0:
@@ -571,11 +574,15 @@ def shape_signal(shaper, signal, sample_period: float, initial=None,
     if initial is None:
         rest = x[0].copy()
     else:
-        rest = np.array(initial, dtype=np.float64)
+        refusal = f'initial must be a finite scalar or have shape ({x.shape[1]},)'
+        try:
+            rest = np.array(initial, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            raise ValueError(f'{refusal}, got {initial!r}') from None
         if rest.ndim == 0:
             rest = np.full(x.shape[1], float(rest))
         if rest.shape != (x.shape[1],) or not np.all(np.isfinite(rest)):
-            raise ValueError(f'initial must be a finite scalar or have shape ({x.shape[1]},)')
+            raise ValueError(refusal)
     shapers = per_axis_shapers(shaper, x.shape[1], sample_period, method)
     columns = {}
     for axis, one in enumerate(shapers):

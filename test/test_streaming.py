@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 import numpy as np
 from peis_ros.discrete import DiscreteShaper, discretize
 from peis_ros.shapers import ei, ImpulseTrain, pei, zv, zvd, ZVFactor
-from peis_ros.streaming import shape_signal, StreamingShaper
+from peis_ros.streaming import per_axis_shapers, shape_signal, StreamingShaper
 import pytest
 
 ZETA = 0.1
@@ -370,9 +370,9 @@ def test_float_in_float_out_and_arrays_in_arrays_out():
 
 def test_starts_at_rest_at_the_first_sample_or_at_initial():
     s = StreamingShaper(pei3(), 0.01, n_axes=2)
-    assert not s.started and s.settled and np.all(np.isnan(s.output))
+    assert s.started is False and s.settled and np.all(np.isnan(s.output))
     assert s.step([3.0, -1.0]).tolist() == [3.0, -1.0]
-    assert s.started and s.settled
+    assert s.started is True and s.settled
     t = StreamingShaper(pei3(), 0.01, n_axes=2, initial=0.5)
     assert t.started and t.output.tolist() == [0.5, 0.5]
     y = t.step([3.0, -1.0])
@@ -515,8 +515,15 @@ def test_every_refusal_says_exactly_why():
     refused('signal must have shape (N,) or (N, n_axes) with N >= 1, got shape (0,)',
             shape_signal, d, [], 0.01)
     refused('signal must be finite', shape_signal, d, [0.0, math.inf], 0.01)
+    refused('signal must be finite, got an integer beyond the float range', shape_signal, d,
+            [0, 10 ** 400], 0.01)
     refused('initial must be a finite scalar or have shape (2,)', shape_signal, d,
             np.zeros((3, 2)), 0.01, initial=[0.0, 1.0, 2.0])
+    refused('initial must be a finite scalar or have shape (2,)', shape_signal, d,
+            np.zeros((3, 2)), 0.01, initial=[0.0, math.nan])
+    for initial in ('x', [10 ** 400, 0], [1j, 0], [[0.0], 'x']):
+        refused(f'initial must be a finite scalar or have shape (2,), got {initial!r}',
+                shape_signal, d, np.zeros((3, 2)), 0.01, initial=initial)
     refused("discretization='nearest' must be one of exact, linear, round", shape_signal, d,
             [0.0], 0.01, discretization='nearest')
     # Nothing refused moved the state.
@@ -559,3 +566,89 @@ def test_shape_signal_with_two_shapers_over_three_axes():
     shaped = shape_signal([a, b, a], signal, 0.01)
     for axis, shaper in enumerate([a, b, a]):
         np.testing.assert_array_equal(shaped[:, axis], shape_signal(shaper, signal[:, axis], 0.01))
+
+
+def test_impulse_trains_are_discretized_with_the_method_asked_for():
+    """One train for every axis or one per axis, 'exact' by default: the taps discretize gives."""
+    a = pei(2, 0.05, zeta=ZETA, omega_n=OMEGA_5HZ)
+    b = zvd(1, zeta=ZETA, omega_n=2 * math.pi * 3.0)
+    assert per_axis_shapers(a, 2, 0.01) == (discretize(a, 0.01, 'exact'),) * 2
+    assert per_axis_shapers([a, b], 2, 0.01) == (discretize(a, 0.01, 'exact'),
+                                                 discretize(b, 0.01, 'exact'))
+    signal = random_steps(np.random.default_rng(9), 200, 2)
+    for method in ('exact', 'linear', 'round'):
+        da, db = discretize(a, 0.01, method), discretize(b, 0.01, method)
+        assert per_axis_shapers([a, b], 2, 0.01, method) == (da, db)
+        one = StreamingShaper(a, 0.01, n_axes=2, discretization=method)
+        assert one.shaper == da
+        both = StreamingShaper([a, b], 0.01, n_axes=2, discretization=method)
+        assert both.shapers == (da, db) and both.shaper is None
+    # Streamed: each axis its own train's exact taps.
+    out, _ = stream([a, b], signal, 0.01)
+    for axis, train in enumerate([a, b]):
+        column = signal[:, axis:axis + 1]
+        assert np.abs(out[:, axis:axis + 1] - convolve_offline(
+            discretize(train, 0.01, 'exact'), column, column[0])).max() < 1e-12
+
+
+@pytest.mark.parametrize('order', [(0, 1), (1, 0), (0, 1, 0), (1, 1, 0)])
+def test_two_distinct_shapers_shape_each_axis_with_its_own(order):
+    """Exactly two distinct shapers (the smallest per-axis case), and a retune that swaps them."""
+    pair = [pei3(), discretize(zvd(1, zeta=ZETA, omega_n=2 * math.pi * 2.0), 0.01)]
+    assert pair[0].span != pair[1].span
+    first = [pair[i] for i in order]
+    swapped = [pair[1 - i] for i in order]
+    signal = random_steps(np.random.default_rng(10), 400, len(order))
+    out, _ = stream(first, signal, 0.01)
+    for axis, shaper in enumerate(first):
+        column = signal[:, axis:axis + 1]
+        assert np.abs(out[:, axis:axis + 1]
+                      - convolve_offline(shaper, column, column[0])).max() < 1e-12
+    out, _ = stream(first, signal, 0.01, schedule={150: swapped})
+    for axis in range(len(order)):
+        column = signal[:, axis:axis + 1]
+        expected = increment_reference(column, {0: first[axis], 150: swapped[axis]}, column[0])
+        assert np.abs(out[:, axis:axis + 1] - expected).max() < 1e-12
+
+
+@pytest.mark.parametrize('n_axes', [1, 2, 32, 33, 40])
+def test_a_signed_zero_after_a_move_is_no_move(n_axes):
+    """-0.0 where 0.0 was (after a move, not only at rest): still settled, on both paths."""
+    d = pei3()
+    for scalar in ([True, False] if n_axes == 1 else [False]):
+        s = StreamingShaper(d, 0.01, n_axes=n_axes, initial=1.0)
+        held = np.linspace(0.0, 1.0, n_axes)  # one zero (the first value), the rest not
+        for _ in range(d.span + 1):
+            y = s.step(float(held[0]) if scalar else held)
+        assert s.settled and np.array_equal(np.atleast_1d(y), held)
+        signed = held.copy()
+        signed[0] = -0.0
+        assert signed.tobytes() != held.tobytes()
+        for _ in range(3):
+            y = s.step(-0.0 if scalar else signed)
+            assert s.settled and np.array_equal(np.atleast_1d(y), held)
+        # A real move is still one.
+        moved = held + 0.5
+        y = s.step(float(moved[0]) if scalar else moved)
+        assert not s.settled and np.all((held < y) & (y < moved))
+
+
+def test_holds_shorter_than_a_grown_ring_then_moves():
+    """
+    A short shaper on a ring grown for a long one: rests shorter than the ring, then moves.
+
+    The ring keeps the long shaper's length after the long shaper is replaced, so a short rest
+    leaves rows of the ring that the short shaper reads at the next move (every rest length,
+    at many ring positions): the increment model says what comes out.
+    """
+    short, long_ = pei3(5.0), pei3(2.0)
+    rng = np.random.default_rng(11)
+    levels = [0.0] * 5 + [1.0] * 5 + [0.3] * (long_.span + 5)  # the long shaper's move at 10
+    for _ in range(3):
+        for hold in range(1, long_.span - short.span + 3):
+            # A move, settled one short span later, then held `hold` more steps.
+            levels += [rng.uniform(-1.0, 1.0)] * (short.span + 1 + hold)
+    signal = np.array(levels)[:, None]
+    schedule = {0: short, 8: long_, 12: short}
+    out, s = stream(short, signal, 0.01, schedule=schedule)
+    assert np.abs(out - increment_reference(signal, schedule, signal[0])).max() < 1e-12
