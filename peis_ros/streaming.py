@@ -548,6 +548,13 @@ def shape_signal(shaper, signal, sample_period: float, initial=None,
     ndarray
         The shaped signal, the same shape as ``signal``.
 
+    Raises
+    ------
+    ValueError
+        For a ``signal`` or ``initial`` that is not finite numbers of the right shape
+        (integers beyond the float range included), a bad sample period, discretization or
+        shaper; the message names the argument.
+
     Notes
     -----
     Product shapers are applied factor by factor in cascade (a few taps per factor instead
