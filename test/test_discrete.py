@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
 from peis_ros import sensitivity
-from peis_ros.discrete import DiscreteShaper, discretize, min_sample_rate
+from peis_ros.discrete import combine, DiscreteShaper, discretize, min_sample_rate
 from peis_ros.shapers import ei, ei2, ei3, ImpulseTrain, pei, zv, zvd, ZVFactor
 import pytest
 from scipy import optimize
@@ -368,3 +368,167 @@ def test_absurd_rates_and_frequencies_raise_value_error():
         discretize(train, 1e-300)
     with pytest.raises(ValueError, match='samples'):
         discretize(zv(zeta=0.1, omega_n=1e-300), 1.0)
+
+
+# ------------------------------------------------------------------------------------------
+# Mutants of the 2026-12-20 run (docs/mutation.md): snapping, rounding, the rate message,
+# normalization and combine, each against a hand-derived reference.
+
+def test_snapping_takes_times_within_1e_12_samples_onto_the_sample():
+    # Ts = 1 s: the times are the sample counts, no division noise. Within 1e-12 samples of a
+    # sample (relative to the count above one) an impulse lies on it; beyond, the linear split
+    # puts the fraction phi = t - k on the next sample.
+    for offset, k in ((0.5e-12, 1.0), (0.5e-6, 1e6)):
+        train = ImpulseTrain([0.0, k + offset, 3.0 * k], [0.25, 0.5, 0.25])
+        d = discretize(train, 1.0, 'linear')
+        assert list(d.delays) == [0, int(k), int(3 * k)]
+        np.testing.assert_array_equal(d.weights, [0.25, 0.5, 0.25])
+    for offset, k in ((1.5e-12, 1.0), (1.5e-6, 1e6)):
+        train = ImpulseTrain([0.0, k + offset, 3.0 * k], [0.25, 0.5, 0.25])
+        phi = float(train.times[1]) - k
+        d = discretize(train, 1.0, 'linear')
+        assert list(d.delays) == [0, int(k), int(k) + 1, int(3 * k)]
+        np.testing.assert_allclose(d.weights, [0.25, 0.5 * (1.0 - phi), 0.5 * phi, 0.25],
+                                   rtol=1e-9, atol=0)
+    # 0.3 / 0.1 is 2.9999999999999996 in floats: still the impulse lies on sample 3.
+    d = discretize(ImpulseTrain([0.0, 0.3], [0.5, 0.5]), 0.1, 'linear')
+    assert list(d.delays) == [0, 3] and list(d.weights) == [0.5, 0.5]
+
+
+def test_round_takes_half_a_sample_up_and_linear_keeps_the_source():
+    # The nearest sample, ties up: floor(t / Ts + 0.5) (as test_round_moves_each_impulse...).
+    train = ImpulseTrain([0.0, 2.5, 4.0], [0.25, 0.5, 0.25])
+    d = discretize(train, 1.0, 'round')
+    assert list(d.delays) == [0, 3, 4] and d.source is train
+    assert discretize(train, 1.0, 'linear').source is train
+    shaper = ei(zeta=0.1, omega_n=OMEGA_5HZ)
+    assert discretize(shaper, 0.004).source is shaper  # exact, not a product: linear split
+
+
+def test_an_impulse_exactly_4e9_samples_away_is_taken():
+    # _MAX_SAMPLES inclusive. Ts = 2^-30 s and t = 4e9 Ts are exact in floats.
+    sample_period = 2.0 ** -30
+    far = 4e9 * sample_period
+    d = discretize(ImpulseTrain([0.0, far], [0.5, 0.5]), sample_period, 'round')
+    assert list(d.delays) == [0, 4_000_000_000]
+    beyond = ImpulseTrain([0.0, math.nextafter(far, math.inf)], [0.5, 0.5])
+    with pytest.raises(ValueError, match=r'samples of 9\.31323e-10 s away: the rate or the '
+                                         'mode frequency is absurd$'):
+        discretize(beyond, sample_period, 'round')
+
+
+@pytest.mark.parametrize('spacing, message', [
+    # 1 / 0.00999 = 100.1 Hz: three significant digits up, 101; 9.99 ms (not 10).
+    (0.00999, 'its shortest impulse spacing is 9.99 ms; need >= 101 Hz'),
+    # 1 / 0.0123 = 81.30 Hz: 81.4.
+    (0.0123, 'its shortest impulse spacing is 12.3 ms; need >= 81.4 Hz'),
+    # 1 / 0.01 = 100 Hz exactly: 100 itself, not 101.
+    (0.01, 'its shortest impulse spacing is 10 ms; need >= 100 Hz'),
+])
+def test_too_low_a_rate_for_a_non_product_train_says_exactly_why(spacing, message):
+    train = ImpulseTrain([0.0, spacing, 0.03], [0.25, 0.5, 0.25])
+    with pytest.raises(ValueError, match='^' + re.escape(
+            f'sample rate 50 Hz is too low for this shaper: {message}') + '$'):
+        discretize(train, 1.0 / 50)
+    need_hz = float(message.rsplit(' ', 2)[-2])
+    assert len(discretize(train, 1.0 / need_hz)) >= 3  # the suggested rate works
+
+
+def test_refusals_of_discretize_and_min_sample_rate_say_exactly_why():
+    train = zv(zeta=0.1, omega_n=OMEGA_5HZ)
+    for sample_period, message in [
+            (0.0, 'sample_period=0.0 s must be finite and > 0 (1 / rate in Hz)'),
+            (math.inf, 'sample_period=inf s must be finite and > 0 (1 / rate in Hz)'),
+            ('0.01', "sample_period must be a real number of seconds, got '0.01'"),
+            (True, 'sample_period must be a real number of seconds, got True')]:
+        with pytest.raises(ValueError, match='^' + re.escape(message) + '$'):
+            discretize(train, sample_period)
+    with pytest.raises(ValueError, match='^' + re.escape(
+            "method='nearest' must be one of exact, linear, round") + '$'):
+        discretize(train, 0.01, 'nearest')
+    for function in (discretize, lambda value, *_: min_sample_rate(value)):
+        with pytest.raises(ValueError, match='^' + re.escape(
+                "train must be an ImpulseTrain, got <class 'list'>") + '$'):
+            function([0.0, 1.0], 0.01)
+
+
+def test_normalization_nudges_the_largest_weight_or_says_it_cannot():
+    # 5e-10 too much in all: the largest weight takes it, the others are kept bit for bit (the
+    # smallest, 1e-12, would turn negative).
+    d = DiscreteShaper([0, 1, 2], [1e-12, 0.5, 0.5 + 5e-10], 1.0)
+    assert math.fsum(d.weights) == 1.0
+    assert d.weights[0] == 1e-12 and d.weights[1] == 0.5
+    assert d.weights[2] == pytest.approx(0.5 - 1e-12, abs=1e-16)
+    # Cancelling huge weights: no nudge of the largest (1e17, ulp 16) reaches 1 exactly.
+    with pytest.raises(ValueError, match='^could not make the weights sum to exactly 1$'):
+        DiscreteShaper([0, 1, 2], [1e17, -1e17, 1.0 + 1e-10], 1.0)
+
+
+def test_linear_split_of_impulses_on_samples_has_no_zero_taps():
+    train = ImpulseTrain([0.0, 0.1, 0.25], [0.25, 0.5, 0.25])
+    d = discretize(train, 0.05, 'linear')
+    assert list(d.delays) == [0, 2, 5] and list(d.weights) == [0.25, 0.5, 0.25]
+
+
+def test_combine_convolves_the_modes_taps_and_trains():
+    ts = 1.0 / 200
+    first = pei(2, VTOL, zeta=0.05, omega_n=2.0 * math.pi * 2.0)
+    second = zvd(1, zeta=0.02, omega_n=2.0 * math.pi * 7.0)
+    third = ei(zeta=0.1, omega_n=2.0 * math.pi * 11.0)
+    for method in ('exact', 'linear', 'round'):
+        parts = [discretize(train, ts, method) for train in (first, second, third)]
+        combined = combine([first, second, third], ts, method)
+        kernel = np.convolve(np.convolve(parts[0].impulse_response(),
+                                         parts[1].impulse_response()),
+                             parts[2].impulse_response())
+        np.testing.assert_allclose(combined.impulse_response(), kernel, rtol=0, atol=1e-15)
+        assert math.fsum(combined.weights) == 1.0 and combined.method == method
+        assert combined.sample_period == ts
+        assert combined.source == first.convolve(second).convolve(third)
+        stages = [stage for part in parts for stage in part.stages]
+        assert len(combined.stages) == len(stages)
+        for (d, w), (d_expected, w_expected) in zip(combined.stages, stages):
+            assert np.array_equal(d, d_expected) and np.array_equal(w, w_expected)
+        # Discretized and combined equals combined from the discrete shapers.
+        assert combine(parts, ts, method) == combined
+    exact = combine([first, second], ts)
+    notches = [(w, 0.05) for w in pei_notches(first)] + [(2.0 * math.pi * 7.0, 0.02)]
+    for w, zeta in notches:
+        assert prv(exact.delays, exact.weights, ts, zeta, w) < 1e-9
+    # Mixed methods: 'custom'. A hand-made shaper has no source: the combination has none.
+    assert combine([discretize(first, ts, 'linear'), second], ts).method == 'custom'
+    hand = DiscreteShaper([0, 3], [0.5, 0.5], ts)
+    assert combine([hand, second], ts).source is None
+    assert combine([second, hand], ts).source is None
+    # One shaper is returned as discretized; none is the identity.
+    part = discretize(second, ts)
+    assert combine([part], ts) is part
+    assert combine([second], ts, 'round') == discretize(second, ts, 'round')
+    empty = combine([], ts)
+    assert empty == DiscreteShaper.identity(ts) and empty.method == 'exact'
+    # Pure delays: the zero tap at 0 stays (the first delay is 0), the 1.0 at 5 too.
+    delay = combine([DiscreteShaper([0, 2], [0.0, 1.0], ts),
+                     DiscreteShaper([0, 3], [0.0, 1.0], ts)], ts)
+    assert list(delay.delays) == [0, 5] and list(delay.weights) == [0.0, 1.0]
+    assert delay.method == 'custom'
+
+
+def test_combine_refusals_say_exactly_why():
+    ts = 0.01
+    second = zvd(1, zeta=0.02, omega_n=2.0 * math.pi * 7.0)
+    part = discretize(second, ts)
+    # Made for the same rate within 1e-9: combined.
+    assert combine([part, part], ts * (1.0 + 1e-10)).sample_period == ts * (1.0 + 1e-10)
+    off = ts * (1.0 + 1e-8)
+    for shapers, sample_period, method, message in [
+            ([part], 0.02, 'exact', 'a discrete shaper made for sample_period=0.01 s cannot be '
+                                    'combined at 0.02 s'),
+            ([part], off, 'exact', 'a discrete shaper made for sample_period=0.01 s cannot be '
+                                   f'combined at {off!r} s'),
+            ([second, 3], ts, 'exact', 'combine takes ImpulseTrains or DiscreteShapers, got '
+                                       "<class 'int'>"),
+            ([second], ts, 'nearest', "method='nearest' must be one of exact, linear, round"),
+            ([second], 0.0, 'exact', 'sample_period=0.0 s must be finite and > 0 '
+                                     '(1 / rate in Hz)')]:
+        with pytest.raises(ValueError, match='^' + re.escape(message) + '$'):
+            combine(shapers, sample_period, method)
