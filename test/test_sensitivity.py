@@ -1,13 +1,14 @@
 """Tests of peis_ros.sensitivity against closed forms and independent simulations."""
 
 import math
+import re
 
 from hypothesis import example, given, reject, settings, strategies as st
 import numpy as np
 from peis_ros import sensitivity, shapers
 from peis_ros.shapers import ImpulseTrain
 import pytest
-from scipy import integrate
+from scipy import integrate, optimize
 
 WN = 2.0 * math.pi * 3.0
 
@@ -226,11 +227,13 @@ def test_robustness_function_matches_a_simulation(shaper):
         pytest.approx(expected, rel=1e-3)
 
 
-def _measured_width(train, zeta, vtol, lo, hi, points=50000):
+def _measured_width(train, zeta, vtol, lo, hi, points=50000, around=None):
     """
     Return the width of {r in [lo, hi]: V(r) <= vtol} and its resolution.
 
-    V from its definition, on a grid of ``points``; the resolution is two grid steps.
+    V from its definition, on a grid of ``points``; the resolution is two grid steps. With
+    ``around`` (a ratio), only the run of grid points with V <= vtol (1 + 1e-6) that holds it
+    counts: the contiguous band (hump tops at vtol, rounded a hair above it, do not end it).
     """
     step = (hi - lo) / points
     r = lo + step * (np.arange(points) + 0.5)
@@ -239,12 +242,24 @@ def _measured_width(train, zeta, vtol, lo, hi, points=50000):
     terms = train.amplitudes * np.exp(zeta * w[:, None] * t) * \
         np.exp(1j * w[:, None] * math.sqrt(1 - zeta ** 2) * t)
     v = np.exp(-zeta * w * t[-1]) * np.abs(terms.sum(axis=1))
-    return step * np.count_nonzero(v <= vtol), 2 * step
+    if around is None:
+        return step * np.count_nonzero(v <= vtol), 2 * step
+    inside = v <= vtol * (1 + 1e-6)
+    i = int(np.argmin(np.abs(r - around)))
+    assert inside[i]
+    outside = np.flatnonzero(~inside)
+    below, above = outside[outside < i], outside[outside > i]
+    first = below[-1] + 1 if below.size else 0
+    last = above[0] - 1 if above.size else points - 1
+    return step * (last - first + 1), 2 * step
 
 
 @settings(max_examples=30, deadline=None)
 @given(zeta=st.floats(0.0, 0.3), vtol=st.floats(0.005, 0.1), humps=st.sampled_from([1, 2]))
 @example(zeta=0.3, vtol=0.0996094, humps=2)  # above the two-hump limit (0.0994) there
+# V rises 3.8e-4 above vtol just past the band's upper edge (3.92) and falls below it again:
+# the band ends there; a count of every V <= vtol near the band measured 0.014 more.
+@example(zeta=0.20321566390918266, vtol=0.07303507272121408, humps=2)
 def test_exact_design_band_contains_every_notch(zeta, vtol, humps):
     try:
         train = shapers.pei(humps, vtol, zeta=zeta, omega_n=WN)
@@ -257,9 +272,11 @@ def test_exact_design_band_contains_every_notch(zeta, vtol, humps):
     assert lo < 1 / (1 + eps) and 1 / (1 - eps) < hi
     width = sensitivity.insensitivity(train, zeta, WN, vtol)
     assert width == pytest.approx(hi - lo, rel=1e-12)
-    # Against a direct measurement of the band (not its edges' difference: its definition).
+    # Against a direct measurement of the band (not its edges' difference: its definition),
+    # the run of V <= vtol holding ratio 1 (a notch of PEI2, PEI1's hump top at vtol).
     # (The band looks no further than 100 x omega_n, its max_ratio.)
-    measured, resolution = _measured_width(train, zeta, vtol, lo - 0.05, min(hi + 0.05, 100.0))
+    measured, resolution = _measured_width(train, zeta, vtol, lo - 0.05, min(hi + 0.05, 100.0),
+                                           around=1.0)
     assert width == pytest.approx(measured, abs=resolution)
     assert width > 1 / (1 - eps) - 1 / (1 + eps)
     # V <= vtol on the whole band: the humps at vtol do not split it.
@@ -332,3 +349,237 @@ def test_tolerable_bands_stop_at_max_ratio():
     edge = 2.0 / math.pi * math.acos(0.99)
     bands = sensitivity.tolerable_bands(zv, 0.0, WN, 0.99, hump_margin=0.02, max_ratio=3.5)
     np.testing.assert_allclose(bands, [(edge, 2.0 - edge), (2.0 + edge, 3.5)], rtol=1e-9)
+
+
+# ------------------------------------------------------------------------------------------
+# Mutants of the 2026-12-20 run (docs/mutation.md). The references are closed forms: an
+# undamped two-impulse train [0, T] with amplitudes (a, 1 - a) has V(r) = |a + (1 - a) e^{i r
+# wn T}| (|cos(pi r / (2 r0))| for a = 1/2, notches at r0, 3 r0, ...), and V of a convolution
+# is the product of the factors' V.
+
+def _zv_at(r0, a=0.5):
+    """Undamped two-impulse train with its first notch at ratio ``r0`` (of WN)."""
+    return ImpulseTrain([0.0, math.pi / (r0 * WN)], [a, 1.0 - a])
+
+
+def _v_zv(r, r0):
+    """Closed-form V of ``_zv_at(r0)``."""
+    return abs(math.cos(math.pi * r / (2.0 * r0)))
+
+
+def _zv_band(r0, vtol):
+    """Closed-form band of ``_zv_at(r0)`` around its first notch: |cos| <= vtol."""
+    half = 2.0 * math.asin(vtol) / math.pi
+    return r0 * (1.0 - half), r0 * (1.0 + half)
+
+
+def _root(f, a, b):
+    return optimize.brentq(f, a, b, xtol=1e-15)
+
+
+def test_bands_start_at_ratio_1_even_beside_a_deeper_notch():
+    # Notches at 0.6 and 1.8; V(1) = |cos(pi / 1.2)| = 0.866 <= vtol: the band holding 1 (and
+    # 0.6), not the one around 1.8 (where V(2) = 0.5).
+    train, vtol = _zv_at(0.6), 0.9
+    edge = 1.2 / math.pi * math.acos(vtol)
+    expected = (edge, 1.2 - edge)
+    np.testing.assert_allclose(sensitivity.tolerable_bands(train, 0.0, WN, vtol, 0.05),
+                               [expected], rtol=1e-9)
+    np.testing.assert_allclose(sensitivity.tolerable_band(train, 0.0, WN, vtol), expected,
+                               rtol=1e-9)
+
+
+def test_no_notch_on_half_to_twice_omega_n_means_no_band():
+    # Notch at 2.5 only: V falls monotonically on [0.5, 2] to V(2) = |cos(0.4 pi)| = 0.31.
+    train = _zv_at(2.5)
+    assert sensitivity.tolerable_band(train, 0.0, WN, 0.05) is None
+    assert sensitivity.insensitivity(train, 0.0, WN, 0.05) == 0.0
+    assert sensitivity.tolerable_bands(train, 0.0, WN, 0.05) == []
+    # A notch at 2 - 0.0006 is on [0.5, 2]: its band, in closed form.
+    np.testing.assert_allclose(sensitivity.tolerable_band(_zv_at(1.9994), 0.0, WN, 0.05),
+                               _zv_band(1.9994, 0.05), rtol=1e-9)
+    # V >= 0.055 everywhere (unequal amplitudes: the notch at 1 is |2a - 1| deep): no band,
+    # though V(1) is within (1 + hump_margin) vtol.
+    shallow = _zv_at(1.0, a=0.5275)
+    assert sensitivity.residual_vibration(shallow, 0.0, WN) == pytest.approx(0.055, rel=1e-9)
+    assert sensitivity.tolerable_bands(shallow, 0.0, WN, 0.05) == []
+    assert sensitivity.tolerable_band(shallow, 0.0, WN, 0.05) is None
+
+
+def test_band_of_the_notch_nearest_to_omega_n():
+    # V(1) = 0.31 above vtol; notches at 0.6 (0.4 away), 1.3 (0.3 away), 1.8: the band around 1.3.
+    train = _zv_at(0.6).convolve(_zv_at(1.3))
+    vtol = 0.05
+
+    def v(r):
+        return _v_zv(r, 0.6) * _v_zv(r, 1.3) - vtol
+
+    lo, hi = sensitivity.tolerable_band(train, 0.0, WN, vtol)
+    assert lo == pytest.approx(_root(v, 1.2, 1.3), abs=1e-11)
+    assert hi == pytest.approx(_root(v, 1.3, 1.4), abs=1e-11)
+
+
+@pytest.mark.parametrize('lo', [0.9995, 0.9985])
+def test_band_edge_within_a_step_or_two_of_omega_n(lo):
+    # The lower edge half a step and 1.5 steps (of the walk's 1e-3) below ratio 1.
+    vtol = 0.05
+    r0 = lo / (1.0 - 2.0 * math.asin(vtol) / math.pi)
+    band = sensitivity.tolerable_band(_zv_at(r0), 0.0, WN, vtol)
+    np.testing.assert_allclose(band, _zv_band(r0, vtol), rtol=1e-11)
+    assert band[0] == pytest.approx(lo, abs=1e-11)
+
+
+def test_band_edge_past_a_hump_top_a_hair_above_vtol():
+    # Product of undamped ZVs notching 1 / (1 + eps) and 1 / (1 - eps): V(r) =
+    # |cos(pi r (1 + eps) / 2) cos(pi r (1 - eps) / 2)|, rising through ratio 1 to a hump top
+    # near 1.05. With vtol 5e-7 below V(1), ratio 1 is within vtol (1 + 1e-6): its band ends
+    # above 1 where V crosses that top, below 1 where V crosses vtol (past the notch at 5/6).
+    eps = 0.2
+    train = _zv_at(1.0 / (1.0 + eps)).convolve(_zv_at(1.0 / (1.0 - eps)))
+
+    def v(r):
+        return _v_zv(r, 1.0 / (1.0 + eps)) * _v_zv(r, 1.0 / (1.0 - eps))
+
+    vtol = v(1.0) / (1.0 + 5e-7)
+    lo, hi = sensitivity.tolerable_band(train, 0.0, WN, vtol)
+    assert lo == pytest.approx(_root(lambda r: v(r) - vtol, 0.7, 1.0 / (1.0 + eps)), abs=1e-12)
+    assert hi == pytest.approx(_root(lambda r: v(r) - vtol * (1.0 + 1e-6), 1.0, 1.001),
+                               abs=1e-12)
+
+
+def test_tolerable_band_stops_at_max_ratio():
+    # A band reaching max_ratio ends at the walk's last point below it (1 + 50 steps of 1e-3,
+    # 1.05 in floats), its lower edge as without the limit.
+    zvdd = shapers.zvd(2, zeta=0.0, omega_n=WN)
+    lo, hi = sensitivity.tolerable_band(zvdd, 0.0, WN, 0.05)
+    assert sensitivity.tolerable_band(zvdd, 0.0, WN, 0.05, max_ratio=1.05) == \
+        pytest.approx((lo, 1.05), abs=1e-12)
+
+
+def test_tolerable_bands_walk_ends_and_default_max_ratio():
+    # Undamped ZV at vtol 1 - 1e-13: V <= 1 < (1 + hump_margin) vtol, so the walk goes to both
+    # ends, 1 - 999 steps = 0.001 and max_ratio, and V <= vtol on all of it (V > vtol only
+    # within 3e-7 of r = 0): one band, from the walk's lower end.
+    zv = shapers.zv(zeta=0.0, omega_n=WN)
+    np.testing.assert_allclose(
+        sensitivity.tolerable_bands(zv, 0.0, WN, 1.0 - 1e-13, max_ratio=1.5005),
+        [(0.001, 1.5)], rtol=1e-12)
+    # At vtol 0.99 (hump_margin 0.02) the bands are where |cos(pi r / 2)| <= 0.99, up to
+    # the default max_ratio 100: 50 of them, the last ending before 100.
+    edge = 2.0 / math.pi * math.acos(0.99)
+    expected = [(2.0 * k + edge, 2.0 * k + 2.0 - edge) for k in range(50)]
+    np.testing.assert_allclose(sensitivity.tolerable_bands(zv, 0.0, WN, 0.99, hump_margin=0.02),
+                               expected, rtol=1e-9)
+
+
+def test_insensitivity_sum_of_bands_uses_its_hump_margin():
+    # A hump between 1.25 and 2.25 vtol ends the band at the default hump_margin (0.25), not at
+    # 1.0: then both bands count. Widths measured on a dense grid of V.
+    zeta, vtol = 0.0, 0.05
+    design = shapers.pei_parameters(zeta, vtol, 1)
+    high = shapers.pei_from_perturbations(1, design.eps * 1.3, zeta=zeta, omega_n=WN)
+    [(a, b)] = sensitivity.tolerable_bands(high, zeta, WN, vtol)
+    measured, resolution = _measured_width(high, zeta, vtol, a - 0.05, b)
+    assert sensitivity.insensitivity(high, zeta, WN, vtol, 'sum_of_bands') == \
+        pytest.approx(measured, abs=resolution)
+    (_, _), (c, d) = sensitivity.tolerable_bands(high, zeta, WN, vtol, hump_margin=1.0)
+    both, resolution = _measured_width(high, zeta, vtol, a - 0.05, d + 0.05)
+    assert sensitivity.insensitivity(high, zeta, WN, vtol, 'sum_of_bands', 1.0) == \
+        pytest.approx(both, abs=resolution)
+    assert both > measured + 0.1
+    with pytest.raises(ValueError, match='^' + re.escape(
+            "definition='other' must be one of contiguous, sum_of_bands") + '$'):
+        sensitivity.insensitivity(high, zeta, WN, vtol, 'other')
+
+
+def _highest(v, lo, hi):
+    """Return the largest of ``v`` on [lo, hi]: a dense grid, every local maximum refined."""
+    r = np.linspace(lo, hi, 100001)
+    values = np.array([v(x) for x in r])
+    best = (float(values.max()), float(r[values.argmax()]))
+    for i in np.flatnonzero((values[1:-1] >= values[:-2]) & (values[1:-1] >= values[2:])) + 1:
+        res = optimize.minimize_scalar(lambda x: -v(x), bounds=(r[i - 1], r[i + 1]),
+                                       method='bounded', options={'xatol': 1e-12})
+        best = max(best, (-res.fun, res.x))
+    return best
+
+
+@pytest.mark.parametrize('r2, lo, hi', [
+    (1.2, 0.9, 2.5),   # a low hump (0.02) before the highest (0.87 near 2)
+    (1.5, 0.95, 1.45),  # one hump of 0.1 between the notches at 1 and 1.5
+    (1.3, 0.2, 40.0),  # 50 humps, the highest (1 at r = 26) between samples
+])
+def test_worst_vibration_finds_the_highest_hump_top(r2, lo, hi):
+    train = _zv_at(1.0).convolve(_zv_at(r2))
+
+    def v(r):
+        return _v_zv(r, 1.0) * _v_zv(r, r2)
+
+    expected, _ = _highest(v, lo, hi)
+    worst, ratio = sensitivity.worst_vibration(train, 0.0, WN, lo, hi)
+    assert worst == pytest.approx(expected, abs=1e-12)
+    assert v(ratio) == pytest.approx(worst, abs=1e-15)  # (one of them, where tops tie)
+
+
+def test_worst_vibration_at_an_end_and_its_refusals():
+    # Undamped ZVD: V = cos^2(pi r / 2), rising on [1, 1.5]: the top is the end, 1/2.
+    zvd = shapers.zvd(1, zeta=0.0, omega_n=WN)
+    worst, ratio = sensitivity.worst_vibration(zvd, 0.0, WN, 1.0, 1.5)
+    assert ratio == 1.5 and worst == pytest.approx(0.5, abs=1e-15)
+    worst, ratio = sensitivity.worst_vibration(zvd, 0.0, WN, 1.5, 1.5)  # lo == hi
+    assert ratio == 1.5 and worst == pytest.approx(0.5, abs=1e-15)
+    for lo, hi in ((0.0, 1.0), (-1.0, 1.0), (1.2, 1.1)):
+        with pytest.raises(ValueError, match='^' + re.escape(
+                f'need 0 < lo <= hi, got lo={lo!r}, hi={hi!r}') + '$'):
+            sensitivity.worst_vibration(zvd, 0.0, WN, lo, hi)
+
+
+@pytest.mark.parametrize('omega_n', [0.0, -1.0, math.inf])
+def test_every_function_of_a_mode_refuses_a_bad_omega_n(omega_n):
+    zv = shapers.zv(zeta=0.0, omega_n=WN)
+    message = '^' + re.escape(f'omega_n={omega_n!r} rad/s must be finite and > 0') + '$'
+    for call in (lambda: sensitivity.sensitivity_curve(zv, 0.0, omega_n, [1.0]),
+                 # (the mode is checked before the interval: lo = 0 is refused too)
+                 lambda: sensitivity.worst_vibration(zv, 0.0, omega_n, 0.0, 1.5),
+                 lambda: sensitivity.step_response(zv, 0.0, omega_n, [0.0, 1.0])):
+        with pytest.raises(ValueError, match=message):
+            call()
+    # Any positive omega_n is a mode, below 1 rad/s too.
+    assert sensitivity.sensitivity_curve(shapers.zv(zeta=0.0, omega_n=0.5), 0.0, 0.5, 1.0) \
+        < 1e-15
+
+
+def test_step_response_default_ratio_and_shape():
+    zvd = shapers.zvd(1, zeta=0.1, omega_n=WN)
+    t = np.linspace(0.0, 0.5, 12).reshape(3, 4)
+    y = sensitivity.step_response(zvd, 0.1, WN, t)
+    assert y.shape == (3, 4)
+    np.testing.assert_array_equal(y, sensitivity.step_response(zvd, 0.1, WN, t, ratio=1.0))
+    assert np.abs(y - sensitivity.step_response(zvd, 0.1, WN, t, ratio=2.0)).max() > 0.1
+
+
+def test_float32_inputs_are_computed_in_float64():
+    # A shaper or frequencies given in float32 give the V (and step response) of the same
+    # numbers in float64 (numpy 2 keeps float32 * a Python float in float32).
+    class Taps:
+        times = np.array([0.0, 0.0137, 0.0291, 0.05], np.float32)
+        weights = np.array([0.2, 0.3, 0.3, 0.2], np.float32)
+
+    exact = ImpulseTrain(Taps.times.astype(float), Taps.weights.astype(float) /
+                         math.fsum(Taps.weights.astype(float)))
+    scale = math.fsum(Taps.weights.astype(float))
+    omega = np.linspace(5.0, 200.0, 40).astype(np.float32)
+    np.testing.assert_allclose(sensitivity.residual_vibration(Taps(), 0.1, omega),
+                               scale * sensitivity.residual_vibration(exact, 0.1,
+                                                                      omega.astype(float)),
+                               rtol=1e-13, atol=1e-15)
+    ratios = omega / np.float32(WN)
+    np.testing.assert_allclose(sensitivity.sensitivity_curve(exact, 0.1, WN, ratios),
+                               sensitivity.sensitivity_curve(exact, 0.1, WN,
+                                                             ratios.astype(float)),
+                               rtol=1e-13, atol=1e-15)
+    t = np.linspace(0.0, 0.2, 50)
+    np.testing.assert_allclose(sensitivity.step_response(Taps(), 0.1, WN, t),
+                               scale * sensitivity.step_response(exact, 0.1, WN, t),
+                               rtol=1e-13, atol=1e-15)
+    assert type(sensitivity.residual_vibration(exact, 0.1, WN)) is float
