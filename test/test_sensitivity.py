@@ -417,6 +417,18 @@ def test_band_of_the_notch_nearest_to_omega_n():
     lo, hi = sensitivity.tolerable_band(train, 0.0, WN, vtol)
     assert lo == pytest.approx(_root(v, 1.2, 1.3), abs=1e-11)
     assert hi == pytest.approx(_root(v, 1.3, 1.4), abs=1e-11)
+    # The nearest notch, not the nearest point within vtol: a notch at 0.8 (0.2 away) and a
+    # double one at 1.21 (0.21 away), whose wide dip comes within vtol = 0.02 at 1.05.
+    train = _zv_at(0.8).convolve(_zv_at(1.21)).convolve(_zv_at(1.21))
+    vtol = 0.02
+
+    def v(r):
+        return _v_zv(r, 0.8) * _v_zv(r, 1.21) ** 2 - vtol
+
+    assert v(1.0) > 0.0 and v(1.06) < 0.0
+    lo, hi = sensitivity.tolerable_band(train, 0.0, WN, vtol)
+    assert lo == pytest.approx(_root(v, 0.7, 0.8), abs=1e-11)
+    assert hi == pytest.approx(_root(v, 0.8, 0.9), abs=1e-11)
 
 
 @pytest.mark.parametrize('lo', [0.9995, 0.9985])
