@@ -209,22 +209,29 @@ def test_robustness_function_ranks_pei_below_zvd():
         sensitivity.robustness_function(ImpulseTrain.identity(), zeta, WN)
 
 
-@pytest.mark.parametrize('shaper', ['pei2', 'zvd'])
+@pytest.mark.parametrize('shaper', ['pei2', 'zvd', 'long'])
 def test_robustness_function_matches_a_simulation(shaper):
     # R from an independent ODE simulation (solve_ivp) of the shaped and the unshaped step,
-    # integrated by trapezoids over [0, t_N]: deflection = response - command.
+    # integrated by trapezoids over [0, t_N]: deflection = response - command. 'long': three
+    # impulses, the last 10 periods after the second (a piece of many periods).
     zeta, ratio = 0.05, 1.15
-    train = shapers.pei(2, 0.05, zeta=zeta, omega_n=WN) if shaper == 'pei2' else \
-        shapers.zvd(1, zeta=zeta, omega_n=WN)
-    t = np.linspace(0.0, train.duration, 20001)
-    y, _ = simulated_step_response(train, zeta, WN * ratio, t)
-    y0, _ = simulated_step_response(ImpulseTrain.identity(), zeta, WN * ratio, t)
-    command = np.array([train.amplitudes[train.times <= x].sum() for x in t])
-    expected = np.trapezoid((y - command) ** 2, t) / np.trapezoid((y0 - 1.0) ** 2, t) \
-        if hasattr(np, 'trapezoid') else \
-        np.trapz((y - command) ** 2, t) / np.trapz((y0 - 1.0) ** 2, t)
+    period = 2.0 * math.pi / WN
+    train = {'pei2': lambda: shapers.pei(2, 0.05, zeta=zeta, omega_n=WN),
+             'zvd': lambda: shapers.zvd(1, zeta=zeta, omega_n=WN),
+             'long': lambda: ImpulseTrain([0.0, 0.5 * period, 10.5 * period],
+                                          [0.3, 0.3, 0.4])}[shaper]()
+    # By trapezoids piece by piece between impulse times (across a jump of the command they
+    # would err by O(step)), 20001 points in all.
+    trapezoid = getattr(np, 'trapezoid', None) or np.trapz
+    shaped = unshaped = 0.0
+    for k in range(len(train) - 1):
+        t = np.linspace(train.times[k], train.times[k + 1], 20001 // (len(train) - 1))
+        y, _ = simulated_step_response(train, zeta, WN * ratio, t)
+        y0, _ = simulated_step_response(ImpulseTrain.identity(), zeta, WN * ratio, t)
+        shaped += trapezoid((y - train.amplitudes[:k + 1].sum()) ** 2, t)
+        unshaped += trapezoid((y0 - 1.0) ** 2, t)
     assert sensitivity.robustness_function(train, zeta, WN, ratio) == \
-        pytest.approx(expected, rel=1e-3)
+        pytest.approx(shaped / unshaped, rel=1e-4)
 
 
 def _measured_width(train, zeta, vtol, lo, hi, points=50000, around=None):
