@@ -201,8 +201,11 @@ def constrained_peaks(humps, peaks):
 
 @pytest.mark.parametrize('humps', [1, 2, 3])
 @pytest.mark.parametrize('zeta, vtol', [(0.0, 0.05), (0.1, 0.05), (0.05, 0.01), (0.1, 0.03),
-                                        (0.3, 0.001), (0.2, 0.02)])
+                                        (0.3, 0.001), (0.2, 0.02), (0.0, 0.3), (0.1, 0.15)])
 def test_exact_design_sets_humps_to_vtol(humps, zeta, vtol):
+    # (0.0, 0.3) and (0.1, 0.15): far outside the fits' region, so the solvers start far off
+    # (issue 17's mutation run): two humps, a Newton step leaves the bracket and the scalar
+    # solver bisects; three humps, the damped Newton halves its first steps.
     params = shapers.pei_parameters(zeta, vtol, humps)
     train = shapers.pei(humps, vtol, zeta=zeta, omega_n=WN)
     peaks = hump_peaks(train, zeta, humps, params)
@@ -211,6 +214,27 @@ def test_exact_design_sets_humps_to_vtol(humps, zeta, vtol):
         # Two humps sit at vtol, the third below it.
         at_vtol = [p for p in peaks if abs(p - vtol) <= 1e-6 * vtol]
         assert len(at_vtol) >= 2, peaks
+    else:
+        assert constrained_peaks(humps, peaks)[0] == pytest.approx(vtol, rel=1e-6)
+
+
+@pytest.mark.parametrize('humps, zeta, vtol', [(2, 0.0, 0.3), (2, 0.0, 0.45), (3, 0.0, 0.2),
+                                               (3, 0.4, 0.005), (3, 0.5, 0.004)])
+def test_the_cold_solver_alone_sets_the_humps_to_vtol(humps, zeta, vtol):
+    # A design is the cold solver's, polished by the warm Newton, which reaches the same
+    # design from anywhere near it: so a cold solver gone wrong but near still passes through
+    # pei_parameters (issue 17's mutation run). The cold solver is also the reference the
+    # warm path is checked against (test_pei_warm): it must be exact by itself. These points
+    # make it work hard: two humps, the fit's start is far off and the scalar solver bisects
+    # (0.3: once, 0.45: twice); three humps, the damped Newton halves its steps (0.0, 0.2), or
+    # gives up on the upper pair and designs with the lower and upper (0.4) or the lower two
+    # (0.5, near the limit).
+    params = pei_core._cold_exact(humps, zeta, vtol)
+    train = shapers.pei_from_perturbations(humps, *params, zeta=zeta, omega_n=WN)
+    peaks = hump_peaks(train, zeta, humps, params)
+    assert max(peaks) == pytest.approx(vtol, rel=1e-6)
+    if humps == 3:
+        assert len([p for p in peaks if abs(p - vtol) <= 1e-6 * vtol]) >= 2, peaks
     else:
         assert constrained_peaks(humps, peaks)[0] == pytest.approx(vtol, rel=1e-6)
 
@@ -247,6 +271,30 @@ def test_exact_design_refuses_unreachable_vtol_naming_a_real_limit(humps, vtol):
         shapers.pei_parameters(0.1, limit * 1.01, humps)
 
 
+@pytest.mark.parametrize('zeta, at_limit', [(0.0, (1, 2)), (0.5, (0, 1)), (0.7, (0, 1))])
+def test_pei3_limit_is_real_whichever_humps_bind_there(zeta, at_limit):
+    # The three-hump limit is the design with delta at PERTURBATION_MAX; which humps bind it
+    # depends on zeta: the upper two at light damping, the lower two past zeta ~ 0.4 (there
+    # the upper pair's design at the cap has its lower hump above them, and the pair (0, 2)
+    # its middle one). 0.1 % below it a design exists, its pair at vtol, delta near the cap;
+    # 0.1 % above it the refusal names it.
+    limit = pei_core._pei_limit(3, zeta)
+    vtol = limit * 0.999
+    params = shapers.pei_parameters(zeta, vtol, 3)
+    peaks = hump_peaks(shapers.pei(3, vtol, zeta=zeta, omega_n=WN), zeta, 3, params)
+    assert [abs(peaks[j] - vtol) <= 1e-6 * vtol for j in range(3)] == [
+        j in at_limit for j in range(3)], peaks
+    assert 0.94 < params.delta < shapers.PERTURBATION_MAX
+    pei_core._forget()
+    vtol = limit * 1.001
+    with pytest.raises(ValueError) as err:
+        shapers.pei_parameters(zeta, vtol, 3)
+    assert str(err.value) == (
+        f'vtol={vtol:g}: 3-hump PEI has no solution above vtol={limit:.3g} at zeta={zeta:g} '
+        f'(its perturbation would pass {shapers.PERTURBATION_MAX:g}); lower vtol or use fewer '
+        'humps')
+
+
 domain = {'zeta': st.floats(0.0, 0.5), 'vtol': st.floats(0.001, 0.2),
           'humps': st.sampled_from([1, 2, 3])}
 
@@ -278,6 +326,34 @@ def test_exact_design_never_exceeds_vtol(zeta, vtol, humps):
     assert max(peaks) <= vtol * (1 + 1e-6)
     assert max(peaks) >= vtol * (1 - 1e-6)
     assert np.all(prv(train, zeta, notches(humps, params)) < 1e-9)
+
+
+# A start from which no binding's Newton solve can begin (eps > delta), so the three-hump
+# design falls back to its continuation from the middle of the fit region.
+FAILING_PEI3_START = (0.5, 0.4)
+
+
+@pytest.mark.parametrize('zeta, vtol', [(0.0, 0.05), (0.1, 0.05), (0.3, 0.01), (0.0, 0.2),
+                                        (1 / 3, 0.015), (0.4, 0.005)])
+def test_pei3_continuation_designs_where_the_first_solve_fails(zeta, vtol, monkeypatch):
+    # The continuation runs only when the first solve fails below the limit. Unforced that
+    # happens nowhere in bench/scan_pei_design.py's grid, and only at scattered points near
+    # vtol 0.80 at zeta 0 (issue 17's mutation run: the first solve's start is good almost
+    # everywhere): so the first solve is made to fail, and the continuation alone must design
+    # every point. (0.4, 0.005) binds the lower and upper humps, the others the upper two.
+    expected = shapers.pei_parameters(zeta, vtol, 3)
+    pei_core._forget()
+    assert pei_core._solve_pei3(zeta, vtol, FAILING_PEI3_START) is None
+    monkeypatch.setattr(pei_core, '_pei3_start', lambda zeta, vtol: FAILING_PEI3_START)
+    params = shapers.pei_parameters(zeta, vtol, 3)
+    train = shapers.pei(3, vtol, zeta=zeta, omega_n=WN)
+    peaks = hump_peaks(train, zeta, 3, params)
+    assert max(peaks) == pytest.approx(vtol, rel=1e-6)
+    assert len([p for p in peaks if abs(p - vtol) <= 1e-6 * vtol]) >= 2, peaks
+    assert np.all(prv(train, zeta, notches(3, params)) < 1e-9)
+    assert params.eps < params.delta < shapers.PERTURBATION_MAX
+    # The same design as the first solve's (the same conditions, the same binding humps).
+    assert params == pytest.approx(expected, rel=1e-9)
 
 
 # Damping ratios people type (thirds, sixths, ninths, tenths): floating-point ties likeliest.
