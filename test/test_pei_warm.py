@@ -95,6 +95,32 @@ def test_warm_design_is_the_cold_design(humps, zeta, vtol, cold_evaluations):
         assert max(independent) <= new_vtol * (1 + 1e-6)
 
 
+@pytest.mark.parametrize('humps, zeta, vtol, binding', [(2, 0.5, 0.01, (0,)),
+                                                        (3, 0.38, 0.006, (0, 2)),
+                                                        (3, 0.5, 0.002, (0, 1))])
+def test_designs_bound_by_other_humps_are_kept_and_retuned_warm(humps, zeta, vtol, binding,
+                                                                cold_evaluations):
+    # With heavy damping the lower hump binds (two humps), or a pair other than the paper's
+    # upper two (three): the cold design is kept with the humps that bind it (those at vtol
+    # by an independent search), and a retune from it is warm and equals the cold design.
+    params = pei._design_exact(humps, zeta, vtol)
+    kept = pei._WARM_STARTS.nearest(humps, zeta, vtol)
+    assert kept is not None and kept.params == params and kept.binding == binding
+    train = make_shaper('pei', zeta=zeta, omega_n=WN, humps=humps, vtol=vtol)
+    notches = sorted(1.0 / c for c in pei._factor_scales(humps, params))
+    peaks = _independent_peaks(train, zeta, notches)
+    assert [j for j, peak in enumerate(peaks) if abs(peak - vtol) <= 1e-6 * vtol] == list(binding)
+    new_zeta = zeta * 1.01
+    cold = pei._cold_exact(humps, new_zeta, vtol)
+    before = dict(pei._WARM_STATS)
+    del cold_evaluations[:]
+    warm = pei._design_exact(humps, new_zeta, vtol)
+    assert pei._WARM_STATS['warm'] == before['warm'] + 1 and cold_evaluations == []
+    assert warm.eps == pytest.approx(cold.eps, rel=0, abs=1e-12)
+    if humps == 3:
+        assert warm.delta == pytest.approx(cold.delta, rel=0, abs=1e-12)
+
+
 @pytest.mark.parametrize('humps', [2, 3])
 def test_a_slider_sweep_designs_warm_and_exactly(humps, cold_evaluations):
     # A zeta slider dragged across the domain, then a vtol slider: after the first design
