@@ -72,6 +72,12 @@ def _fit(humps, zeta, vtol):
     return PEIParameters(_dot(_PEI3_P, phi), _dot(_PEI3_Q, phi))
 
 
+# Where an end cell's bracket starts: this fraction of the cell inside the notch.
+_END_CELL = 1e-6
+# Grid points per unit of normalized frequency in a wide hump (_hump_grid).
+_GRID_DENSITY = 32
+
+
 class _ProductPRV:
     """
     Residual vibration of a product of ZV factors in normalized frequency wr = w / wn.
@@ -161,29 +167,61 @@ class _ProductPRV:
         Global peak (value, wr) of V on each interval between neighbouring ``notches``.
 
         A hump can hold more than one local maximum (wide outer humps do), so every local
-        maximum found on a grid is refined (root of d log V / d wr) and the largest is kept.
+        maximum found on a grid (``_hump_grid``) is refined (root of d log V / d wr) and the
+        largest is kept.
+
+        V is zero at the notches, so a slope already falling at the first grid point of a
+        hump (still rising at the last) brackets a maximum in the end cell, between the
+        notch and that point: refined too.
         """
-        n = self.GRID
-        lo = np.asarray(notches[:-1])[:, None]
-        hi = np.asarray(notches[1:])[:, None]
-        w = lo + (hi - lo) * (np.arange(1, n) / n)
-        values, slopes = self._grid(w.ravel())
-        values = values.reshape(w.shape)
-        slopes = slopes.reshape(w.shape)
+        grids = [_hump_grid(a, b) for a, b in zip(notches[:-1], notches[1:])]
+        values, slopes = self._grid(np.concatenate(grids))
         result = []
-        for wi, vi, gi in zip(w, values, slopes):
+        start = 0
+        for a, b, wi in zip(notches[:-1], notches[1:], grids):
+            vi, gi = values[start:start + wi.size], slopes[start:start + wi.size]
+            start += wi.size
             i = int(np.argmax(vi))
             best = (float(vi[i]), float(wi[i]))
             rising = (gi[:-1] > 0.0) & (gi[1:] <= 0.0)
             # Only maxima that could be the largest are worth refining.
             candidates = rising & (np.maximum(vi[:-1], vi[1:]) >= 0.5 * best[0])
-            for i in np.flatnonzero(candidates):
-                peak = self._refine(float(wi[i]), float(wi[i + 1]))
+            cells = [(float(wi[i]), float(wi[i + 1])) for i in np.flatnonzero(candidates)]
+            # The end cells, from just inside the notch (where V's slope is +-1 / distance).
+            if gi[0] <= 0.0:
+                cells.append((float(a + _END_CELL * (wi[0] - a)), float(wi[0])))
+            if gi[-1] > 0.0:
+                cells.append((float(wi[-1]), float(b - _END_CELL * (b - wi[-1]))))
+            for cell in cells:
+                peak = self._refine(*cell)
                 value = self.value(peak)
                 if value >= best[0]:
                     best = (value, peak)
             result.append(best)
         return result
+
+
+def _hump_grid(lo, hi):
+    """
+    Return the grid points inside the hump (lo, hi) where its maxima are looked for.
+
+    ``_ProductPRV.GRID - 1`` points, evenly spaced; more in a hump wider than
+    ``GRID / _GRID_DENSITY`` (at most 1 / _GRID_DENSITY apart). A factor's lobes are about
+    one unit of wr wide, and near the cap a hump is many lobes wide: one hump at eps 0.95
+    spans wr 0.51 to 20, the upper one of three at delta 0.949 wr 1.3 to 19.6. With 31 points
+    there (0.6 apart), the search took a grid point for the maximum: 7 % low for one hump
+    at eps 0.95, zeta 0.1 (the maximum 0.7232 at wr 0.996, before the first grid point), 3 %
+    for three humps at (0.236, 0.949), zeta 0.2 (a lobe between two rising grid points):
+    the one-hump limit came out low and, at heavy damping, designs near it peaked up to
+    12 % above vtol (issue 17, found by the mutation triage).
+    """
+    return lo + (hi - lo) * _grid_fractions(max(_ProductPRV.GRID,
+                                                math.ceil(_GRID_DENSITY * (hi - lo))))
+
+
+@functools.lru_cache(maxsize=64)
+def _grid_fractions(n):
+    return np.arange(1, n) / n
 
 
 def _factor_scales(humps, params):
@@ -223,13 +261,15 @@ def hump_peaks(humps: int, zeta: float, params: PEIParameters) -> Tuple[float, .
 
 # Upper limit on the perturbations, and why there is one. Designs exist up to p < 1 (at p = 1
 # the factor with delay tau_d (1 - p) is the identity), but past about 0.95 they stop being the
-# shaper they are named for: the factor's notch at wn / (1 - p) leaves for 20 wn and beyond, the
-# lobes between it and its neighbours become "humps" and the constrained peak stops growing
-# with p (measured, two humps: zeta 0.3 -> 0.0994 at p 0.95, 0.1012 at 0.97, 0.0817 at 0.99;
-# zeta 0.1 -> 0.414, 0.421, 0.263), so the monotone root-finding above and the limits it
-# reports hold only below the cap. It refuses, for example, the two-hump design at zeta 0.3
-# for vtol in (0.0994, 0.1012], found near p = 0.96; the error names the limit. A factor delay
-# under tau_d / 20 also needs a sample rate above 20 / tau_d to be realized exactly.
+# shaper they are named for: the factor's notch at wn / (1 - p) leaves for 20 wn and beyond, and
+# the "hump" between it and its neighbour spans many of the factors' lobes. The constrained
+# peak still grows with p there (two humps: zeta 0.3 -> 0.0994 at p 0.95, 0.1031 at 0.97,
+# 0.1065 at 0.99; zeta 0.1 -> 0.4137, 0.4212, 0.4267; the falls to 0.0817 and 0.263 at 0.99
+# measured before were the peak search's grid missing the maximum, see _hump_grid), but by
+# little: the cap costs a few percent of reachable vtol. It refuses, for example, the two-hump
+# design at zeta 0.3 for vtol above 0.0994, which p = 0.97 would reach; the error names the
+# limit. A factor delay under tau_d / 20 also needs a sample rate above 20 / tau_d to be
+# realized exactly.
 PERTURBATION_MAX = 0.95
 
 
@@ -594,8 +634,10 @@ def _newton_warm(humps, zeta, vtol, start):
     return None
 
 
-# Where the check looks for other maxima: the cold solver's grid (_ProductPRV.peaks).
-_CHECK_GRID = np.arange(1, _ProductPRV.GRID) / _ProductPRV.GRID
+# The grid of a hump no wider than GRID / _GRID_DENSITY (_hump_grid), as fractions of it, and
+# where each hump's points start in the check's evaluation.
+_CHECK_GRID = _grid_fractions(_ProductPRV.GRID)
+_CHECK_FIRSTS = np.arange(3) * _CHECK_GRID.size
 
 
 def _cold_choice_matches(humps, zeta, vtol, p, w, binding):
@@ -603,26 +645,49 @@ def _cold_choice_matches(humps, zeta, vtol, p, w, binding):
     Check that (p, w) is the design the cold solver finds; the log peaks, or None.
 
     The cold solver refines the maxima its grid brackets and takes the largest of each hump:
-    here the maximum at w_j must be at or above every grid value (a larger maximum elsewhere
-    would show there), so it is the one the cold solver takes. Two humps: the larger hump
-    binds; three: every hump <= vtol (the cold solver's acceptance). Values only, no slopes,
-    in one vectorized evaluation: numpy's cost per call is most of this check's.
+    here the maximum at w_j must be at or above every value on the cold solver's grid
+    (``_hump_grid``: a larger maximum elsewhere would show there), so it is the one the cold
+    solver takes; and where V falls from the notch side to a hump's first grid point (rises
+    past its last), a maximum the cold solver refines lies in that end cell: w_j must be
+    that one. Two humps: the larger hump binds;
+    three: every hump <= vtol (the cold solver's acceptance). Values only, no slopes, in one
+    vectorized evaluation: numpy's cost per call is most of this check's.
     """
     a1, a2, alpha = _zeta_terms(zeta)
     notches = _notches(humps, p)
-    n_humps, n_grid = len(w), _CHECK_GRID.size
-    lows = np.array(notches[:-1])[:, None]
-    widths = np.array([hi - lo for lo, hi in zip(notches[:-1], notches[1:])])
-    grid = lows + widths[:, None] * _CHECK_GRID
-    u = np.array(_scales_of(humps, p))[:, None] * np.concatenate((grid.ravel(), w))
+    n_humps = len(w)
+    lows, highs = np.array(notches[:-1]), np.array(notches[1:])
+    if (highs - lows).max() * _GRID_DENSITY <= _ProductPRV.GRID:
+        # Every hump on GRID - 1 points (as _hump_grid): one broadcast.
+        points = (lows[:, None] + (highs - lows)[:, None] * _CHECK_GRID).ravel()
+        firsts = _CHECK_FIRSTS[:n_humps]
+        lasts = firsts + (_CHECK_GRID.size - 1)
+    else:
+        grids = [_hump_grid(lo, hi) for lo, hi in zip(notches[:-1], notches[1:])]
+        sizes = np.array([grid.size for grid in grids])
+        firsts = np.cumsum(sizes) - sizes
+        lasts = firsts + sizes - 1
+        points = np.concatenate(grids)
+    n_points = points.size
+    first, last = points[firsts], points[lasts]
+    # A step from each hump's first (last) grid point towards its notch: where V falls to the
+    # first point (rises past the last), the cold solver refines a maximum in the end cell.
+    near = np.concatenate((first - _END_CELL * (first - lows), last + _END_CELL * (highs - last)))
+    w = np.asarray(w, dtype=float)
+    u = np.array(_scales_of(humps, p))[:, None] * np.concatenate((points, w, near))
     e = a1 * np.exp(-alpha * u)
     ch = np.cos(_HALF_PI * u)
     d = e - a2
     squares = (d * d + (4.0 * a2) * e * ch * ch).prod(axis=0)  # V^2
-    on_grid = squares[:-n_humps].reshape(n_humps, n_grid)
-    at_peaks = squares[-n_humps:]
+    on_grid = squares[:n_points]
+    at_peaks = squares[n_points:n_points + n_humps]
+    near = squares[n_points + n_humps:]
     # A higher maximum elsewhere in a hump shows on the grid (the cold solver's assumption).
-    if not (on_grid.max(axis=1) <= at_peaks).all():
+    if not (np.maximum.reduceat(on_grid, firsts) <= at_peaks).all():
+        return None
+    # A maximum in an end cell must be the one at w_j (it could be higher than the grid).
+    if (((near[:n_humps] >= on_grid[firsts]) & ~(w < first)).any()
+            or ((near[n_humps:] > on_grid[lasts]) & ~(w > last)).any()):
         return None
     logs = 0.5 * np.log(at_peaks)
     target = math.log(vtol)

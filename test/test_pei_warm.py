@@ -207,6 +207,48 @@ def test_a_refused_design_is_refused_warm_too():
         pei.pei_parameters(0.2, 1.03 * limit, 3)  # near a kept solution, past the limit
 
 
+@pytest.mark.parametrize('humps', [1, 2, 3])
+def test_a_retune_past_an_unknown_limit_is_refused_from_a_kept_design(humps):
+    # Past the limit the perturbation would pass PERTURBATION_MAX. A retune there from a kept
+    # design 2 % away, the limit not yet found (the design below it succeeded): the warm
+    # Newton must not carry the perturbations past the cap; the refusal names the limit.
+    zeta = 0.1
+    limit = pei._pei_limit(humps, zeta)
+    pei._forget()
+    below = pei.pei_parameters(zeta, 0.99 * limit, humps)
+    assert max(below.eps, below.delta or 0.0) < pei.PERTURBATION_MAX
+    assert pei._WARM_STARTS.nearest(humps, zeta, 1.01 * limit) is not None
+    assert pei._KNOWN_LIMITS == {}
+    with pytest.raises(ValueError, match=f'has no solution above vtol={limit:.3g} at zeta=0.1 '):
+        pei.pei_parameters(zeta, 1.01 * limit, humps)
+
+
+@pytest.mark.parametrize('start, retune', [((0.35, 0.01), (0.36, 0.01)),
+                                           ((0.36, 0.008), (0.37, 0.008))])
+def test_a_retune_across_a_binding_switch_is_solved_cold(start, retune, cold_evaluations):
+    # PEI-IS3 designed with the upper two humps at vtol; a step in zeta past where the lower
+    # hump rises above them (zeta ~ 0.355 at vtol 0.01): the warm Newton follows the upper
+    # pair and converges with the lower hump 0.4 % (1.6 %) above vtol. The check refuses it,
+    # and the cold solver designs with another pair: every hump at or below vtol.
+    pei._design_exact(3, *start)
+    base = pei._WARM_STARTS.nearest(3, *retune)
+    assert base is not None and base.binding == (1, 2)
+    assert pei._newton_warm(3, *retune, base) is not None
+    cold = pei._cold_exact(3, *retune)
+    before = dict(pei._WARM_STATS)
+    del cold_evaluations[:]
+    params = pei._design_exact(3, *retune)
+    assert pei._WARM_STATS['cold'] == before['cold'] + 1 and cold_evaluations
+    assert params.eps == pytest.approx(cold.eps, abs=1e-12)
+    assert params.delta == pytest.approx(cold.delta, abs=1e-12)
+    zeta, vtol = retune
+    train = make_shaper('pei', zeta=zeta, omega_n=WN, humps=3, vtol=vtol)
+    notches = sorted(1.0 / c for c in pei._factor_scales(3, params))
+    peaks = _independent_peaks(train, zeta, notches)
+    assert max(peaks) <= vtol * (1 + 1e-6)
+    assert max(peaks) == pytest.approx(vtol, rel=1e-6)
+
+
 def test_the_design_worker_keeps_its_warm_starts():
     # Retunes are designed in the worker process: the solutions it keeps must be there.
     worker = DesignWorker()
