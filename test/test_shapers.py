@@ -271,6 +271,19 @@ def test_exact_design_refuses_unreachable_vtol_naming_a_real_limit(humps, vtol):
         shapers.pei_parameters(0.1, limit * 1.01, humps)
 
 
+def test_a_design_below_the_limit_that_does_not_converge_says_so(monkeypatch):
+    # Below the limit a design exists; where the solver still finds none (unforced: scattered
+    # points near vtol 0.80 at zeta 0 for three humps), the refusal says it did not
+    # converge, not that vtol is past the limit. Here every three-hump Newton solve fails.
+    monkeypatch.setattr(pei_core, '_newton_pei3', lambda zeta, vtol, start, binding: None)
+    assert pei_core._pei_limit(3, 0.1) > 0.05
+    with pytest.raises(ValueError) as err:
+        shapers.pei_parameters(0.1, 0.05, 3)
+    assert str(err.value) == (
+        'the exact 3-hump PEI design did not converge at zeta=0.1, vtol=0.05; try another '
+        "vtol, or the paper's fit (method='fit', --design fit)")
+
+
 @pytest.mark.parametrize('zeta, at_limit', [(0.0, (1, 2)), (0.5, (0, 1)), (0.7, (0, 1))])
 def test_pei3_limit_is_real_whichever_humps_bind_there(zeta, at_limit):
     # The three-hump limit is the design with delta at PERTURBATION_MAX; which humps bind it
