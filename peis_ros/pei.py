@@ -72,8 +72,6 @@ def _fit(humps, zeta, vtol):
     return PEIParameters(_dot(_PEI3_P, phi), _dot(_PEI3_Q, phi))
 
 
-# Where an end cell's bracket starts: this fraction of the cell inside the notch.
-_END_CELL = 1e-6
 # Grid points per unit of normalized frequency in a wide hump (_hump_grid).
 _GRID_DENSITY = 32
 
@@ -169,16 +167,12 @@ class _ProductPRV:
         A hump can hold more than one local maximum (wide outer humps do), so every local
         maximum found on a grid (``_hump_grid``) is refined (root of d log V / d wr) and the
         largest is kept.
-
-        V is zero at the notches, so a slope already falling at the first grid point of a
-        hump (still rising at the last) brackets a maximum in the end cell, between the
-        notch and that point: refined too.
         """
         grids = [_hump_grid(a, b) for a, b in zip(notches[:-1], notches[1:])]
         values, slopes = self._grid(np.concatenate(grids))
         result = []
         start = 0
-        for a, b, wi in zip(notches[:-1], notches[1:], grids):
+        for wi in grids:
             vi, gi = values[start:start + wi.size], slopes[start:start + wi.size]
             start += wi.size
             i = int(np.argmax(vi))
@@ -186,14 +180,8 @@ class _ProductPRV:
             rising = (gi[:-1] > 0.0) & (gi[1:] <= 0.0)
             # Only maxima that could be the largest are worth refining.
             candidates = rising & (np.maximum(vi[:-1], vi[1:]) >= 0.5 * best[0])
-            cells = [(float(wi[i]), float(wi[i + 1])) for i in np.flatnonzero(candidates)]
-            # The end cells, from just inside the notch (where V's slope is +-1 / distance).
-            if gi[0] <= 0.0:
-                cells.append((float(a + _END_CELL * (wi[0] - a)), float(wi[0])))
-            if gi[-1] > 0.0:
-                cells.append((float(wi[-1]), float(b - _END_CELL * (b - wi[-1]))))
-            for cell in cells:
-                peak = self._refine(*cell)
+            for i in np.flatnonzero(candidates):
+                peak = self._refine(float(wi[i]), float(wi[i + 1]))
                 value = self.value(peak)
                 if value >= best[0]:
                     best = (value, peak)
@@ -210,10 +198,12 @@ def _hump_grid(lo, hi):
     one unit of wr wide, and near the cap a hump is many lobes wide: one hump at eps 0.95
     spans wr 0.51 to 20, the upper one of three at delta 0.949 wr 1.3 to 19.6. With 31 points
     there (0.6 apart), the search took a grid point for the maximum: 7 % low for one hump
-    at eps 0.95, zeta 0.1 (the maximum 0.7232 at wr 0.996, before the first grid point), 3 %
-    for three humps at (0.236, 0.949), zeta 0.2 (a lobe between two rising grid points):
-    the one-hump limit came out low and, at heavy damping, designs near it peaked up to
-    12 % above vtol (issue 17, found by the mutation triage).
+    at eps 0.95, zeta 0.1 (the maximum 0.7232 at wr 0.996, before the first grid point at
+    1.12), 3 % for three humps at (0.236, 0.949), zeta 0.2 (a lobe between two rising grid
+    points): the one-hump limit came out low and, at heavy damping, designs near it peaked
+    up to 12 % above vtol (issue 17, found by the mutation triage). With this grid the
+    search agrees with a dense one (20,001 points a hump) to 1e-6 on every hump scanned
+    (humps 1 to 3, zeta 0 to 0.99, perturbations 1e-4 to 0.95: none in an end cell).
     """
     return lo + (hi - lo) * _grid_fractions(max(_ProductPRV.GRID,
                                                 math.ceil(_GRID_DENSITY * (hi - lo))))
@@ -647,11 +637,9 @@ def _cold_choice_matches(humps, zeta, vtol, p, w, binding):
     The cold solver refines the maxima its grid brackets and takes the largest of each hump:
     here the maximum at w_j must be at or above every value on the cold solver's grid
     (``_hump_grid``: a larger maximum elsewhere would show there), so it is the one the cold
-    solver takes; and where V falls from the notch side to a hump's first grid point (rises
-    past its last), a maximum the cold solver refines lies in that end cell: w_j must be
-    that one. Two humps: the larger hump binds;
-    three: every hump <= vtol (the cold solver's acceptance). Values only, no slopes, in one
-    vectorized evaluation: numpy's cost per call is most of this check's.
+    solver takes. Two humps: the larger hump binds; three: every hump <= vtol (the cold
+    solver's acceptance). Values only, no slopes, in one vectorized evaluation: numpy's cost
+    per call is most of this check's.
     """
     a1, a2, alpha = _zeta_terms(zeta)
     notches = _notches(humps, p)
@@ -659,35 +647,20 @@ def _cold_choice_matches(humps, zeta, vtol, p, w, binding):
     lows, highs = np.array(notches[:-1]), np.array(notches[1:])
     if (highs - lows).max() * _GRID_DENSITY <= _ProductPRV.GRID:
         # Every hump on GRID - 1 points (as _hump_grid): one broadcast.
-        points = (lows[:, None] + (highs - lows)[:, None] * _CHECK_GRID).ravel()
+        grid = lows[:, None] + (highs - lows)[:, None] * _CHECK_GRID
         firsts = _CHECK_FIRSTS[:n_humps]
-        lasts = firsts + (_CHECK_GRID.size - 1)
     else:
         grids = [_hump_grid(lo, hi) for lo, hi in zip(notches[:-1], notches[1:])]
-        sizes = np.array([grid.size for grid in grids])
-        firsts = np.cumsum(sizes) - sizes
-        lasts = firsts + sizes - 1
-        points = np.concatenate(grids)
-    n_points = points.size
-    first, last = points[firsts], points[lasts]
-    # A step from each hump's first (last) grid point towards its notch: where V falls to the
-    # first point (rises past the last), the cold solver refines a maximum in the end cell.
-    near = np.concatenate((first - _END_CELL * (first - lows), last + _END_CELL * (highs - last)))
-    w = np.asarray(w, dtype=float)
-    u = np.array(_scales_of(humps, p))[:, None] * np.concatenate((points, w, near))
+        firsts = np.cumsum([0] + [grid.size for grid in grids[:-1]])
+        grid = np.concatenate(grids)
+    u = np.array(_scales_of(humps, p))[:, None] * np.concatenate((grid.ravel(), w))
     e = a1 * np.exp(-alpha * u)
     ch = np.cos(_HALF_PI * u)
     d = e - a2
     squares = (d * d + (4.0 * a2) * e * ch * ch).prod(axis=0)  # V^2
-    on_grid = squares[:n_points]
-    at_peaks = squares[n_points:n_points + n_humps]
-    near = squares[n_points + n_humps:]
+    at_peaks = squares[-n_humps:]
     # A higher maximum elsewhere in a hump shows on the grid (the cold solver's assumption).
-    if not (np.maximum.reduceat(on_grid, firsts) <= at_peaks).all():
-        return None
-    # A maximum in an end cell must be the one at w_j (it could be higher than the grid).
-    if (((near[:n_humps] >= on_grid[firsts]) & ~(w < first)).any()
-            or ((near[n_humps:] > on_grid[lasts]) & ~(w > last)).any()):
+    if not (np.maximum.reduceat(squares[:-n_humps], firsts) <= at_peaks).all():
         return None
     logs = 0.5 * np.log(at_peaks)
     target = math.log(vtol)

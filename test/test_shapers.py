@@ -841,33 +841,17 @@ def test_hump_peaks_agrees_with_dense_grid():
 @pytest.mark.parametrize('humps, zeta, params', [
     (1, 0.1, (0.94, None)), (1, 0.1, (0.95 - 1e-9, None)), (1, 0.9, (0.93, None)),
     (2, 0.9, (0.949, None)), (3, 0.2, (0.236, 0.949)), (3, 0.0, (0.298, 0.949))])
-def test_hump_peaks_finds_a_maximum_next_to_a_notch(humps, zeta, params):
-    # Near the cap a hump is wide (one hump at eps 0.95: wr 0.51 to 20) and its maximum can
-    # lie between a notch and the first of the 31 grid points inside it (eps 0.95, zeta 0.1:
-    # the maximum 0.7232 at wr 0.996, the first grid point at 1.12). The search took the grid
-    # point there (0.6725, 7 % low): the one-hump limit came out low and, at heavy damping,
-    # designs near it peaked up to 12 % above vtol (issue 17, found by the mutation triage).
+def test_hump_peaks_of_wide_humps_match_an_independent_search(humps, zeta, params):
+    # Near the cap a hump is many lobes wide (one hump at eps 0.95: wr 0.51 to 20), and 31
+    # grid points (0.6 apart) missed its maximum: before the first point (eps 0.95, zeta 0.1:
+    # 0.7232 at wr 0.996, the first point at 1.12; the search said 0.6725, 7 % low) or a lobe
+    # between two rising points (three humps: 3 % low). The one-hump limit came out low and,
+    # at heavy damping, designs near it peaked up to 12 % above vtol (issue 17, found by the
+    # mutation triage).
     params = PEIParameters(*params)
     train = shapers.pei_from_perturbations(humps, *params, zeta=zeta, omega_n=WN)
     np.testing.assert_allclose(shapers.hump_peaks(humps, zeta, params),
                                hump_peaks(train, zeta, humps, params), rtol=1e-9)
-
-
-@pytest.mark.parametrize('offset', [-0.005, -0.001, 0.001, 0.005])
-def test_peak_search_refines_a_maximum_in_an_end_cell(offset):
-    # An interval whose one end is 0.001 or 0.005 past the maximum of V: the maximum lies
-    # between that end and the grid point next to it, where no two grid points bracket it.
-    # The search refines the end cell (the slope at the grid point already points to it).
-    zeta, scales = 0.1, (0.8, 1.2)
-    prv = shapers._ProductPRV(zeta, scales)
-    train = shapers.pei_from_perturbations(1, 0.2, zeta=zeta, omega_n=WN)
-    expected = peak_between(train, zeta, 1 / 1.2, 1 / 0.8)
-    r = np.linspace(1 / 1.2, 1 / 0.8, 4001)
-    at = r[int(np.argmax(prv._grid(r)[0]))]
-    interval = (1 / 1.2, at - offset) if offset < 0 else (at - offset, 1 / 0.8)
-    (value, wr), = prv.peaks(interval)
-    assert value == pytest.approx(expected, rel=1e-12)
-    assert interval[0] < wr < interval[1]
 
 
 @pytest.mark.parametrize('humps, zeta', [(1, 0.1), (1, 0.75), (1, 0.9), (2, 0.9), (3, 0.2)])
