@@ -95,6 +95,32 @@ def test_warm_design_is_the_cold_design(humps, zeta, vtol, cold_evaluations):
         assert max(independent) <= new_vtol * (1 + 1e-6)
 
 
+@pytest.mark.parametrize('humps, zeta, vtol, binding', [(2, 0.5, 0.01, (0,)),
+                                                        (3, 0.38, 0.006, (0, 2)),
+                                                        (3, 0.5, 0.002, (0, 1))])
+def test_designs_bound_by_other_humps_are_kept_and_retuned_warm(humps, zeta, vtol, binding,
+                                                                cold_evaluations):
+    # With heavy damping the lower hump binds (two humps), or a pair other than the paper's
+    # upper two (three): the cold design is kept with the humps that bind it (those at vtol
+    # by an independent search), and a retune from it is warm and equals the cold design.
+    params = pei._design_exact(humps, zeta, vtol)
+    kept = pei._WARM_STARTS.nearest(humps, zeta, vtol)
+    assert kept is not None and kept.params == params and kept.binding == binding
+    train = make_shaper('pei', zeta=zeta, omega_n=WN, humps=humps, vtol=vtol)
+    notches = sorted(1.0 / c for c in pei._factor_scales(humps, params))
+    peaks = _independent_peaks(train, zeta, notches)
+    assert [j for j, peak in enumerate(peaks) if abs(peak - vtol) <= 1e-6 * vtol] == list(binding)
+    new_zeta = zeta * 1.01
+    cold = pei._cold_exact(humps, new_zeta, vtol)
+    before = dict(pei._WARM_STATS)
+    del cold_evaluations[:]
+    warm = pei._design_exact(humps, new_zeta, vtol)
+    assert pei._WARM_STATS['warm'] == before['warm'] + 1 and cold_evaluations == []
+    assert warm.eps == pytest.approx(cold.eps, rel=0, abs=1e-12)
+    if humps == 3:
+        assert warm.delta == pytest.approx(cold.delta, rel=0, abs=1e-12)
+
+
 @pytest.mark.parametrize('humps', [2, 3])
 def test_a_slider_sweep_designs_warm_and_exactly(humps, cold_evaluations):
     # A zeta slider dragged across the domain, then a vtol slider: after the first design
@@ -179,6 +205,48 @@ def test_a_refused_design_is_refused_warm_too():
     pei.pei_parameters(0.2, 0.97 * limit, 3)
     with pytest.raises(ValueError, match='no solution above'):
         pei.pei_parameters(0.2, 1.03 * limit, 3)  # near a kept solution, past the limit
+
+
+@pytest.mark.parametrize('humps', [1, 2, 3])
+def test_a_retune_past_an_unknown_limit_is_refused_from_a_kept_design(humps):
+    # Past the limit the perturbation would pass PERTURBATION_MAX. A retune there from a kept
+    # design 2 % away, the limit not yet found (the design below it succeeded): the warm
+    # Newton must not carry the perturbations past the cap; the refusal names the limit.
+    zeta = 0.1
+    limit = pei._pei_limit(humps, zeta)
+    pei._forget()
+    below = pei.pei_parameters(zeta, 0.99 * limit, humps)
+    assert max(below.eps, below.delta or 0.0) < pei.PERTURBATION_MAX
+    assert pei._WARM_STARTS.nearest(humps, zeta, 1.01 * limit) is not None
+    assert pei._KNOWN_LIMITS == {}
+    with pytest.raises(ValueError, match=f'has no solution above vtol={limit:.3g} at zeta=0.1 '):
+        pei.pei_parameters(zeta, 1.01 * limit, humps)
+
+
+@pytest.mark.parametrize('start, retune', [((0.35, 0.01), (0.36, 0.01)),
+                                           ((0.36, 0.008), (0.37, 0.008))])
+def test_a_retune_across_a_binding_switch_is_solved_cold(start, retune, cold_evaluations):
+    # PEI-IS3 designed with the upper two humps at vtol; a step in zeta past where the lower
+    # hump rises above them (zeta ~ 0.355 at vtol 0.01): the warm Newton follows the upper
+    # pair and converges with the lower hump 0.4 % (1.6 %) above vtol. The check refuses it,
+    # and the cold solver designs with another pair: every hump at or below vtol.
+    pei._design_exact(3, *start)
+    base = pei._WARM_STARTS.nearest(3, *retune)
+    assert base is not None and base.binding == (1, 2)
+    assert pei._newton_warm(3, *retune, base) is not None
+    cold = pei._cold_exact(3, *retune)
+    before = dict(pei._WARM_STATS)
+    del cold_evaluations[:]
+    params = pei._design_exact(3, *retune)
+    assert pei._WARM_STATS['cold'] == before['cold'] + 1 and cold_evaluations
+    assert params.eps == pytest.approx(cold.eps, abs=1e-12)
+    assert params.delta == pytest.approx(cold.delta, abs=1e-12)
+    zeta, vtol = retune
+    train = make_shaper('pei', zeta=zeta, omega_n=WN, humps=3, vtol=vtol)
+    notches = sorted(1.0 / c for c in pei._factor_scales(3, params))
+    peaks = _independent_peaks(train, zeta, notches)
+    assert max(peaks) <= vtol * (1 + 1e-6)
+    assert max(peaks) == pytest.approx(vtol, rel=1e-6)
 
 
 def test_the_design_worker_keeps_its_warm_starts():
