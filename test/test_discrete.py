@@ -362,6 +362,19 @@ def test_hand_made_taps_are_checked_and_normalized():
     assert identity.method == 'exact' and identity.delays.dtype == np.int64
 
 
+def test_distinct_shapers_hash_apart():
+    # Equal shapers hash equal (test_hand_made_taps_are_checked_and_normalized); shapers that
+    # differ in delays, weights or sample period alone should not share a hash either, or
+    # every dict or set of shapers degenerates into a linear scan. A collision of the tuple
+    # hash of the taps' bytes among these five has a chance of about 1e-18.
+    shapers = [DiscreteShaper([0, 1], [0.5, 0.5], 0.01),
+               DiscreteShaper([0, 2], [0.5, 0.5], 0.01),
+               DiscreteShaper([0, 1], [0.25, 0.75], 0.01),
+               DiscreteShaper([0, 1], [0.5, 0.5], 0.02),
+               DiscreteShaper.identity(0.01)]
+    assert len({hash(shaper) for shaper in shapers}) == len(shapers)
+
+
 def test_absurd_rates_and_frequencies_raise_value_error():
     train = zv(zeta=0.1, omega_n=1.0)
     with pytest.raises(ValueError, match='samples'):
@@ -390,6 +403,10 @@ def test_snapping_takes_times_within_1e_12_samples_onto_the_sample():
         assert list(d.delays) == [0, int(k), int(k) + 1, int(3 * k)]
         np.testing.assert_allclose(d.weights, [0.25, 0.5 * (1.0 - phi), 0.5 * phi, 0.25],
                                    rtol=1e-9, atol=0)
+    # Exactly 1e-12 samples (the bound, inclusive: 1e-12 / 1.0 is float(1e-12) itself, and so
+    # is the bound 1e-12 * max(1, t)): on the sample, no tap of 0.5e-12 at sample 1.
+    d = discretize(ImpulseTrain([0.0, 1e-12, 2.0], [0.25, 0.5, 0.25]), 1.0, 'linear')
+    assert list(d.delays) == [0, 2] and list(d.weights) == [0.75, 0.25]
     # 0.3 / 0.1 is 2.9999999999999996 in floats: still the impulse lies on sample 3.
     d = discretize(ImpulseTrain([0.0, 0.3], [0.5, 0.5]), 0.1, 'linear')
     assert list(d.delays) == [0, 3] and list(d.weights) == [0.5, 0.5]
