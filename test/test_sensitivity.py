@@ -1,5 +1,6 @@
 """Tests of peis_ros.sensitivity against closed forms and independent simulations."""
 
+from fractions import Fraction
 import math
 import re
 
@@ -602,3 +603,153 @@ def test_float32_inputs_are_computed_in_float64():
                                scale * sensitivity.step_response(exact, 0.1, WN, t),
                                rtol=1e-13, atol=1e-15)
     assert type(sensitivity.residual_vibration(exact, 0.1, WN)) is float
+
+
+# ------------------------------------------------------------------------------------------
+# Survivors of the 2026-12-22 run (docs/mutation.md). Each input was checked against the
+# mutant it targets (applied by hand: the test fails) and the code as it is (it passes).
+
+def test_band_walk_sees_a_hump_top_one_step_wide():
+    # V = |cos(pi r / 3.001)| (notch 1.5005), tops of 1 at 3.001 and 6.002, a hair (1e-8)
+    # above the limit: V > limit only within 1e-4 of a top, so only the walk point 3.001 is
+    # above. A walk that skips it (steps of 2e-3, a chunk's first point) goes on to 6.002.
+    train, vtol = _zv_at(1.5005), 0.5
+    top_margin = (1.0 - 1e-8) / vtol - 1.0
+    np.testing.assert_allclose(
+        sensitivity.tolerable_bands(train, 0.0, WN, vtol, hump_margin=top_margin),
+        [_zv_band(1.5005, vtol)], rtol=1e-11)
+    limit = vtol * (1.0 + top_margin)
+    _, hi = sensitivity.tolerable_band(train, 0.0, WN, vtol, rtol=top_margin)
+    assert hi == pytest.approx(3.001 * (1.0 - math.acos(limit) / math.pi), abs=1e-9)
+    # Downwards: tops at 0.601 (1 - 399 steps) and 1.202.
+    lo, _ = sensitivity.tolerable_band(_zv_at(0.3005), 0.0, WN, vtol, rtol=top_margin)
+    assert lo == pytest.approx(0.601 * (1.0 + math.acos(limit) / math.pi), abs=1e-9)
+
+
+@pytest.mark.parametrize('hump_margin', [1e-4, 1e-3, 1e-2])
+@pytest.mark.parametrize('vtol', [0.05, 0.1, 0.2])
+def test_tolerable_bands_with_a_hair_of_hump_margin(vtol, hump_margin):
+    # V crosses vtol and (1 + hump_margin) vtol within one step: the band's last crossing is
+    # in the last interval of the grid.
+    np.testing.assert_allclose(
+        sensitivity.tolerable_bands(_zv_at(1.0), 0.0, WN, vtol, hump_margin=hump_margin),
+        [_zv_band(1.0, vtol)], rtol=1e-11)
+
+
+def test_tolerable_bands_band_narrower_than_the_step_at_ratio_1():
+    # V = |cos(201 pi r / 2)|: V(1) = 0, V <= 0.05 only within 1.6e-4 of 1, V(1 +- 1e-3) = 0.31
+    # above the limit: the grid is (0.999, 1, 1.001) and the band is found.
+    train = ImpulseTrain([0.0, 201.0 * math.pi / WN], [0.5, 0.5])
+    half = 2.0 * math.asin(0.05) / math.pi / 201.0
+    np.testing.assert_allclose(sensitivity.tolerable_bands(train, 0.0, WN, 0.05),
+                               [(1.0 - half, 1.0 + half)], rtol=1e-11)
+
+
+def test_tolerable_bands_first_band_from_the_walk_floor():
+    # V = |cos(500 pi r)|, notches at 0.001 (2j + 1), never above 1.25 vtol: the walk down ends
+    # at 0.001 (its last point above 1e-6), which is within vtol: the first band starts there.
+    # (max_ratio just above 1 keeps the walk up, and the bands, few.)
+    train = ImpulseTrain([0.0, 1000.0 * math.pi / WN], [0.5, 0.5])
+    bands = sensitivity.tolerable_bands(train, 0.0, WN, 0.5, hump_margin=1.5, max_ratio=1.0005)
+    assert bands[0] == pytest.approx((0.001, 0.001 + 1.0 / 3000.0), abs=1e-12)
+
+
+def test_v_reaching_the_limit_does_not_end_the_walk():
+    # "Exceeds" is strict. Undamped ZV: V = 1.0 exactly at r = 2, 4, equal to the limit
+    # (1 + 1) 0.5 (vtol (1 + rtol)): the walk passes them, to max_ratio.
+    zv = _zv_at(1.0)
+    third = 1.0 / 3.0
+    np.testing.assert_allclose(
+        sensitivity.tolerable_bands(zv, 0.0, WN, 0.5, hump_margin=1.0, max_ratio=4.5),
+        [(1.0 - third, 1.0 + third), (3.0 - third, 3.0 + third)], rtol=1e-11)
+    assert sensitivity.tolerable_band(zv, 0.0, WN, 0.5, rtol=1.0, max_ratio=4.5) == \
+        pytest.approx((0.001, 4.5), abs=1e-12)
+
+
+def test_v_of_1_equal_to_the_limit_keeps_the_walk_at_1():
+    # V(1) equal to the limit (both functions): the band is the one V(1) is on, rising from a
+    # shallow double notch at 0.7 to a hump near 1.04, not the one of the exact notch at 1.25
+    # (the lowest point on [0.5, 2], and the notch nearest to 1).
+    train = _zv_at(0.7, a=0.55).convolve(_zv_at(0.7, a=0.55)).convolve(_zv_at(1.25))
+    v1 = sensitivity.residual_vibration(train, 0.0, WN)
+    [(lo, hi)] = sensitivity.tolerable_bands(train, 0.0, WN, v1 / 2.0, hump_margin=1.0)
+    assert lo < 0.7 < hi < 1.0
+    lo, hi = sensitivity.tolerable_band(train, 0.0, WN, v1, rtol=0.0)
+    assert lo < 0.7 and hi == 1.0
+
+
+def test_tolerable_band_edge_at_1_when_v_of_1_is_vtol():
+    # V(1) equal to vtol, V falling below 1 (notch at 1.2 above): the edge is at 1, where V
+    # crosses vtol (not vtol (1 + rtol), 4.7e-7 lower).
+    train = _zv_at(0.7, a=0.55).convolve(_zv_at(1.2))
+    v1 = sensitivity.residual_vibration(train, 0.0, WN)
+    assert sensitivity.tolerable_band(train, 0.0, WN, v1)[0] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_tolerable_band_notch_touching_vtol_is_a_band_of_width_0():
+    # Notches 0.2 deep at 0.5, 1.5 and 2.5 (V(1) = 1); at vtol = V(1.5), rtol 0: the band
+    # is the point 1.5.
+    train = _zv_at(0.5, a=0.6)
+    v = sensitivity.residual_vibration(train, 0.0, 1.5 * WN)
+    assert sensitivity.tolerable_band(train, 0.0, WN, v, rtol=0.0) == \
+        pytest.approx((1.5, 1.5), abs=1e-12)
+
+
+def test_tolerable_bands_lowest_point_on_half_to_twice_at_vtol():
+    # ZV for a mode at 0.45 omega_n, zeta 0.2: on [0.5, 2] V is lowest at 0.5 (rising past
+    # the notch at 0.45) and V(1) > 1.25 V(0.5). At vtol = V(0.5) the band is the notch's,
+    # ending at 0.5.
+    zeta = 0.2
+    train = shapers.zv(zeta=zeta, omega_n=0.45 * WN)
+    vtol = sensitivity.residual_vibration(train, zeta, 0.5 * WN)
+    values = sensitivity.sensitivity_curve(train, zeta, WN, np.linspace(0.5, 2.0, 20001))
+    assert np.all(values[1:] > vtol) and values[0] == vtol
+    assert sensitivity.residual_vibration(train, zeta, WN) > 1.25 * vtol
+    [(lo, hi)] = sensitivity.tolerable_bands(train, zeta, WN, vtol)
+    assert hi == pytest.approx(0.5, abs=1e-12)
+    expected = _root(lambda r: sensitivity.residual_vibration(train, zeta, r * WN) - vtol,
+                     0.3, 0.45)
+    assert lo == pytest.approx(expected, abs=1e-11)
+
+
+def test_tolerable_band_of_notches_on_the_search_grid():
+    # V = |cos(pi r / 0.006)|: notches every 0.006 at 0.003 (2j + 1), each on the search grid,
+    # V(1) = 0.5: the band of the nearest, 0.999, its half-width 9.6e-5 (less than a step).
+    half = 0.006 / math.pi * math.asin(0.05)
+    np.testing.assert_allclose(sensitivity.tolerable_band(_zv_at(0.003), 0.0, WN, 0.05),
+                               (0.999 - half, 0.999 + half), rtol=1e-11)
+
+
+def test_tolerable_band_reaches_max_ratio_exactly():
+    # V <= 1 < vtol (1 + rtol): the walk ends at 0.001 and at max_ratio = 2.0 (1 + 1000 steps,
+    # exact in floats), both walk points.
+    band = sensitivity.tolerable_band(_zv_at(1.0), 0.0, WN, 0.5, rtol=1.5, max_ratio=2.0)
+    assert band == pytest.approx((0.001, 2.0), abs=1e-12)
+
+
+def test_worst_vibration_many_humps_and_a_top_next_to_the_first_sample():
+    # 50 or so humps on [0.5, 60]; the reference is a dense grid (its max is a lower bound).
+    train = _zv_at(1.0).convolve(_zv_at(1.3)).convolve(_zv_at(2.11))
+    r = np.linspace(0.5, 60.0, 400001)
+    dense = np.abs(np.cos(np.pi * r / 2.0) * np.cos(np.pi * r / 2.6) * np.cos(np.pi * r / 4.22))
+    worst, ratio = sensitivity.worst_vibration(train, 0.0, WN, 0.5, 60.0)
+    assert dense.max() - 1e-12 <= worst <= dense.max() + 1e-6
+    # The top of 1 at r = 2 lies between the first and third samples (the second is nearest).
+    worst, ratio = sensitivity.worst_vibration(_zv_at(1.0), 0.0, WN, 1.9993, 2.8)
+    assert worst == pytest.approx(1.0, abs=1e-14) and ratio == pytest.approx(2.0, abs=1e-6)
+
+
+def test_worst_vibration_above_ratio_100():
+    # The golden-section search ends on a relative width: tops at r = 100 .. 130 (ulp 1.4e-14
+    # to 2.8e-14) are found (an absolute width of 1e-14 would never be reached).
+    worst, ratio = sensitivity.worst_vibration(_zv_at(1.0), 0.0, WN, 99.5, 130.5)
+    assert worst == pytest.approx(1.0, abs=1e-14)
+    assert ratio == pytest.approx(2.0 * round(ratio / 2.0), abs=1e-6)
+
+
+def test_step_response_converts_times_to_float():
+    # Times given as exact fractions (array_like numbers) give the same y as the floats.
+    zvd = shapers.zvd(1, zeta=0.1, omega_n=WN)
+    t = [Fraction(k, 40) for k in range(12)]
+    np.testing.assert_array_equal(sensitivity.step_response(zvd, 0.1, WN, t),
+                                  sensitivity.step_response(zvd, 0.1, WN, [float(x) for x in t]))
