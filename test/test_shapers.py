@@ -569,6 +569,17 @@ def test_impulse_train_refusals_say_exactly_why(times, amplitudes, message):
     assert str(error.value) == message
 
 
+def test_distinct_impulse_trains_hash_apart():
+    # Trains that differ in times, amplitudes or name alone should not share a hash, or every
+    # dict or set of trains (the design caches) degenerates into a linear scan. A collision of
+    # the tuple hash among these four has a chance of about 1e-18.
+    trains = [ImpulseTrain([0.0, 1.0], [0.5, 0.5]),
+              ImpulseTrain([0.0, 2.0], [0.5, 0.5]),
+              ImpulseTrain([0.0, 1.0], [0.25, 0.75]),
+              ImpulseTrain([0.0, 1.0], [0.5, 0.5], name='zv')]
+    assert len({hash(train) for train in trains}) == len(trains)
+
+
 def test_impulse_train_stores_float64_vectors_and_names():
     # Integers and scalars are accepted and stored as float64 vectors: an integer train equals
     # (and, as equal objects must, hashes like) the same train written in floats.
