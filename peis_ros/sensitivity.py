@@ -243,9 +243,11 @@ def worst_vibration(shaper, zeta, omega_n, lo, hi, samples=801):
     """
     Return ``(V, ratio)``: the largest residual vibration on [lo, hi] (in omega / omega_n).
 
-    Sampled on ``samples`` points, every local maximum of the samples (and the ends) then
-    refined by golden-section search on its neighbouring interval, so a hump top between
-    samples is found to ~1e-12 in frequency.
+    Sampled on ``samples`` points, every local maximum of the samples (an end counts where
+    it is above its neighbour) then refined by golden-section search on its neighbouring
+    interval (the end's one interval), so a hump top between samples is found: V to
+    rounding, the ratio to ~1e-8 relative (V is flat at a top: comparisons of V stop
+    telling points apart there).
     """
     _check_mode(zeta, omega_n)
     if not 0.0 < lo <= hi:
@@ -255,12 +257,17 @@ def worst_vibration(shaper, zeta, omega_n, lo, hi, samples=801):
     i = int(np.argmax(values))
     best = (float(values[i]), float(ratios[i]))
     inner = values[1:-1]
-    peaks = np.flatnonzero((inner >= values[:-2]) & (inner >= values[2:])) + 1
+    peaks = list(np.flatnonzero((inner >= values[:-2]) & (inner >= values[2:])) + 1)
+    # A top between an end and its neighbour makes no interior maximum of the samples.
+    if samples > 1 and values[0] >= values[1]:
+        peaks.append(0)
+    if samples > 1 and values[-1] >= values[-2]:
+        peaks.append(samples - 1)
     golden = (math.sqrt(5.0) - 1.0) / 2.0
     for k in peaks:
         if values[k] < 0.5 * best[0]:
             continue
-        a, b = float(ratios[k - 1]), float(ratios[k + 1])
+        a, b = float(ratios[max(k - 1, 0)]), float(ratios[min(k + 1, samples - 1)])
         while b - a > 1e-12 * b:
             m1, m2 = b - golden * (b - a), a + golden * (b - a)
             v1, v2 = sensitivity_curve(shaper, zeta, omega_n, np.array([m1, m2]))

@@ -739,6 +739,15 @@ def test_worst_vibration_many_humps_and_a_top_next_to_the_first_sample():
     assert worst == pytest.approx(1.0, abs=1e-14) and ratio == pytest.approx(2.0, abs=1e-6)
 
 
+def test_worst_vibration_refines_a_top_beside_an_end():
+    # Undamped ZV: V = |cos(pi r / 2)|, a top of 1 at r = 2. Over [1.9997, 2.8] (samples
+    # 0.001 apart) it lies between the first two samples, and the first sample is no interior
+    # maximum: the end's interval must be searched too (before: 0.99999989 at 1.9997).
+    for lo, hi in ((1.9997, 2.8), (1.2, 2.0003)):
+        worst, ratio = sensitivity.worst_vibration(_zv_at(1.0), 0.0, WN, lo, hi)
+        assert worst == pytest.approx(1.0, abs=1e-14) and ratio == pytest.approx(2.0, abs=1e-7)
+
+
 def test_worst_vibration_above_ratio_100():
     # The golden-section search ends on a relative width: tops at r = 100 .. 130 (ulp 1.4e-14
     # to 2.8e-14) are found (an absolute width of 1e-14 would never be reached).
