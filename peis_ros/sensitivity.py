@@ -105,6 +105,9 @@ def tolerable_bands(shaper, zeta, omega_n, vtol, hump_margin=0.25, max_ratio=100
     ``(1 + hump_margin) vtol``. A hump that rises above ``vtol`` by less than that (a curve
     fit a little off, the EI family's 4-5.5 % humps at 5 %) splits the band: the stretches on
     both sides are returned and the part above is not counted. A larger rise ends the band.
+    The walk samples V every 1e-3 of omega / omega_n (edges then refined to ~1e-12): a band
+    or a hump narrower than that step can be missed (long trains, tens of periods, have
+    them).
 
     Returns
     -------
