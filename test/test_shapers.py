@@ -284,6 +284,39 @@ def test_a_design_below_the_limit_that_does_not_converge_says_so(monkeypatch):
         "vtol, or the paper's fit (method='fit', --design fit)")
 
 
+@pytest.mark.parametrize('humps', [1, 2])
+@pytest.mark.parametrize('zeta', [0.0, 0.1, 0.5])
+def test_the_design_at_the_cap_itself_exists(humps, zeta):
+    # vtol exactly the constrained peak of the design at PERTURBATION_MAX: the solver's check
+    # "can the cap reach vtol" sees a residual of exactly 0 there, and the design exists (the
+    # perturbation at the cap, its peak at vtol); it is not refused as unreachable nor as
+    # "did not converge" (the check `<= 0` refused it: issue 17's mutation run).
+    vtol = max(shapers.hump_peaks(humps, zeta, PEIParameters(shapers.PERTURBATION_MAX)))
+    pei_core._forget()
+    params = shapers.pei_parameters(zeta, vtol, humps)
+    assert params.eps == pytest.approx(shapers.PERTURBATION_MAX, rel=1e-9)
+    train = shapers.pei(humps, vtol, zeta=zeta, omega_n=WN)
+    assert max(hump_peaks(train, zeta, humps, params)) == pytest.approx(vtol, rel=1e-6)
+
+
+def test_a_refusal_past_the_three_hump_limit_finds_the_limit_once_and_skips_continuation(
+        monkeypatch):
+    # Past the limit no design exists: the first solve fails, the limit is found (once: the
+    # refusal's message reuses it) and the slow continuation is skipped (16 more solves of
+    # every binding's damped Newton).
+    found, solves = [], []
+    find_limit, solve_pei3 = pei_core._find_limit, pei_core._solve_pei3
+    monkeypatch.setattr(pei_core, '_find_limit',
+                        lambda humps, zeta: found.append(humps) or find_limit(humps, zeta))
+    monkeypatch.setattr(pei_core, '_solve_pei3',
+                        lambda zeta, vtol, start: solves.append(vtol) or solve_pei3(zeta, vtol,
+                                                                                    start))
+    with pytest.raises(ValueError, match='3-hump PEI has no solution above vtol=0.188 '):
+        shapers.pei_parameters(0.1, 0.3, 3)
+    assert found == [3]
+    assert solves == [0.3]
+
+
 @pytest.mark.parametrize('zeta, at_limit', [(0.0, (1, 2)), (0.5, (0, 1)), (0.7, (0, 1))])
 def test_pei3_limit_is_real_whichever_humps_bind_there(zeta, at_limit):
     # The three-hump limit is the design with delta at PERTURBATION_MAX; which humps bind it
