@@ -355,7 +355,12 @@ def _newton_pei3(zeta, vtol, start, binding):
                     break
             t *= 0.5
             if t < 1e-6:
-                return None
+                # No step lowers the residual: rounding, or delta pressed against the cap at
+                # the limit (a design exists there). x stands if it meets the check below.
+                xn = None
+                break
+        if xn is None:
+            break
         x, f, jac, all_logs = xn, fn, jn, ln
     if np.max(np.abs(f)) > 1e-9 or max(all_logs) > target + 1e-9:
         return None

@@ -299,6 +299,21 @@ def test_the_design_at_the_cap_itself_exists(humps, zeta):
     assert max(hump_peaks(train, zeta, humps, params)) == pytest.approx(vtol, rel=1e-6)
 
 
+@pytest.mark.parametrize('zeta', [0.0, 0.05, 1.0 / 3.0, 0.7])
+@pytest.mark.parametrize('below', [0.0, 1e-10])
+def test_three_hump_designs_at_the_limit_exist(zeta, below):
+    # At the limit delta reaches the cap, where no damped Newton step lowers the residual below
+    # rounding: the design (its humps at vtol to 1e-10, none above) was refused as "did not
+    # converge" (at the limit; at zeta = 1/3 also 1e-10 below it: pei's mutation triage).
+    pei_core._forget()
+    vtol = pei_core._pei_limit(3, zeta) * (1.0 - below)
+    pei_core._forget()
+    params = shapers.pei_parameters(zeta, vtol, 3)
+    assert params.delta == pytest.approx(shapers.PERTURBATION_MAX, rel=1e-9)
+    peaks = shapers.hump_peaks(3, zeta, params)
+    assert vtol * (1.0 - 1e-10) <= max(peaks) <= vtol * (1.0 + 1e-12)
+
+
 def test_a_refusal_past_the_three_hump_limit_finds_the_limit_once_and_skips_continuation(
         monkeypatch):
     # Past the limit no design exists: the first solve fails, the limit is found (once: the
