@@ -265,3 +265,74 @@ def test_the_design_worker_keeps_its_warm_starts():
     expected = pei._cold_exact(3, 0.0505, 0.05)
     assert second.design['eps'] == pytest.approx(expected.eps, abs=1e-12)
     assert second.design['delta'] == pytest.approx(expected.delta, abs=1e-12)
+
+
+# docs/benchmarks.md (Retunes, and its table of bench/bench_warm_start.py): the warm Newton,
+# started along the kept solution's tangent in zeta and log vtol, takes 2 iterations after a
+# 1 % step and 3 after a 10 % step, one more at zeta 0.2. A wrong tangent still converges
+# to the same design (Newton, then the check), only in more iterations: this pins the cost.
+def _documented_iterations(zeta, factor):
+    return (2 if abs(factor - 1.0) < 0.05 else 3) + (1 if zeta >= 0.2 else 0)
+
+
+@pytest.mark.parametrize('humps', [1, 2, 3])
+@pytest.mark.parametrize('zeta, vtol', [(0.0, 0.05), (0.05, 0.05), (0.1, 0.03), (0.2, 0.05)])
+def test_a_warm_retune_takes_the_documented_newton_iterations(humps, zeta, vtol):
+    pei._design_exact(humps, zeta, vtol)
+    base = pei._WARM_STARTS.nearest(humps, zeta, vtol)
+    assert base is not None and base.tangent is not None
+    for name, factor in [('zeta', 1.01), ('zeta', 0.99), ('vtol', 1.01), ('vtol', 0.99),
+                         ('zeta', 1.1), ('zeta', 0.9), ('vtol', 1.1), ('vtol', 0.9)]:
+        new_zeta, new_vtol = _step(zeta, vtol, name, factor)
+        pei._forget()
+        pei._WARM_STARTS.add(humps, base)
+        before = dict(pei._WARM_STATS)
+        pei._design_exact(humps, new_zeta, new_vtol)
+        assert pei._WARM_STATS['warm'] == before['warm'] + 1, (name, factor)
+        iterations = pei._WARM_STATS['iterations'] - before['iterations']
+        assert iterations <= _documented_iterations(zeta, factor), (name, factor, iterations)
+
+
+@pytest.mark.parametrize('humps', [1, 2, 3])
+@pytest.mark.parametrize('name', ['zeta', 'vtol'])
+def test_a_slider_in_1_percent_steps_retunes_each_step_in_two_iterations(humps, name):
+    # Each step warm from the previous step's warm solution (its tangent from the warm
+    # Newton's last iteration, not from a polished cold design).
+    zeta, vtol = 0.05, 0.05
+    pei._design_exact(humps, zeta, vtol)
+    for _ in range(8):
+        zeta, vtol = _step(zeta, vtol, name, 1.01)
+        before = dict(pei._WARM_STATS)
+        pei._design_exact(humps, zeta, vtol)
+        assert pei._WARM_STATS['warm'] == before['warm'] + 1, (zeta, vtol)
+        iterations = pei._WARM_STATS['iterations'] - before['iterations']
+        assert iterations <= 2, (zeta, vtol, iterations)
+
+
+def _solution_vector(humps, zeta, vtol):
+    """Return the kept solution's (p, w) at (zeta, vtol), designed from nothing kept."""
+    pei._forget()
+    pei._design_exact(humps, zeta, vtol)
+    kept = pei._WARM_STARTS.nearest(humps, zeta, vtol)
+    return np.array(list(kept.params[:2 if humps == 3 else 1]) + list(kept.peaks_wr))
+
+
+@pytest.mark.parametrize('humps', [1, 2, 3])
+@pytest.mark.parametrize('zeta, vtol', [(0.05, 0.05), (0.1, 0.03)])
+def test_a_warm_solutions_tangent_is_the_derivative_of_the_design(humps, zeta, vtol):
+    # The tangent kept with a warm-retuned solution (from the warm Newton's last iteration,
+    # not a polished cold design) against central differences of designs, 1e-4 apart in zeta
+    # and in log vtol (their error ~1e-8); the tangent's own forward difference in zeta is
+    # good to ~1e-6 relative.
+    pei._design_exact(humps, zeta / 1.01, vtol)
+    before = pei._WARM_STATS['warm']
+    pei._design_exact(humps, zeta, vtol)
+    assert pei._WARM_STATS['warm'] == before + 1
+    tangent = pei._WARM_STARTS.nearest(humps, zeta, vtol).tangent
+    h = 1e-4
+    by_zeta = (_solution_vector(humps, zeta + h, vtol)
+               - _solution_vector(humps, zeta - h, vtol)) / (2.0 * h)
+    by_log_vtol = (_solution_vector(humps, zeta, vtol * math.exp(h))
+                   - _solution_vector(humps, zeta, vtol * math.exp(-h))) / (2.0 * h)
+    for kept, expected in zip(tangent, (by_zeta, by_log_vtol)):
+        assert np.abs(np.array(kept) - expected).max() <= 1e-5 * np.abs(expected).max()
