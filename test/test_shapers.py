@@ -417,6 +417,27 @@ def test_pei3_continuation_designs_where_the_first_solve_fails(zeta, vtol, monke
     assert params == pytest.approx(expected, rel=1e-9)
 
 
+
+def test_pei3_continuation_that_fails_at_its_last_step_is_a_refusal(monkeypatch):
+    # Below the limit the first solve fails, the continuation's 15 intermediate points design
+    # and its last one, at (zeta, vtol) itself, fails too (as the first solve did): no design,
+    # so the named refusal, not an error from the missing solution.
+    zeta, vtol = 0.1, 0.03
+    solve_pei3, solves = pei_core._solve_pei3, []
+
+    def failing_at_the_target(z, v, start):
+        solves.append((z, v))
+        if math.isclose(z, zeta, rel_tol=1e-12) and math.isclose(v, vtol, rel_tol=1e-12):
+            return None
+        return solve_pei3(z, v, start)
+
+    pei_core._forget()
+    monkeypatch.setattr(pei_core, '_solve_pei3', failing_at_the_target)
+    assert pei_core._pei3_exact(zeta, vtol) is None
+    assert len(solves) == 18  # the first solve, the continuation's start and its 16 steps
+    with pytest.raises(ValueError, match='3-hump PEI design did not converge at zeta=0.1'):
+        shapers.pei_parameters(zeta, vtol, 3)
+
 # Damping ratios people type (thirds, sixths, ninths, tenths): floating-point ties likeliest.
 GRID_ZETAS = sorted({k / d for d in (3, 6, 9, 10) for k in range(d)
                      if k / d <= 0.9})
