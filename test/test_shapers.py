@@ -417,7 +417,6 @@ def test_pei3_continuation_designs_where_the_first_solve_fails(zeta, vtol, monke
     assert params == pytest.approx(expected, rel=1e-9)
 
 
-
 def test_pei3_continuation_that_fails_at_its_last_step_is_a_refusal(monkeypatch):
     # Below the limit the first solve fails, the continuation's 15 intermediate points design
     # and its last one, at (zeta, vtol) itself, fails too (as the first solve did): no design,
@@ -437,6 +436,7 @@ def test_pei3_continuation_that_fails_at_its_last_step_is_a_refusal(monkeypatch)
     assert len(solves) == 18  # the first solve, the continuation's start and its 16 steps
     with pytest.raises(ValueError, match='3-hump PEI design did not converge at zeta=0.1'):
         shapers.pei_parameters(zeta, vtol, 3)
+
 
 # Damping ratios people type (thirds, sixths, ninths, tenths): floating-point ties likeliest.
 GRID_ZETAS = sorted({k / d for d in (3, 6, 9, 10) for k in range(d)
