@@ -327,6 +327,10 @@ def _solve_scalar(humps, zeta, vtol, start):
     return eps
 
 
+# Step fractions the damped Newton of _newton_pei3 tries, halving down to about 2e-6.
+_DAMPING = tuple(0.5 ** k for k in range(20))
+
+
 def _newton_pei3(zeta, vtol, start, binding):
     """Damped Newton on the two log-peak conditions in (eps, delta); None if it fails."""
     target = math.log(vtol)
@@ -346,20 +350,15 @@ def _newton_pei3(zeta, vtol, start, binding):
             step = np.linalg.solve(jac, -f)
         except np.linalg.LinAlgError:
             return None
-        t = 1.0
-        while True:
+        for t in _DAMPING:
             xn = x + t * step
             if 0.0 < xn[0] < xn[1] < PERTURBATION_MAX:
                 fn, jn, ln = residual(xn)
                 if np.max(np.abs(fn)) < np.max(np.abs(f)):
                     break
-            t *= 0.5
-            if t < 1e-6:
-                # No step lowers the residual: rounding, or delta pressed against the cap at
-                # the limit (a design exists there). x stands if it meets the check below.
-                xn = None
-                break
-        if xn is None:
+        else:
+            # No step lowers the residual: rounding, or delta pressed against the cap at the
+            # limit (a design exists there). x stands if it meets the check below.
             break
         x, f, jac, all_logs = xn, fn, jn, ln
     if np.max(np.abs(f)) > 1e-9 or max(all_logs) > target + 1e-9:

@@ -259,13 +259,9 @@ def worst_vibration(shaper, zeta, omega_n, lo, hi, samples=801):
     values = sensitivity_curve(shaper, zeta, omega_n, ratios)
     i = int(np.argmax(values))
     best = (float(values[i]), float(ratios[i]))
-    inner = values[1:-1]
-    peaks = list(np.flatnonzero((inner >= values[:-2]) & (inner >= values[2:])) + 1)
-    # A top between an end and its neighbour makes no interior maximum of the samples.
-    if samples > 1 and values[0] >= values[1]:
-        peaks.append(0)
-    if samples > 1 and values[-1] >= values[-2]:
-        peaks.append(samples - 1)
+    # The ends count as maxima too (a top between an end and its neighbour makes none inside).
+    padded = np.concatenate(([-np.inf], values, [-np.inf]))
+    peaks = np.flatnonzero((values >= padded[:-2]) & (values >= padded[2:]))
     golden = (math.sqrt(5.0) - 1.0) / 2.0
     for k in peaks:
         if values[k] < 0.5 * best[0]:
