@@ -6,6 +6,7 @@
                   [--params-file NODE.yaml | --joints J ...]]] [--plot OUT.png]
     peis_identify A.csv B.csv ... --at L=2.0 --at L=0.5 ... --applies-to TARGET ...
                   [--schedule NAME]
+    peis_identify A.csv B.csv ... --robust [--vtol V]
 
 The CSV has a header row. Its ``time`` (or ``t``) column gives the sample times in seconds
 (uniform), or ``--rate-hz`` gives the rate. Each ``--column`` (default: every column but the
@@ -30,6 +31,19 @@ A table schedule: several records, each tagged with its value of the scheduling 
 table``, ``table.x`` the values sorted, ``table.omega_n`` and ``table.zeta`` the strongest mode
 of each record) moving ``--applies-to``'s channels or extra modes; checked as the node checks
 it (two records at one value are refused). The variable's topic and type are the user's to add.
+
+One robust shaper: several records without a tag (the mode measured where it goes, e.g. at
+several payloads) and ``--robust`` give the node YAML of ``shaper: auto`` whose band covers
+them all: each record's strongest mode widened by ``COVER_STANDARD_ERRORS`` of its frequency
+estimate, the band from the lowest to the highest of these, ``omega_n`` its centre and
+``uncertainty`` its half width relative to it (auto's band is ``omega_n (1 -+ u)``), and
+``zeta`` the smallest record's: the lightly damped end, where the vibration lasts longest, and
+the choice whose design leaves the smallest worst V over the records' damping range (a design
+for the largest zeta can exceed vtol on the lightly damped records). The shaper auto picks is
+designed here too (continuous time; the node designs it at its rate) and its V at every
+record's frequency and zeta is in the comments; a record above vtol at its own zeta is said on
+stderr. A spread wider than the largest uncertainty of auto is refused (a table schedule then, with
+``--at``). ``--robust`` and ``--at`` together are refused: one shaper, or a table.
 """
 
 import csv
@@ -40,8 +54,11 @@ from typing import Any, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 from peis_ros.config.params_files import flatten
+from peis_ros.config.plan import design_train, ShapingPlan
 from peis_ros.config.schedules import build_schedule
-from peis_ros.config.schema import ConfigError, defaults
+from peis_ros.config.schema import ConfigError, defaults, range_error, SHAPER_SPECS
+from peis_ros.core.checks import UNCERTAINTY_MAX, UNCERTAINTY_MIN
+from peis_ros.core.sensitivity import residual_vibration
 from peis_ros.identification.identify import DEFAULT_MIN_SIGNIFICANCE, DEFAULT_TREND_ORDER
 from peis_ros.identification.identify import identify, MAX_MODES
 from peis_ros.tools import cli
@@ -52,6 +69,8 @@ PROG = 'peis_identify'
 TIME_COLUMNS = ('time', 't')
 # Sample intervals may differ from their median by this fraction (logging jitter).
 INTERVAL_TOLERANCE = 0.01
+# --robust covers each record's frequency estimate +- this many of its standard errors.
+COVER_STANDARD_ERRORS = 2.0
 
 
 class CliError(cli.CommandLineError):
@@ -116,6 +135,15 @@ def _parser() -> cli.ArgumentParser:
                           help='the schedule name (default: the variable NAME of --at)')
     schedule.add_argument('--applies-to', nargs='+', metavar='TARGET',
                           help='channels or extra modes the schedule moves (required with --at)')
+    robust = parser.add_argument_group(
+        'one robust shaper from several records (without --at)')
+    robust.add_argument('--robust', action='store_true',
+                        help='write shaper: auto with the omega_n and uncertainty whose band '
+                             'covers every record (and the smallest zeta)')
+    vtol = SHAPER_SPECS['vtol']
+    robust.add_argument('--vtol', type=cli.positive_float, metavar='V',
+                        help=f'tolerable residual vibration of the robust shaper, '
+                             f'{vtol.minimum:g}..{vtol.maximum:g} (default {vtol.default:g})')
     parser.add_argument('--plot', metavar='OUT.png',
                         help='write the record, the fit and the spectrum to OUT.png')
     return parser
@@ -505,13 +533,130 @@ def format_schedule_yaml(args) -> str:
     return '\n'.join(lines) + '\n'
 
 
+class RobustRecord(NamedTuple):
+    """One record of ``--robust``: its strongest mode and the band its estimate covers."""
+
+    path: str
+    column: str
+    mode: Any  # the IdentifiedMode
+    zeta: float  # its zeta, clipped to the shaper's range
+    low: float  # omega_n - COVER_STANDARD_ERRORS standard errors, rad/s
+    high: float
+
+
+class RobustDesign(NamedTuple):
+    """What ``--robust`` writes: the centre, the uncertainty, the zeta and the shaper."""
+
+    records: Tuple[RobustRecord, ...]
+    omega_n: float  # the band's centre, rad/s
+    uncertainty: float  # its half width / omega_n
+    zeta: float
+    vtol: float
+    train: Any  # the ImpulseTrain auto chose (continuous time)
+    vibration: Tuple[float, ...]  # V of each record (at its omega_n and zeta), a fraction
+    widened: bool  # the spread was below UNCERTAINTY_MIN: the band is auto's narrowest
+
+
+def robust_design(records: Sequence[RobustRecord], vtol: float) -> RobustDesign:
+    """
+    Return the ``shaper: auto`` design whose band covers every record's frequency estimate.
+
+    The band runs from the lowest ``low`` to the highest ``high``; ``omega_n`` is its centre
+    and ``uncertainty`` its half width over ``omega_n`` (raised to ``UNCERTAINTY_MIN`` if
+    below); zeta is the smallest record's. Raises CliError for a spread no auto band covers.
+    """
+    spec = SHAPER_SPECS['vtol']
+    if range_error(spec, vtol):
+        raise CliError(f'--vtol {vtol:g}: {range_error(spec, vtol)}')
+    low = min(record.low for record in records)
+    high = max(record.high for record in records)
+    omega_n = 0.5 * (low + high)
+    uncertainty = (high - low) / (high + low) if low > 0.0 else math.inf
+    if not uncertainty <= UNCERTAINTY_MAX:
+        spread = ', '.join(f'{r.mode.omega_n:.4g}' for r in records)
+        raise CliError(f'the modes of the records ({spread} rad/s, each +- '
+                       f'{COVER_STANDARD_ERRORS:g} standard errors) span more than the '
+                       f'largest uncertainty +-{100 * UNCERTAINTY_MAX:g} %: tag each record '
+                       'with --at NAME=VALUE for a table schedule instead')
+    widened = uncertainty < UNCERTAINTY_MIN
+    uncertainty = max(uncertainty, UNCERTAINTY_MIN)
+    zeta = min(record.zeta for record in records)
+    values = {'shaper': 'auto', 'omega_n': omega_n, 'zeta': zeta, 'uncertainty': uncertainty,
+              'vtol': vtol}
+    try:  # the node's own plan and design (continuous: the node designs at its rate)
+        train = design_train(ShapingPlan.from_values(values).primary)
+    except ConfigError as error:
+        raise CliError(f'no robust shaper: {error}') from None
+    vibration = tuple(float(residual_vibration(train, r.zeta, r.mode.omega_n)) for r in records)
+    return RobustDesign(tuple(records), omega_n, uncertainty, zeta, vtol, train, vibration,
+                        widened)
+
+
+def format_robust_yaml(args) -> Tuple[str, List[str]]:
+    """Return the node YAML of the robust ``shaper: auto`` for every file, and the notes."""
+    if len(args.files) < 2:
+        raise CliError('--robust covers several records: give two or more files (one record: '
+                       '--yaml)')
+    records = []
+    for path in args.files:
+        results, _, _ = _identify_file(args, path)
+        column, mode, _, zeta = _strongest(results, path)
+        margin = COVER_STANDARD_ERRORS * 2.0 * math.pi * mode.frequency_se_hz
+        records.append(RobustRecord(path, column, mode, float(zeta), mode.omega_n - margin,
+                                    mode.omega_n + margin))
+    design = robust_design(records, SHAPER_SPECS['vtol'].default if args.vtol is None
+                           else args.vtol)
+    label = design.train.design.get('auto_report') or \
+        f'{design.train.name}, {design.train.duration:.6g} s'
+    low = design.omega_n * (1 - design.uncertainty)
+    high = design.omega_n * (1 + design.uncertainty)
+    lines = [f'# peis_shaper parameters from {PROG} --robust: one shaper: auto for '
+             f'{len(records)} records, V <= vtol on omega_n (1 -+ uncertainty).']
+    lines += [f'#   {r.path} ({r.column}): f = {r.mode.frequency_hz:.6g} Hz +- '
+              f'{r.mode.frequency_se_hz:.2g} (omega_n {r.mode.omega_n:.6g} rad/s), zeta = '
+              f'{r.mode.zeta:.4g}, confidence {r.mode.confidence:.3f}: V = {100 * v:.3g} %'
+              for r, v in zip(records, design.vibration)]
+    lines += [f'# The band {low:.6g} .. {high:.6g} rad/s covers the omega_n of each record +- '
+              f'{COVER_STANDARD_ERRORS:g} standard errors'
+              + (f' (widened to the narrowest of auto, +-{100 * UNCERTAINTY_MIN:g} %)'
+                 if design.widened else '') + '.',
+              '# zeta: the smallest of the records (the lightly damped end; a design for a '
+              'larger zeta leaves more vibration there).',
+              f'# Designed here in continuous time (the node designs at its rate): {label}',
+              '#   ros2 run peis_ros peis_shaper --ros-args --params-file THIS_FILE',
+              '/**:', '  ros__parameters:', '    shaper: auto',
+              f'    omega_n: {yaml_float(design.omega_n)}', f'    zeta: {yaml_float(design.zeta)}',
+              f'    uncertainty: {yaml_float(design.uncertainty)}',
+              f'    vtol: {yaml_float(design.vtol)}']
+    notes = [f'{r.path}: V = {100 * v:.3g} % > vtol {100 * design.vtol:g} % at its own zeta '
+             f'{r.zeta:.4g} (the shaper is designed for zeta {design.zeta:.4g})'
+             for r, v in zip(records, design.vibration) if v > design.vtol * (1 + 1e-6)]
+    return '\n'.join(lines) + '\n', notes
+
+
 def run(argv: Optional[Sequence[str]] = None) -> int:
     """Run the CLI; raises CliError for a reportable failure."""
     args = _parser().parse_args(argv)
+    if args.robust:
+        if args.at:
+            raise CliError('--robust and --at: one robust shaper for untagged records '
+                           '(--robust) or a table schedule over tagged ones (--at), not both')
+        for name in ('channel', 'plot', 'json', 'schedule', 'applies_to'):
+            if getattr(args, name):
+                raise CliError(f'--{name.replace("_", "-")} does not go with --robust (it '
+                               'writes the node-wide shaper: auto)')
+        text, notes = format_robust_yaml(args)
+        for note in notes:
+            print(f'{PROG}: note: {note}', file=sys.stderr)
+        print(text.rstrip('\n'))
+        return 0
+    if args.vtol is not None:
+        raise CliError('--vtol is for the robust shaper: it goes with --robust')
     if args.at or len(args.files) > 1:
         if not args.at:
             raise CliError(f'{len(args.files)} files: tag each with --at NAME=VALUE (its value '
-                           'of the scheduling variable) to write a table schedule')
+                           'of the scheduling variable) to write a table schedule, or give '
+                           '--robust for one shaper covering them all')
         for name in ('channel', 'plot', 'json'):
             if getattr(args, name):
                 raise CliError(f'--{name} is for one record; --at writes a table schedule')

@@ -9,6 +9,7 @@ import sys
 from figure_checks import assert_curves_drawn
 import numpy as np
 from peis_ros.core.plant import Mode, simulate
+from peis_ros.identification.identify import identify
 from peis_ros.identification.records import damped_sinusoids
 from peis_ros.tools import identify_cli
 import pytest
@@ -296,3 +297,88 @@ def test_table_schedule_refusals(tmp_path, capsys, extra, message):
     files = [_ringdown_csv(tmp_path / f'r{i}.csv', 3.0 + i, 0.02, i) for i in range(2)]
     assert identify_cli.main(files + extra) == 2
     assert message in capsys.readouterr().err
+
+
+ROBUST_MODES = ((11.3, 0.03), (12.6, 0.02), (14.4, 0.05))  # omega_n rad/s, zeta: 3 payloads
+
+
+def test_robust_covers_every_record_and_the_node_designs_it(tmp_path, capsys):
+    from peis_ros.config.params_files import flatten
+    from peis_ros.config.plan import design_train, ShapingPlan
+    from peis_ros.core.sensitivity import residual_vibration
+    files = [_ringdown_csv(tmp_path / f'payload{i}.csv', omega_n, zeta, 10 + i)
+             for i, (omega_n, zeta) in enumerate(ROBUST_MODES)]
+    assert identify_cli.main(files + ['--robust', '--vtol', '0.05']) == 0
+    captured = capsys.readouterr()
+    text = captured.out
+    parameters = flatten(yaml.safe_load(text)['/**']['ros__parameters'])
+    assert parameters['shaper'] == 'auto' and parameters['vtol'] == 0.05
+    centre, u = parameters['omega_n'], parameters['uncertainty']
+    # Covered: every record's estimate +- 2 standard errors, the lowest and highest exactly.
+    estimates = []
+    for path in files:
+        columns = identify_cli.read_csv(path)
+        mode, = identify(columns['sway'], 100.0).modes
+        estimates.append((mode.omega_n, 2 * 2 * math.pi * mode.frequency_se_hz))
+        assert abs(mode.omega_n / ROBUST_MODES[len(estimates) - 1][0] - 1) < 1e-3
+    low = min(omega_n - margin for omega_n, margin in estimates)
+    high = max(omega_n + margin for omega_n, margin in estimates)
+    assert centre * (1 - u) == pytest.approx(low, rel=1e-12)
+    assert centre * (1 + u) == pytest.approx(high, rel=1e-12)
+    assert u == pytest.approx((14.4 - 11.3) / (14.4 + 11.3), rel=0.01)  # not much wider
+    assert parameters['zeta'] == pytest.approx(0.02, abs=0.002)  # the smallest record's
+    # The node's own plan reads the file and designs a shaper meeting vtol at every record.
+    train = design_train(ShapingPlan.from_values(parameters).primary)
+    for omega_n, zeta in ROBUST_MODES:
+        assert residual_vibration(train, parameters['zeta'], omega_n) <= 0.05 * (1 + 1e-6)
+        assert residual_vibration(train, zeta, omega_n) <= 0.05
+    assert all(f'payload{i}.csv' in text for i in range(3)) and 'V = ' in text
+    assert captured.err == ''
+
+
+def test_robust_zeta_is_the_conservative_choice(tmp_path):
+    # Designed for the largest zeta, the same band leaves more vibration on the lightly damped
+    # record than the design for the smallest (the CLI's choice) leaves anywhere.
+    from peis_ros.core.sensitivity import residual_vibration
+    from peis_ros.core.shapers import make_shaper
+    centre, u = 12.85, 0.125
+    worst = {}
+    for name, design_zeta in (('smallest', 0.02), ('largest', 0.05)):
+        train = make_shaper('auto', zeta=design_zeta, omega_n=centre, vtol=0.05, uncertainty=u)
+        band = np.linspace(centre * (1 - u), centre * (1 + u), 401)
+        worst[name] = max(float(np.max(residual_vibration(train, zeta, band)))
+                          for zeta in (0.02, 0.03, 0.05))
+    assert worst['smallest'] < worst['largest']
+
+
+def test_robust_from_the_command_line(tmp_path):
+    files = [_ringdown_csv(tmp_path / f'p{i}.csv', omega_n, zeta, 20 + i)
+             for i, (omega_n, zeta) in enumerate(ROBUST_MODES[:2])]
+    done = run_cli(*files, '--robust')
+    assert done.returncode == 0, done.stderr
+    parameters = yaml.safe_load(done.stdout)['/**']['ros__parameters']
+    assert parameters['shaper'] == 'auto' and parameters['vtol'] == 0.05  # the node's default
+    assert parameters['omega_n'] * (1 - parameters['uncertainty']) < 11.3
+    assert parameters['omega_n'] * (1 + parameters['uncertainty']) > 12.6
+
+
+@pytest.mark.parametrize('modes, extra, message', [
+    (ROBUST_MODES[:2], ['--at', 'L=1', '--at', 'L=2'], '--robust and --at'),
+    (ROBUST_MODES[:1], [], 'two or more files'),
+    (((3.0, 0.02), (30.0, 0.02)), [], 'largest uncertainty'),
+    (ROBUST_MODES[:2], ['--channel', 'arm'], '--channel does not go with --robust'),
+    (ROBUST_MODES[:2], ['--applies-to', 'trolley'], '--applies-to does not go with'),
+    (ROBUST_MODES[:2], ['--vtol', '0.9'], '--vtol 0.9: 0.9 is outside'),
+])
+def test_robust_refusals(tmp_path, capsys, modes, extra, message):
+    files = [_ringdown_csv(tmp_path / f'r{i}.csv', omega_n, zeta, i)
+             for i, (omega_n, zeta) in enumerate(modes)]
+    assert identify_cli.main(files + ['--robust'] + extra) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count('\n') == 1, err
+
+
+def test_vtol_without_robust_is_refused(tmp_path, capsys):
+    path = _ringdown_csv(tmp_path / 'one.csv', 12.0, 0.02, 1)
+    assert identify_cli.main([path, '--yaml', '--vtol', '0.1']) == 2
+    assert '--vtol' in capsys.readouterr().err
