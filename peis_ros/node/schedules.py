@@ -220,7 +220,7 @@ class Schedules:
                 except ScheduleError:  # the law changed since the message came: refused
                     mode = None
             if mode is not None:
-                due.append((runner, value, mode))
+                due.append((runner, value, mode, config))
             else:
                 mode = runner.applied_mode  # what is in force stays (or comes back)
             if mode is not None:
@@ -259,21 +259,23 @@ class Schedules:
         return plan_design
 
     def _mark(self, due, now_ns: int) -> None:
-        for runner, value, mode in due:
+        for runner, value, mode, config in due:
             runner.applied_value, runner.applied_mode = value, mode
             runner.updated_ns = now_ns
-            runner.force = False
+            # A law set live while this update was designed (the identifier's table) is
+            # still to be evaluated: its force stays.
+            runner.force = runner.config is not config
             runner.updates += 1
             runner.note = mode.note
 
     def _refuse_design(self, due, error: ConfigError, wait_s: float) -> float:
         self.design_refusals += 1
-        for runner, value, _ in due:
+        for runner, value, _, config in due:
             with runner.lock:
                 runner.refused += 1
                 runner.last_refusal = f'{value:g}: {error}'
             runner.applied_value = value  # not designed again until the variable moves
-            runner.force = False
+            runner.force = runner.config is not config  # (or the law changes)
         self.node._warn(('schedule', 'design'), lambda: (
             f'schedule update refused ({error}); the shaper in force stays'))
         return wait_s

@@ -206,3 +206,46 @@ def test_the_variable_of_each_message_type():
     with pytest.raises(ValueError, match='index 2 is beyond the 2 values'):
         read_variable('float64_multi_array', array, index=2)
     assert read_variable('float64', Float64(data=2.5)) == 2.5
+
+
+def test_a_table_set_while_an_update_is_designed_is_evaluated_next():
+    """A live law (the identifier's new table) landing during a design is not lost."""
+    import time
+    from types import SimpleNamespace
+    from peis_ros.config.plan import ShapingPlan
+    from peis_ros.config.schedules import build_schedule
+    from peis_ros.node.schedules import _Runner, Schedules
+
+    def table(omega_n):
+        return build_schedule('rope', {'rope.law': 'table', 'rope.applies_to': ['trolley'],
+                                       'rope.table.x': [0.5, 2.0],
+                                       'rope.table.omega_n': [omega_n, omega_n]},
+                              ['trolley'], [])
+
+    runner = _Runner(table(3.0), {'type': 'float64', 'topic': '/rope', 'joint': '', 'index': 0})
+    runner.latest, runner.received_ns = 1.0, time.monotonic_ns()
+    applied = []
+
+    def apply_design(plan_design, expected=None):
+        node._plan_design = plan_design
+        applied.append(plan_design.plan.axis_list('trolley', 'omega_n'))
+        return True
+
+    node = SimpleNamespace(_plan_design=SimpleNamespace(plan=ShapingPlan.from_values(
+        {}, ['trolley'])), _apply_design=apply_design, _warn=lambda *args: None)
+    schedules = Schedules.__new__(Schedules)
+    schedules.node, schedules.runners = node, {'rope': runner}
+    schedules.longest_update_s = schedules.total_update_s = 0.0
+    schedules.applied_updates = schedules.design_refusals = 0
+    schedules._closing = False
+
+    def design(plan):
+        if not applied:  # the new table is set (Schedules._apply) while this one designs
+            runner.config, runner.force = table(4.0), True
+        return SimpleNamespace(plan=plan)
+
+    schedules._design = design
+    schedules.update(time.monotonic_ns())
+    assert applied == [(3.0,)]
+    schedules.update(time.monotonic_ns() + 10**9)
+    assert applied == [(3.0,), (4.0,)] and not runner.force
