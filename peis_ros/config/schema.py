@@ -443,7 +443,8 @@ def identifier_parameters(measurement_types: Sequence[str], command_types: Seque
                       'must explain (pure noise reaches about 2 ln N).', minimum=1.0,
                       maximum=1e12),
         ParameterSpec('apply', False, 'true: retune target_node with the strongest mode of '
-                      'target.axis (guarded); false: only report.'),
+                      'target.axis (guarded), or put it into the table of target.schedule; '
+                      'false: only report.'),
         ParameterSpec('target_node', 'peis_shaper', 'The shaper node to retune (its parameter '
                       'services), e.g. peis_shaper or /arm/peis_shaper.', read_only=True),
         ParameterSpec('target.axis', 0, 'Index into measurement.axes of the axis whose '
@@ -459,6 +460,17 @@ def identifier_parameters(measurement_types: Sequence[str], command_types: Seque
                       'node-wide.', read_only=True),
         ParameterSpec('target.joint', '', 'With target.channel: the axis retuned, a joint name '
                       '(of <channel>.joints) or an index.', read_only=True),
+        ParameterSpec('target.schedule', '', 'A table schedule of the target (one of its '
+                      'schedules, law table): apply puts the mode into <schedule>.table at the '
+                      'value of the variable of the schedule during the window (its topic and '
+                      'type read from the target), with the same guards, instead of retuning '
+                      "omega_n and zeta; '' (default): no schedule.", read_only=True,
+                      constraints='a schedule name of the target; not with target.channel'),
+        ParameterSpec('target.variable_tolerance', 0.01,
+                      'target.schedule: the most the variable may move during a window (units '
+                      'of the variable; more: no update), and how near an existing breakpoint '
+                      'the value must be to replace it (else a breakpoint is added).',
+                      minimum=0.0, maximum=1e6),
         ParameterSpec('min_confidence', 0.9, 'Least confidence (probability that the true '
                       'frequency is within 1 % of the estimate) that may retune.', minimum=0.0,
                       maximum=1.0),

@@ -7,21 +7,27 @@ identifier analyses: the residual vibration once the command has come to rest af
 :class:`RetunePolicy` decides whether an identified mode retunes the shaper: never on "no
 mode", only above a confidence, at most a relative change per retune (larger ones are clipped
 towards the estimate), not sooner than an interval after the last one, and not for a change
-below the hysteresis or within the estimate's own uncertainty. The peis_identifier node
-(:mod:`peis_ros.node.identifier_node`) is the thin ROS shell around both.
+below the hysteresis or within the estimate's own uncertainty. For a table schedule
+(``target.schedule``): :class:`VariableTrack` holds the scheduling variable at each sample pair
+and says, for a window, the value it was measured at (or why there is none: missing, stale,
+moving), and :func:`table_with` puts a mode into the table at that value. The peis_identifier
+node (:mod:`peis_ros.node.identifier_node`) is the thin ROS shell around them.
 """
 
 from collections import deque
 import math
-from typing import Deque, List, NamedTuple, Optional
+from typing import Deque, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
-__all__ = ['Window', 'MoveWindows', 'Decision', 'RetunePolicy', 'WINDOW_MODES', 'REASONS']
+__all__ = ['Window', 'MoveWindows', 'Decision', 'RetunePolicy', 'WINDOW_MODES', 'REASONS',
+           'VARIABLE_REASONS', 'VariableAt', 'VariableTrack', 'table_with']
 
 WINDOW_MODES = ('residual', 'input_output')
 # Why a retune was not made (counted by the node, one counter each).
 REASONS = ('no_mode', 'low_confidence', 'interval', 'hysteresis', 'within_uncertainty')
+# Why a window gives no value of the scheduling variable (a table schedule is not updated).
+VARIABLE_REASONS = ('no_variable', 'variable_moved')
 
 
 class Window(NamedTuple):
@@ -210,3 +216,89 @@ class RetunePolicy:
     def applied(self, now_s: float) -> None:
         """Note that a retune was accepted at ``now_s``."""
         self.last_retune_s = float(now_s)
+
+
+class VariableAt(NamedTuple):
+    """The scheduling variable a window was measured at, or why there is none."""
+
+    value: Optional[float]  # the mean over the window; None: see reason
+    reason: str  # '' or one of VARIABLE_REASONS
+    message: str
+
+
+class VariableTrack:
+    """
+    The scheduling variable beside the identifier's sample pairs.
+
+    :meth:`received` takes each message's value with the time it came (s, a monotonic clock);
+    :meth:`sample` records, at each sample pair, the newest value, or None when there is none
+    yet or it is older than ``timeout_s`` (0: never too old). :meth:`at` answers for the last
+    ``samples`` pairs (a window just out): their mean value, unless one had no value
+    (``no_variable``) or they spread by more than ``tolerance`` (``variable_moved``: the mode
+    was not measured at one value).
+    """
+
+    def __init__(self, history: int, timeout_s: float, tolerance: float):
+        self._values: Deque[Optional[float]] = deque(maxlen=max(int(history), 1))
+        self.timeout_s = float(timeout_s)
+        self.tolerance = float(tolerance)
+        self.latest: Optional[float] = None
+        self._received_s = -math.inf
+
+    def received(self, value: float, now_s: float) -> None:
+        """Note the variable's value ``value`` (finite), received at ``now_s``."""
+        self.latest = float(value)
+        self._received_s = float(now_s)
+
+    def sample(self, now_s: float) -> None:
+        """Record the variable at one sample pair (None if missing or stale)."""
+        fresh = self.latest is not None and (
+            self.timeout_s <= 0.0 or now_s - self._received_s <= self.timeout_s)
+        self._values.append(self.latest if fresh else None)
+
+    def at(self, samples: int) -> VariableAt:
+        """Return the variable of the last ``samples`` pairs (see the class)."""
+        recent = list(self._values)[-max(int(samples), 1):]
+        if len(recent) < samples or any(value is None for value in recent):
+            missing = sum(value is None for value in recent) + samples - len(recent)
+            return VariableAt(None, 'no_variable',
+                              f'no value of the variable (none yet, or older than '
+                              f'{self.timeout_s:g} s) at {missing} of the {samples} samples of '
+                              'the window')
+        low, high = min(recent), max(recent)
+        if high - low > self.tolerance:
+            return VariableAt(None, 'variable_moved',
+                              f'the variable moved from {low:g} to {high:g} during the window '
+                              f'(more than target.variable_tolerance {self.tolerance:g})')
+        return VariableAt(float(np.mean(recent)), '', '')
+
+
+def table_with(x: Sequence[float], omega_n: Sequence[float], zeta: Sequence[float], at: float,
+               new_omega_n: float, new_zeta: Optional[float],
+               tolerance: float) -> Tuple[List[float], List[float], List[float], Optional[int]]:
+    """
+    Return a table (x, omega_n, zeta) with the mode (new_omega_n, new_zeta) put in at ``at``.
+
+    A breakpoint within ``tolerance`` of ``at`` (the nearest) takes the new values (its x is
+    kept); otherwise ``at`` is a new breakpoint, in order. ``zeta`` empty (zeta not scheduled)
+    stays empty; ``new_zeta`` None keeps a replaced breakpoint's zeta and gives a new one the
+    table's zeta interpolated there. Returns the three lists and the index replaced (None: a
+    breakpoint was added).
+    """
+    x, omega_n, zeta = [float(v) for v in x], [float(v) for v in omega_n], \
+        [float(v) for v in zeta]
+    scheduled = len(zeta) == len(x) and len(x) > 0
+    nearest = min(range(len(x)), key=lambda i: abs(x[i] - at)) if x else None
+    if nearest is not None and abs(x[nearest] - at) <= tolerance:
+        omega_n[nearest] = float(new_omega_n)
+        if scheduled and new_zeta is not None:
+            zeta[nearest] = float(new_zeta)
+        return x, omega_n, zeta, nearest
+    index = sum(1 for value in x if value < at)
+    if scheduled and new_zeta is None:
+        new_zeta = float(np.interp(at, x, zeta))
+    x.insert(index, float(at))
+    omega_n.insert(index, float(new_omega_n))
+    if scheduled:
+        zeta.insert(index, float(new_zeta))
+    return x, omega_n, zeta, None

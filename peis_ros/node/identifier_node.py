@@ -21,6 +21,16 @@ element of the shaper's per-axis ``<channel>.omega_n`` and ``<channel>.zeta``
 and
 counted. ``apply: false`` (default) only reports.
 
+With ``apply: true`` and ``target.schedule: rope`` (a ``law: table`` schedule of the target)
+the strongest mode goes into the target's table instead: the node reads the schedule's
+variable topic and type from the target's parameters, subscribes to it, and puts the mode in
+at the value the variable had during the window (:class:`~peis_ros.identification.adaptive.
+VariableTrack`: none when it was missing, stale or moving), replacing a breakpoint within
+``target.variable_tolerance`` or adding one (:func:`~peis_ros.identification.adaptive.
+table_with`). The guards are the retunes' (RetunePolicy, against the table's value there); the
+new ``<schedule>.table.x`` / ``.omega_n`` / ``.zeta`` are set atomically on the target, whose
+schedule checks them (a refusal is logged and counted) and shapes with them at once.
+
     ros2 run peis_ros peis_identifier --ros-args --params-file config/peis_identifier.yaml
 
 (the executable is :mod:`peis_ros.node.identifier_main`: it takes the signals first).
@@ -36,11 +46,15 @@ from typing import Dict, List, Optional
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from peis_ros.config.schema import ConfigError, identifier_parameters
-from peis_ros.identification.adaptive import MoveWindows, REASONS, RetunePolicy
+from peis_ros.core.schedule import Schedule, ScheduleError
+from peis_ros.identification.adaptive import MoveWindows, REASONS, RetunePolicy, table_with
+from peis_ros.identification.adaptive import VARIABLE_REASONS, VariableTrack
 from peis_ros.identification.identify import identify
+from peis_ros.node import compat
 from peis_ros.node.parameters import declare_as_given, given_parameters
 from peis_ros.node.parameters import refuse_unknown_parameters
 from peis_ros.node.retune_target import AxisTarget, TargetError
+from peis_ros.node.schedules import MESSAGE_TYPES, read_variable
 from peis_ros.node.spinning import run_node, spin
 from peis_ros.node.startup_checks import node_arguments, params_file_warnings
 from rcl_interfaces.msg import SetParametersResult
@@ -72,6 +86,12 @@ COMMAND_HISTORY = 10000
 # The node's parameters (peis_ros.config.schema), with the message types and fields it reads.
 PARAMETERS = identifier_parameters(MEASUREMENT_TYPES, COMMAND_TYPES, IMU_FIELDS + JOINT_FIELDS)
 _SPECS = {spec.name: spec for spec in PARAMETERS}
+# The target's parameters of schedule <s> the node reads: where its variable comes from...
+_SCHEDULE_SOURCE = ('topic', 'type', 'joint', 'index', 'timeout_s')
+# ... and its table, read before each update.
+_SCHEDULE_TABLE = ('law', 'table.x', 'table.omega_n', 'table.zeta')
+# Seconds between reads of the target's schedule parameters until they are read.
+SCHEDULE_READ_PERIOD_S = 1.0
 _POLICY = ('min_confidence', 'max_relative_change', 'min_interval_s', 'hysteresis',
            'retune_zeta', 'zeta_hysteresis')
 
@@ -139,6 +159,11 @@ class IdentifierNode(Node):
 
     def __init__(self, node_name: str = 'peis_identifier', **kwargs):
         super().__init__(node_name, **kwargs)
+        given_apply = compat.parameter_overrides(self).get('apply')
+        if given_apply is not None and given_apply.type_ == Parameter.Type.STRING:
+            raise ConfigError(f'apply={given_apply.value!r}: apply is true or false; to put the '
+                              'identified mode into a table schedule of the target give apply: '
+                              'true and target.schedule: <the schedule name>')
         self._values = {spec.name: declare_as_given(self, spec) for spec in PARAMETERS}
         refuse_unknown_parameters(given_parameters(self), _SPECS)
         for warning in params_file_warnings(self.get_fully_qualified_name(),
@@ -184,6 +209,26 @@ class IdentifierNode(Node):
         elif v['target.joint']:
             raise ConfigError(f'target.joint={v["target.joint"]!r} needs target.channel: the '
                               "shaper's channel the joint belongs to")
+        self._schedule = v['target.schedule']
+        if self._schedule:
+            if self._axis_target is not None:
+                raise ConfigError(f'target.schedule={self._schedule!r} and target.channel='
+                                  f'{v["target.channel"]!r}: a table schedule moves the channels '
+                                  'it applies to; give one of them')
+            if not self._schedule.replace('_', 'a').isalnum() or \
+                    not self._schedule[0].isalpha():
+                raise ConfigError(f'target.schedule={self._schedule!r} is not a schedule name '
+                                  '(letters, digits and _, starting with a letter)')
+        # The variable beside the sample pairs (its timeout once read from the target).
+        self._variable = VariableTrack(
+            round(v['window.max_s'] * self._rate) + round(v['window.lead_s'] * self._rate)
+            + round(v['window.settle_s'] * self._rate) + 2, 0.0,
+            v['target.variable_tolerance'])
+        self._schedule_source: Optional[Dict] = None
+        self._schedule_read_s = -math.inf
+        self._schedule_reading = False
+        self._variable_sub = None
+        self._window_variable = None
         self._windows = self._make_windows()
         self._policy = RetunePolicy(**{name: v[name] for name in _POLICY})
         self._counts: Counter = Counter()
@@ -218,8 +263,16 @@ class IdentifierNode(Node):
             f'identifying {kind} {self._measurement_sub.topic_name} axes {self._axes} at '
             f'{self._rate:g} Hz, windows {v["window.kind"]} after moves of '
             f'{self._command_sub.topic_name}; apply={str(v["apply"]).lower()} '
-            f'(target {v["target_node"]}'
-            + (f', {self._axis_target.describe()})' if self._axis_target else ')'))
+            f'(target {self._target_label()})')
+
+    def _target_label(self) -> str:
+        """Return e.g. 'peis_shaper', 'peis_shaper, setpoint axis 0' for messages."""
+        target = self._values['target_node']
+        if self._axis_target is not None:
+            return f'{target}, {self._axis_target.describe()}'
+        if self._schedule:
+            return f'{target}, schedule {self._schedule}'
+        return target
 
     # ----------------------------------------------------------------------------------------
     # Parameters.
@@ -246,6 +299,7 @@ class IdentifierNode(Node):
                                                                 f'{len(self._axes)}')
         self._values = values
         self._policy.__dict__.update({name: values[name] for name in _POLICY})
+        self._variable.tolerance = float(values['target.variable_tolerance'])
         if any(p.name.startswith('window.') or p.name == 'rest_tolerance'
                for p in parameters):
             self._windows = self._make_windows()
@@ -331,6 +385,8 @@ class IdentifierNode(Node):
             self._add_pair(self._command_values[index], values)
 
     def _add_pair(self, command: np.ndarray, values: np.ndarray) -> None:
+        if self._schedule:
+            self._variable.sample(time.monotonic())
         window = self._windows.add(command, values)
         if window is None:
             return
@@ -338,6 +394,10 @@ class IdentifierNode(Node):
             self._counts['windows_skipped_busy'] += 1
             return
         self._counts['windows'] += 1
+        # The variable over the window's pairs (the last ones; one more at worst: the pair
+        # that started the next move).
+        self._window_variable = self._variable.at(window.measurement.shape[0] + 1) \
+            if self._schedule else None
         self._pending = self._worker.submit(self._identify, window)
 
     def _identify(self, window):
@@ -359,6 +419,8 @@ class IdentifierNode(Node):
     # Results and retunes.
 
     def _poll(self) -> None:
+        if self._schedule and self._schedule_source is None:
+            self._read_schedule_source()
         if self._pending is None or not self._pending.done():
             return
         future, self._pending = self._pending, None
@@ -386,7 +448,9 @@ class IdentifierNode(Node):
                                f'({window.measurement.shape[0]} samples): {summary}')
         if strongest is None:
             self._counts['no_mode'] += 1
-        if self._values['apply']:
+        if self._values['apply'] and self._schedule:
+            self._consider_schedule(strongest, self._window_variable)
+        elif self._values['apply']:
             self._consider_retune(strongest)
 
     def _publish_modes(self, modes) -> None:
@@ -496,8 +560,7 @@ class IdentifierNode(Node):
 
     def _on_set(self, future, decision) -> None:
         self._retune_in_flight = False
-        target = self._values['target_node'] + (
-            f' {self._axis_target.describe()}' if self._axis_target else '')
+        target = self._target_label().replace(',', '')
         try:
             result = future.result().result
         except Exception as error:
@@ -514,6 +577,146 @@ class IdentifierNode(Node):
             self._counts['refused'] += 1
             self.get_logger().warning(f'{target} refused the retune ({decision.message}): '
                                       f'{result.reason}')
+
+    # ----------------------------------------------------------------------------------------
+    # A table schedule of the target (target.schedule).
+
+    def _read_schedule_source(self) -> None:
+        """Read where the schedule's variable comes from (the target's parameters), once."""
+        now = time.monotonic()
+        if self._schedule_reading or now - self._schedule_read_s < SCHEDULE_READ_PERIOD_S or \
+                not self._target.services_are_ready():
+            return
+        self._schedule_read_s, self._schedule_reading = now, True
+        names = [f'{self._schedule}.{field}' for field in _SCHEDULE_SOURCE]
+        self._target.get_parameters(names).add_done_callback(
+            lambda f: self._on_schedule_source(f, names))
+
+    def _on_schedule_source(self, future, names) -> None:
+        self._schedule_reading = False
+        try:
+            values = [parameter_value_to_python(v) for v in future.result().values]
+        except Exception as error:
+            self._warn('schedule', f'cannot read {names} of {self._values["target_node"]}: '
+                                   f'{error!r}; trying again')
+            return
+        if len(values) != len(names) or any(value is None for value in values):
+            self._warn('schedule', f'{self._values["target_node"]} has no schedule '
+                                   f'{self._schedule!r} ({", ".join(names)} not all declared); '
+                                   'no table update until it has')
+            return
+        source = dict(zip(_SCHEDULE_SOURCE, values))
+        if source['type'] not in MESSAGE_TYPES:
+            self._warn('schedule', f'schedule {self._schedule}: variable type '
+                                   f'{source["type"]!r} is not one of {", ".join(MESSAGE_TYPES)}')
+            return
+        source['topic'] = self._variable_topic(str(source['topic']))
+        self._variable.timeout_s = float(source['timeout_s'])
+        self._variable_sub = self.create_subscription(
+            MESSAGE_TYPES[source['type']], source['topic'],
+            lambda msg: self._on_variable(msg, source), 10)
+        self._schedule_source = source
+        self.get_logger().info(f'schedule {self._schedule}: the variable comes from '
+                               f'{source["topic"]} ({source["type"]}); timeout '
+                               f'{source["timeout_s"]:g} s')
+
+    def _variable_topic(self, topic: str) -> str:
+        """Return the target's variable topic as the target resolves it (its namespace)."""
+        if topic.startswith('/'):
+            return topic
+        target = self._values['target_node']
+        if not target.startswith('/'):
+            target = self.get_namespace().rstrip('/') + '/' + target
+        namespace = target.rpartition('/')[0]
+        if topic.startswith('~'):
+            return target + topic[1:]
+        return f'{namespace}/{topic}'
+
+    def _on_variable(self, msg, source) -> None:
+        try:
+            value = read_variable(source['type'], msg, source['joint'], int(source['index']))
+            if not math.isfinite(value):
+                raise ValueError(f'{value!r} is not finite')
+        except ValueError as error:
+            self._dropped['variable'] += 1
+            self._warn('variable', f'dropped a variable message of schedule {self._schedule}: '
+                                   f'{error} ({self._dropped["variable"]} so far)')
+            return
+        self._variable.received(value, time.monotonic())
+
+    def _consider_schedule(self, mode, variable) -> None:
+        """Put ``mode`` into the target's table at the window's variable (guarded)."""
+        if self._retune_in_flight:
+            self._counts['skipped_retune_in_flight'] += 1
+            return
+        if mode is None:
+            self._counts['skipped_no_mode'] += 1
+            return
+        if self._schedule_source is None:
+            self._counts['skipped_no_variable'] += 1
+            self.get_logger().info(f'schedule {self._schedule} not updated: where its variable '
+                                   f'comes from is not read from {self._values["target_node"]} '
+                                   'yet')
+            return
+        if variable.reason:
+            self._counts[f'skipped_{variable.reason}'] += 1
+            self.get_logger().info(f'schedule {self._schedule} not updated '
+                                   f'({variable.reason}): {variable.message}')
+            return
+        if not self._target.services_are_ready():
+            self._counts['target_unavailable'] += 1
+            self._warn('target', f'target node {self._values["target_node"]}: parameter '
+                                 'services not available; not retuned')
+            return
+        self._retune_in_flight = True
+        names = [f'{self._schedule}.{field}' for field in _SCHEDULE_TABLE]
+        self._target.get_parameters(names).add_done_callback(
+            lambda f: self._decide_schedule(f, mode, variable.value, names))
+
+    def _decide_schedule(self, future, mode, at: float, names) -> None:
+        """Got the target's table: decide (RetunePolicy, against its value at ``at``), set."""
+        try:
+            values = dict(zip(_SCHEDULE_TABLE, (parameter_value_to_python(v)
+                                                for v in future.result().values), strict=True))
+        except Exception as error:
+            self._target_error(f'cannot read {names}: {error!r}')
+            return
+        name = self._schedule
+        if values['law'] != 'table':
+            self._target_error(f'schedule {name} has law {values["law"]}, not table: no table '
+                               'to put the mode into')
+            return
+        x, omega_n, zeta = (list(values[f'table.{k}'] or ()) for k in ('x', 'omega_n', 'zeta'))
+        try:
+            current = Schedule('table', x=x, omega_n=omega_n, zeta=zeta).evaluate(at)
+        except ScheduleError as error:
+            self._target_error(f'schedule {name}: {error}')
+            return
+        scheduled_zeta = current.zeta is not None
+        new_zeta = float(min(max(mode.zeta, 0.0), 0.99))
+        decision = self._policy.decide(mode, current.omega_n,
+                                       current.zeta if scheduled_zeta else new_zeta,
+                                       time.monotonic())
+        where = f'schedule {name} at {at:g}'
+        if not decision.retune:
+            self._retune_in_flight = False
+            self._counts[f'skipped_{decision.reason}'] += 1
+            self.get_logger().info(f'not retuned ({decision.reason}, {where}): '
+                                   f'{decision.message}')
+            return
+        x, omega_n, zeta, replaced = table_with(
+            x, omega_n, zeta, at, decision.omega_n,
+            decision.zeta if self._values['retune_zeta'] else None,
+            self._values['target.variable_tolerance'])
+        change = (f'breakpoint {x[replaced]:g} replaced' if replaced is not None
+                  else f'breakpoint {at:g} added')
+        decision = decision._replace(message=f'at {at:g} ({change}): {decision.message}')
+        parameters = [Parameter(f'{name}.table.x', Parameter.Type.DOUBLE_ARRAY, x),
+                      Parameter(f'{name}.table.omega_n', Parameter.Type.DOUBLE_ARRAY, omega_n)]
+        if scheduled_zeta:
+            parameters.append(Parameter(f'{name}.table.zeta', Parameter.Type.DOUBLE_ARRAY, zeta))
+        request = self._target.set_parameters_atomically(parameters)
+        request.add_done_callback(lambda f: self._on_set(f, decision))
 
     # ----------------------------------------------------------------------------------------
     # Diagnostics.
@@ -533,7 +736,12 @@ class IdentifierNode(Node):
                   'dropped_measurements': str(self._dropped['measurement']),
                   'dropped_commands': str(self._dropped['command'])}
         values.update({f'skipped_{reason}': str(self._counts[f'skipped_{reason}'])
-                       for reason in REASONS})
+                       for reason in REASONS + VARIABLE_REASONS})
+        if self._schedule:
+            values['schedule'] = self._schedule
+            values['variable'] = '' if self._variable.latest is None \
+                else repr(self._variable.latest)
+            values['dropped_variables'] = str(self._dropped['variable'])
         for index, (axis, mode) in enumerate(self._last_modes):
             values[f'mode{index}'] = (f'axis {self._axes[axis]} f={mode.frequency_hz!r} Hz '
                                       f'zeta={mode.zeta!r} conf={mode.confidence:.3f}')

@@ -80,3 +80,52 @@ def test_bad_window_arguments():
         MoveWindows('both')
     with pytest.raises(ValueError, match='min_samples'):
         MoveWindows('residual', min_samples=10, max_samples=5)
+
+
+def test_variable_track_gives_the_value_of_a_window_or_why_not():
+    from peis_ros.identification.adaptive import VariableTrack
+    track = VariableTrack(history=100, timeout_s=1.0, tolerance=0.01)
+    track.sample(0.0)  # no value yet
+    for k in range(10):
+        track.received(1.0 + 0.001 * k, 0.1 * k)
+        track.sample(0.1 * k)
+    at = track.at(10)
+    assert at.reason == '' and at.value == pytest.approx(1.0045)
+    # One pair without a value in the window: none.
+    assert track.at(11).reason == 'no_variable' and '1 of the 11' in track.at(11).message
+    # More pairs asked than recorded: none either.
+    assert track.at(50).reason == 'no_variable'
+    # Stale: the last value is older than the timeout at the pair.
+    track.sample(0.9 + 1.5)
+    assert track.at(3).reason == 'no_variable' and 'older than 1 s' in track.at(3).message
+    # Moving by more than the tolerance during the window.
+    for k in range(5):
+        track.received(1.0 + 0.1 * k, 3.0 + 0.01 * k)
+        track.sample(3.0 + 0.01 * k)
+    moved = track.at(5)
+    assert moved.reason == 'variable_moved' and 'from 1 to 1.4' in moved.message
+    track.tolerance = 0.5
+    assert track.at(5).value == pytest.approx(1.2)
+    # timeout 0: never stale.
+    never = VariableTrack(history=10, timeout_s=0.0, tolerance=0.0)
+    never.received(2.0, 0.0)
+    never.sample(1e6)
+    assert never.at(1).value == 2.0
+
+
+def test_table_with_adds_or_replaces_a_breakpoint():
+    from peis_ros.identification.adaptive import table_with
+    x, omega_n, zeta = [0.5, 2.0], [4.4, 2.2], [0.02, 0.03]
+    # Between the breakpoints: a new one, in order; the others untouched.
+    assert table_with(x, omega_n, zeta, 1.0, 3.1, 0.025, 0.01) == (
+        [0.5, 1.0, 2.0], [4.4, 3.1, 2.2], [0.02, 0.025, 0.03], None)
+    # Within the tolerance of one: that one takes the mode, its x kept.
+    assert table_with(x, omega_n, zeta, 2.004, 2.25, None, 0.01) == (
+        [0.5, 2.0], [4.4, 2.25], [0.02, 0.03], 1)
+    # Outside the table: it grows at the end; zeta not given: the table's there (clamped).
+    assert table_with(x, omega_n, zeta, 3.0, 1.8, None, 0.01) == (
+        [0.5, 2.0, 3.0], [4.4, 2.2, 1.8], [0.02, 0.03, 0.03], None)
+    # zeta not scheduled stays so.
+    assert table_with(x, omega_n, [], 0.1, 9.0, 0.05, 0.01) == (
+        [0.1, 0.5, 2.0], [9.0, 4.4, 2.2], [], None)
+    assert x == [0.5, 2.0] and omega_n == [4.4, 2.2]  # the inputs are not changed

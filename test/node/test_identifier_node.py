@@ -117,6 +117,10 @@ def test_retunes_one_axis_of_a_channel(ros_domain_id):
     (['-p', 'max_modes:=7'], 'max_modes'),
     (['-p', 'target.channel:=arm'], 'needs target.joint'),
     (['-p', 'target.joint:=elbow'], 'needs target.channel'),
+    (['-p', 'apply:=schedule'], 'give apply: true and target.schedule'),
+    (['-p', 'target.schedule:=rope', '-p', 'target.channel:=arm', '-p', 'target.joint:=0'],
+     'a table schedule moves the channels'),
+    (['-p', 'target.schedule:=9rope'], 'is not a schedule name'),
 ])
 def test_refuses_unusable_parameters(ros_domain_id, args, message):
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id),
@@ -199,3 +203,71 @@ def test_a_params_file_keyed_by_another_node_is_a_start_up_warning(ros_domain_id
         assert process.stop() == 0, process.output()
     assert f'--params-file {path} sets nothing on this node (/peis_identifier): its node keys ' \
         "are 'peis_shaper'" in output, output
+
+
+# A scheduling variable: std_msgs/Float64 on /rope at 20 Hz (the hoist's rope length).
+VARIABLE_PUBLISHER = '''
+import sys
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from std_msgs.msg import Float64
+rclpy.init(args=sys.argv)
+node = rclpy.create_node('rope_length')
+publisher = node.create_publisher(Float64, '/rope', 10)
+node.create_timer(0.05, lambda: publisher.publish(Float64(data=float(sys.argv[1]))))
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+'''
+# The shaper's table schedule of the setpoint channel: 2 Hz at both ends (mistuned at 1 m).
+TABLE_SCHEDULE = ['-p', 'schedules:=[rope]', '-p', 'rope.applies_to:=[setpoint]',
+                  '-p', 'rope.table.x:=[0.5, 2.0]',
+                  '-p', 'rope.table.omega_n:=[12.566370614359172, 12.566370614359172]',
+                  '-p', 'rope.table.zeta:=[0.05, 0.05]']
+
+
+def _run_with_variable(ros_domain_id, length, shaper_args, identifier_args, moves):
+    from ros_helpers import NodeProcess
+    command = [sys.executable, '-c', VARIABLE_PUBLISHER, str(length)]
+    with NodeProcess(ros_domain_id, command=command) as variable:
+        run = run_adaptive(moves, domain_id=ros_domain_id, seed=5, shaper_args=shaper_args,
+                           identifier_args=identifier_args)
+        assert variable.process.poll() is None, variable.output()
+    return run
+
+
+def test_apply_schedule_adds_the_mode_to_the_table_at_the_variable(ros_domain_id):
+    """target.schedule: the mode goes into the shaper's table at L = 1 m, live (issue 23)."""
+    run = _run_with_variable(
+        ros_domain_id, 1.0, TABLE_SCHEDULE + ['-p', 'rope.law:=table'],
+        ['-p', 'target.schedule:=rope'], [FIRST] * 4)
+    log = run.identifier_log
+    detail = (log[-4000:], run.shaper_log[-2000:], run.identifier_diagnostics)
+    assert 'apply=true (target peis_shaper, schedule rope)' in log, detail
+    assert 'schedule rope: the variable comes from /rope (float64)' in log, detail
+    added = re.findall(r'retuned peis_shaper schedule rope: at 1 \(breakpoint 1 added\): .*'
+                       r'omega_n 12\.566 -> (\S+) rad/s', log)
+    assert len(added) == 1 and _within(float(added[0]), FIRST), detail
+    # Later windows find the table's value right there: no second update (the guards).
+    assert int(run.identifier_diagnostics['skipped_hysteresis']) + int(
+        run.identifier_diagnostics['skipped_within_uncertainty']) >= 1, detail
+    assert run.identifier_diagnostics['retunes'] == '1', detail
+    assert run.identifier_diagnostics['refused'] == '0', detail
+    assert run.identifier_diagnostics['schedule'] == 'rope', detail
+    assert run.identifier_diagnostics['variable'] == '1.0', detail
+    # The shaper shapes with the new breakpoint at once: the last move's residual is the
+    # design's at the true mode; the node-wide omega_n was never set.
+    assert run.moves[0].ratio > 0.02, run.moves
+    assert run.moves[-1].ratio <= run.moves[-1].predicted_true + CONVERGED_MARGIN, run.moves
+    assert run.retunes == [], run.retunes
+
+
+def test_apply_schedule_refuses_a_schedule_that_is_not_a_table(ros_domain_id):
+    run = _run_with_variable(
+        ros_domain_id, 1.0, TABLE_SCHEDULE + ['-p', 'rope.law:=pendulum'],
+        ['-p', 'target.schedule:=rope'], [FIRST] * 2)
+    detail = (run.identifier_log[-3000:], run.identifier_diagnostics)
+    assert 'schedule rope has law pendulum, not table' in run.identifier_log, detail
+    assert int(run.identifier_diagnostics['target_errors']) >= 1, detail
+    assert run.identifier_diagnostics['retunes'] == '0', detail
