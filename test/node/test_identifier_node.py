@@ -206,7 +206,7 @@ def test_a_params_file_keyed_by_another_node_is_a_start_up_warning(ros_domain_id
 
 
 # A scheduling variable: std_msgs/Float64 on /rope at 20 Hz (the hoist's rope length).
-VARIABLE_PUBLISHER = '''
+VARIABLE_PUBLISHER = """
 import sys
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -219,7 +219,7 @@ try:
     rclpy.spin(node)
 except (KeyboardInterrupt, ExternalShutdownException):
     pass
-'''
+"""
 # The shaper's table schedule of the setpoint channel: 2 Hz at both ends (mistuned at 1 m).
 TABLE_SCHEDULE = ['-p', 'schedules:=[rope]', '-p', 'rope.applies_to:=[setpoint]',
                   '-p', 'rope.table.x:=[0.5, 2.0]',

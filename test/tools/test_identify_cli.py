@@ -336,19 +336,21 @@ def test_robust_covers_every_record_and_the_node_designs_it(tmp_path, capsys):
     assert captured.err == ''
 
 
-def test_robust_zeta_is_the_conservative_choice(tmp_path):
-    # Designed for the largest zeta, the same band leaves more vibration on the lightly damped
-    # record than the design for the smallest (the CLI's choice) leaves anywhere.
+@pytest.mark.parametrize('u', [0.125, 0.3])
+def test_robust_zeta_is_the_conservative_choice(u):
+    # Designed for the mean or the largest zeta of the records, the same band leaves more
+    # vibration somewhere over the records' damping than the design for the smallest (the
+    # CLI's choice) leaves anywhere.
     from peis_ros.core.sensitivity import residual_vibration
     from peis_ros.core.shapers import make_shaper
-    centre, u = 12.85, 0.125
+    centre = 12.85
     worst = {}
-    for name, design_zeta in (('smallest', 0.02), ('largest', 0.05)):
+    for name, design_zeta in (('smallest', 0.02), ('mean', 0.035), ('largest', 0.05)):
         train = make_shaper('auto', zeta=design_zeta, omega_n=centre, vtol=0.05, uncertainty=u)
         band = np.linspace(centre * (1 - u), centre * (1 + u), 401)
         worst[name] = max(float(np.max(residual_vibration(train, zeta, band)))
                           for zeta in (0.02, 0.03, 0.05))
-    assert worst['smallest'] < worst['largest']
+    assert worst['smallest'] < worst['mean'] < worst['largest']
 
 
 def test_robust_from_the_command_line(tmp_path):
@@ -382,3 +384,40 @@ def test_vtol_without_robust_is_refused(tmp_path, capsys):
     path = _ringdown_csv(tmp_path / 'one.csv', 12.0, 0.02, 1)
     assert identify_cli.main([path, '--yaml', '--vtol', '0.1']) == 2
     assert '--vtol' in capsys.readouterr().err
+
+
+def test_the_robust_example_of_the_docs(tmp_path, monkeypatch, capsys):
+    """docs/identify.md's --robust example is this output (three payloads, 1.8 to 2.3 Hz)."""
+    with open(os.path.join(REPO, 'docs', 'identify.md')) as stream:
+        docs = stream.read()
+    start = docs.index('  # peis_shaper parameters from peis_identify --robust')
+    documented = [line[2:] for line in docs[start:docs.index('  ```', start)].splitlines()]
+    monkeypatch.chdir(tmp_path)
+    files = [os.path.basename(_ringdown_csv(tmp_path / f'payload{seed}.csv', 2 * math.pi * f,
+                                            zeta, seed))
+             for seed, (f, zeta) in enumerate(((1.8, 0.03), (2.0, 0.02), (2.3, 0.05)))]
+    assert identify_cli.main(files + ['--robust']) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [line for line in out if line.startswith('#')] == \
+        [line for line in documented if line.startswith('#')]
+    given = yaml.safe_load('\n'.join(documented))['/**']['ros__parameters']
+    for name, value in yaml.safe_load('\n'.join(out))['/**']['ros__parameters'].items():
+        assert value == (pytest.approx(given[name], rel=1e-9) if isinstance(value, float)
+                         else given[name]), name
+
+
+def test_robust_says_a_record_above_vtol_at_its_own_zeta(tmp_path, capsys):
+    # Damping far apart: the shaper for the smallest zeta meets vtol at every frequency for
+    # that zeta, but not on the heavily damped record at its own zeta, which is said.
+    from peis_ros.core.sensitivity import residual_vibration
+    files = [_ringdown_csv(tmp_path / f'z{i}.csv', omega_n, zeta, 30 + i)
+             for i, (omega_n, zeta) in enumerate(((12.0, 0.01), (12.6, 0.3)))]
+    assert identify_cli.main(files + ['--robust']) == 0
+    captured = capsys.readouterr()
+    assert 'z1.csv: V = ' in captured.err and '> vtol 5 % at its own zeta' in captured.err
+    assert captured.err.count('\n') == 1, captured.err
+    parameters = yaml.safe_load(captured.out)['/**']['ros__parameters']
+    assert parameters['zeta'] == pytest.approx(0.01, abs=0.003)
+    from peis_ros.config.plan import design_train, ShapingPlan
+    train = design_train(ShapingPlan.from_values(parameters).primary)
+    assert residual_vibration(train, 0.3, 12.6) > 0.05  # what the note says
