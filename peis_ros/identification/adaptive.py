@@ -245,6 +245,10 @@ class VariableTrack:
         self.latest: Optional[float] = None
         self._received_s = -math.inf
 
+    def keep(self, history: int) -> None:
+        """Keep the variable of the last ``history`` pairs from now on (the newest kept)."""
+        self._values = deque(self._values, maxlen=max(int(history), 1))
+
     def received(self, value: float, now_s: float) -> None:
         """Note the variable's value ``value`` (finite), received at ``now_s``."""
         self.latest = float(value)
@@ -259,6 +263,10 @@ class VariableTrack:
     def at(self, samples: int) -> VariableAt:
         """Return the variable of the last ``samples`` pairs (see the class)."""
         recent = list(self._values)[-max(int(samples), 1):]
+        if samples > self._values.maxlen:
+            return VariableAt(None, 'no_variable',
+                              f'the window has {samples} samples, the variable is kept for the '
+                              f'last {self._values.maxlen}')
         if len(recent) < samples or any(value is None for value in recent):
             missing = sum(value is None for value in recent) + samples - len(recent)
             return VariableAt(None, 'no_variable',

@@ -219,11 +219,10 @@ class IdentifierNode(Node):
                     not self._schedule[0].isalpha():
                 raise ConfigError(f'target.schedule={self._schedule!r} is not a schedule name '
                                   '(letters, digits and _, starting with a letter)')
-        # The variable beside the sample pairs (its timeout once read from the target).
-        self._variable = VariableTrack(
-            round(v['window.max_s'] * self._rate) + round(v['window.lead_s'] * self._rate)
-            + round(v['window.settle_s'] * self._rate) + 2, 0.0,
-            v['target.variable_tolerance'])
+        # The variable beside the sample pairs (its timeout once read from the target), as
+        # many as an input_output window of a long move may hold.
+        self._variable = VariableTrack(self._variable_history(v), 0.0,
+                                       v['target.variable_tolerance'])
         self._schedule_source: Optional[Dict] = None
         self._schedule_read_s = -math.inf
         self._schedule_reading = False
@@ -277,6 +276,11 @@ class IdentifierNode(Node):
     # ----------------------------------------------------------------------------------------
     # Parameters.
 
+    def _variable_history(self, values) -> int:
+        """Return how many pairs' variable values to keep: a residual window and more."""
+        return max(COMMAND_HISTORY, round((values['window.max_s'] + values['window.lead_s']
+                                           + values['window.settle_s']) * self._rate) + 2)
+
     def _make_windows(self) -> MoveWindows:
         v = self._values
         return MoveWindows(
@@ -303,6 +307,7 @@ class IdentifierNode(Node):
         if any(p.name.startswith('window.') or p.name == 'rest_tolerance'
                for p in parameters):
             self._windows = self._make_windows()
+            self._variable.keep(self._variable_history(values))
         return SetParametersResult(successful=True)
 
     # ----------------------------------------------------------------------------------------

@@ -106,6 +106,11 @@ def test_variable_track_gives_the_value_of_a_window_or_why_not():
     assert moved.reason == 'variable_moved' and 'from 1 to 1.4' in moved.message
     track.tolerance = 0.5
     assert track.at(5).value == pytest.approx(1.2)
+    # A window longer than the history kept: said so; kept longer, answered.
+    track.keep(3)
+    assert 'kept for the last 3' in track.at(5).message
+    track.keep(100)
+    assert track.at(3).value == pytest.approx(1.3)
     # timeout 0: never stale.
     never = VariableTrack(history=10, timeout_s=0.0, tolerance=0.0)
     never.received(2.0, 0.0)
