@@ -41,6 +41,9 @@
       zeta_parameter: zeta
       channel: ''                 # or retune one axis: a channel of the shaper (e.g. arm) and
       joint: ''                   # the joint (elbow) or index of its <channel>.omega_n/.zeta
+      schedule: ''                # or a table schedule of the shaper (rope): the mode goes into
+                                  # its table at the variable's value during the window
+      variable_tolerance: 0.01    # schedule: the most the variable may move in a window
     min_confidence: 0.9           # P(true frequency within 1 % of the estimate)
     max_relative_change: 0.3      # larger changes are clipped to 30 % per retune
     min_interval_s: 1.0
