@@ -25,6 +25,24 @@ Laws
 
 :func:`shape_scheduled` is the time-varying shaping the node applies: the streaming core's,
 each increment of the input shaped by the shaper in force when it arrived.
+
+A frequency that changes within one shaper's span
+-----------------------------------------------
+A shaper designed for the frequency at an increment's arrival does not cancel when the
+frequency moves during its span (a crane hoisting while it travels: the span of PEI-IS2 is
+longer than the hoist). What cancels is the spacing of the impulses in accumulated phase:
+:func:`phase_spaced` places impulse ``i`` (at ``t_i`` in the design for ``omega_design``) at
+the time ``tau_i`` where ``integral_0^tau_i omega(t) dt = omega_design t_i``, for the
+frequency ``omega(t)`` the mode will have over the coming span (the planned motion of the
+scheduling variable, e.g. the hoist's command). For a pendulum whose length L(t) changes, the
+load's offset from the trolley ``y = L sin(theta)`` obeys, for small angles,
+``y'' + Omega(t)^2 y = -a(t)`` with ``Omega^2 = (g - L'') / L`` (:func:`pendulum_frequency`;
+the ``2 L' theta'`` term of the angle's equation is absorbed by ``y = L theta``), a the
+trolley's acceleration. Its free motion is, to first order in the rate of change (WKB),
+``Omega^(-1/2) cos(phase)``, so the impulses' amplitudes are weighted too: by
+``(Omega(tau_i) / Omega(0))^(+1/2)`` when the shaper shapes a velocity command (its
+impulses are impulses of acceleration), ``^(-1/2)`` for a position command
+(:data:`PENDULUM_AMPLITUDE_POWER`); then renormalized to unit sum.
 """
 
 import bisect
@@ -33,15 +51,22 @@ from typing import Iterable, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
+from peis_ros.core.impulse_train import ImpulseTrain
 from peis_ros.core.streaming import StreamingShaper
 
 __all__ = ['LAWS', 'ScheduleError', 'ScheduledMode', 'Schedule', 'shape_scheduled',
+           'phase_spaced', 'pendulum_frequency', 'PENDULUM_AMPLITUDE_POWER',
            'OMEGA_N_MIN', 'OMEGA_N_MAX', 'VARIABLE_LIMIT']
 
 LAWS = ('pendulum', 'linear', 'table')
 # The natural frequencies (rad/s) a scheduled mode may take: the node's omega_n range.
 OMEGA_N_MIN = 1e-3
 OMEGA_N_MAX = 1e5
+# phase_spaced's amplitude weights (Omega(tau_i) / Omega(0))^power for the variable-length
+# pendulum, by what the shaper shapes: a velocity command (impulses of the trolley's
+# acceleration meet the free motion Omega^-1/2 cos(phase)) or a position command (steps of
+# position: impulse derivatives, meeting its derivative Omega^+1/2 sin(phase)).
+PENDULUM_AMPLITUDE_POWER = {'velocity': 0.5, 'position': -0.5}
 # |variable| beyond this is absurd for any law (a sensor's garbage, not a machine's state).
 VARIABLE_LIMIT = 1e6
 
@@ -298,3 +323,100 @@ def shape_scheduled(changes: Iterable[Tuple[int, object]], signal, sample_period
             streaming.set_shaper(pending.pop(0)[1])
         out[k] = streaming.step(x[k])
     return out.reshape(-1) if flat else out
+
+
+def pendulum_frequency(length_m, length_accel_m_s2=0.0, gravity: float = 9.80665,
+                       offset_m: float = 0.0):
+    """
+    Return ``sqrt((g - L'') / (L + offset))`` (rad/s): the sway of a pendulum whose length moves.
+
+    The load's offset ``y = L sin(theta)`` from the suspension point obeys ``y'' + Omega^2 y =
+    -a`` (small angles) with this Omega: the rope's acceleration ``L''`` (m/s^2, positive
+    lengthening) changes the apparent gravity. Arrays broadcast.
+
+    Raises
+    ------
+    ScheduleError
+        For a length L + offset that is not > 0 or an L'' that is not below g.
+
+    """
+    length = np.asarray(length_m, dtype=np.float64) + float(offset_m)
+    apparent = float(gravity) - np.asarray(length_accel_m_s2, dtype=np.float64)
+    if not (np.all(length > 0.0) and np.all(apparent > 0.0)):
+        raise ScheduleError('a pendulum needs L + offset > 0 and L\'\' < g: got L + offset '
+                            f'down to {np.min(length):g} m, L\'\' up to '
+                            f'{float(gravity) - np.min(apparent):g} m/s^2')
+    result = np.sqrt(apparent / length)
+    return float(result) if result.ndim == 0 else result
+
+
+def phase_spaced(train: ImpulseTrain, omega_design: float, omega_of_time,
+                 amplitude_power: float = 0.0, step_s: Optional[float] = None) -> ImpulseTrain:
+    """
+    Re-space a shaper's impulses in accumulated phase, for a frequency that changes in its span.
+
+    Parameters
+    ----------
+    train : ImpulseTrain
+        The shaper designed for the constant frequency ``omega_design``.
+    omega_design : float
+        rad/s, > 0: the frequency ``train`` was designed for.
+    omega_of_time : callable
+        ``omega_of_time(tau)``: the mode's frequency (rad/s, > 0) at ``tau`` seconds after the
+        increment the shaper will shape (an array of tau in, an array out), e.g. from the
+        planned motion of the scheduling variable.
+    amplitude_power : float
+        Amplitude ``i`` times ``(omega(tau_i) / omega(0))^amplitude_power``, then renormalized
+        to unit sum: 0 keeps the amplitudes; for the variable-length pendulum see
+        :data:`PENDULUM_AMPLITUDE_POWER`.
+    step_s : float, optional
+        Integration step (s) of the accumulated phase (trapezoid); default a 2000th of the
+        span at ``omega(0)``.
+
+    Returns
+    -------
+    ImpulseTrain
+        Impulse ``i`` at ``tau_i`` with ``integral_0^tau_i omega = omega_design t_i`` (for a
+        constant ``omega`` equal to ``omega_design``: ``train`` itself, times unchanged). Its
+        design record adds ``phase_spaced: 1``.
+
+    Raises
+    ------
+    ScheduleError
+        For an ``omega_design`` or a frequency that is not finite and > 0.
+
+    """
+    omega_design = float(omega_design)
+    if not (math.isfinite(omega_design) and omega_design > 0.0):
+        raise ScheduleError(f'omega_design={omega_design!r} must be a finite frequency > 0')
+    phases = omega_design * np.asarray(train.times)
+    omega_start = float(np.asarray(omega_of_time(np.zeros(1)), dtype=np.float64)[0])
+    if not (math.isfinite(omega_start) and omega_start > 0.0):
+        raise ScheduleError(f'omega(0)={omega_start!r} must be a finite frequency > 0')
+    step = float(step_s) if step_s else max(phases[-1] / omega_start / 2000.0, 1e-9)
+    grid = np.zeros(1)
+    phase = np.zeros(1)
+    omegas = np.array([omega_start])
+    # Integrate in chunks until the phase of the last impulse is reached: a mode that slows
+    # down needs a longer span than the design's.
+    while phase[-1] < phases[-1]:
+        if grid[-1] > 1e3 * phases[-1] / omega_start:
+            raise ScheduleError(f'omega(tau) reaches only {phase[-1]:g} rad of the '
+                                f'{phases[-1]:g} rad the shaper spans by tau = {grid[-1]:g} s')
+        chunk = grid[-1] + step * np.arange(1, 1001)
+        values = np.asarray(omega_of_time(chunk), dtype=np.float64)
+        if not (np.all(np.isfinite(values)) and np.all(values > 0.0)):
+            raise ScheduleError(f'omega(tau) must be finite and > 0; got {values.min():g} '
+                                f'rad/s by tau = {chunk[-1]:g} s')
+        increments = np.cumsum(0.5 * step * (np.concatenate((omegas[-1:], values[:-1]))
+                                             + values))
+        grid = np.concatenate((grid, chunk))
+        phase = np.concatenate((phase, phase[-1] + increments))
+        omegas = np.concatenate((omegas, values))
+    times = np.interp(phases, phase, grid)
+    times[0] = 0.0
+    weights = np.asarray(train.amplitudes) * (
+        np.interp(times, grid, omegas) / omega_start) ** float(amplitude_power)
+    design = dict(train.design)
+    design['phase_spaced'] = 1.0
+    return ImpulseTrain(times, weights / math.fsum(weights), name=train.name, design=design)

@@ -4,8 +4,9 @@ import math
 
 import numpy as np
 from peis_ros.core.discrete import discretize
-from peis_ros.core.schedule import OMEGA_N_MAX, Schedule, ScheduleError, shape_scheduled
-from peis_ros.core.shapers import pei, zvd
+from peis_ros.core.schedule import OMEGA_N_MAX, PENDULUM_AMPLITUDE_POWER, pendulum_frequency
+from peis_ros.core.schedule import phase_spaced, Schedule, ScheduleError, shape_scheduled
+from peis_ros.core.shapers import make_shaper, pei, zvd
 import pytest
 
 
@@ -153,3 +154,115 @@ def test_shape_scheduled_per_axis_and_its_refusal():
                                    _naive_scheduled(alone, u[:, axis], 1.0 / rate), atol=1e-12)
     with pytest.raises(ValueError, match='k = 0'):
         shape_scheduled([(5, zvd(zeta=0.0, omega_n=10.0))], u, 1.0 / rate)
+
+
+def test_pendulum_frequency_is_sqrt_of_apparent_gravity_over_length():
+    assert pendulum_frequency(2.0, gravity=9.81) == pytest.approx(math.sqrt(9.81 / 2.0))
+    assert pendulum_frequency(1.5, -0.5, 9.81, 0.5) == pytest.approx(math.sqrt(10.31 / 2.0))
+    np.testing.assert_allclose(pendulum_frequency(np.array([0.5, 2.0]), np.array([0.1, 0.2])),
+                               np.sqrt((9.80665 - np.array([0.1, 0.2])) / [0.5, 2.0]))
+    with pytest.raises(ScheduleError, match='L \\+ offset > 0'):
+        pendulum_frequency(0.2, offset_m=-0.3)
+    with pytest.raises(ScheduleError, match="L'' < g"):
+        pendulum_frequency(1.0, 10.0)
+
+
+def test_phase_spaced_keeps_a_constant_frequency_and_scales_with_it():
+    train = pei(2, zeta=0.0, omega_n=3.0)
+    same = phase_spaced(train, 3.0, lambda tau: np.full_like(tau, 3.0))
+    np.testing.assert_allclose(same.times, train.times, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(same.amplitudes, train.amplitudes, rtol=1e-12)
+    assert same.design['phase_spaced'] == 1.0
+    double = phase_spaced(train, 3.0, lambda tau: np.full_like(tau, 6.0), amplitude_power=0.5)
+    np.testing.assert_allclose(double.times, np.asarray(train.times) / 2, rtol=1e-9)
+    np.testing.assert_allclose(double.amplitudes, train.amplitudes, rtol=1e-12)
+
+
+def test_phase_spaced_times_solve_the_accumulated_phase_of_a_linear_frequency():
+    # omega(tau) = w0 + c tau: phase w0 tau + c tau^2 / 2 = omega_design t_i.
+    train = zvd(zeta=0.0, omega_n=2.0)
+    w0, slope = 2.0, 0.3
+    spaced = phase_spaced(train, 2.0, lambda tau: w0 + slope * tau, step_s=1e-4)
+    phases = 2.0 * np.asarray(train.times)
+    expected = (-w0 + np.sqrt(w0 ** 2 + 2 * slope * phases)) / slope
+    np.testing.assert_allclose(spaced.times, expected, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize('rate', [-0.4, 0.25])
+def test_phase_spaced_times_and_weights_of_a_hoisting_pendulum_closed_form(rate):
+    # L = L0 + r tau, omega = sqrt(g / L): integral = (2 sqrt(g) / r) (sqrt(L) - sqrt(L0)),
+    # so tau_i = ((sqrt(L0) + r phase_i / (2 sqrt(g)))^2 - L0) / r.
+    gravity, start = 9.81, 2.0
+    omega0 = math.sqrt(gravity / start)
+    train = pei(2, zeta=0.0, omega_n=omega0)
+    spaced = phase_spaced(train, omega0, lambda tau: pendulum_frequency(start + rate * tau,
+                                                                        gravity=gravity),
+                          amplitude_power=PENDULUM_AMPLITUDE_POWER['velocity'], step_s=1e-4)
+    phases = omega0 * np.asarray(train.times)
+    expected = ((math.sqrt(start) + rate * phases / (2 * math.sqrt(gravity))) ** 2
+                - start) / rate
+    np.testing.assert_allclose(spaced.times, expected, rtol=1e-7, atol=1e-9)
+    weights = np.asarray(train.amplitudes) * ((start / (start + rate * expected)) ** 0.25)
+    np.testing.assert_allclose(spaced.amplitudes, weights / weights.sum(), rtol=1e-7)
+    assert math.fsum(spaced.amplitudes) == pytest.approx(1.0, abs=1e-12)
+
+
+def _free_motion(omega, start_s, end_s, position, velocity, step_s=1e-3):
+    """Integrate y'' + omega(t)^2 y = 0 by RK4; return (y, y')."""
+    state = np.array([position, velocity], dtype=np.float64)
+
+    def slope(t, s):
+        return np.array([s[1], -omega(t) ** 2 * s[0]])
+
+    t = start_s
+    while t < end_s - 1e-12:
+        h = min(step_s, end_s - t)
+        k1 = slope(t, state)
+        k2 = slope(t + h / 2, state + h / 2 * k1)
+        k3 = slope(t + h / 2, state + h / 2 * k2)
+        k4 = slope(t + h, state + h * k3)
+        state = state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        t += h
+    return state
+
+
+def test_phase_spaced_and_weighted_zv_cancels_a_hoisting_pendulum():
+    # The pendulum's offset y'' + Omega(t)^2 y = -a; a velocity step shaped by ZV is two
+    # impulses of acceleration. The rope shortens 2.0 -> 0.8 m at 0.4 m/s over the span.
+    gravity, start, rate = 9.81, 2.0, -0.4
+
+    def omega(t):
+        return pendulum_frequency(start + rate * t, gravity=gravity)
+
+    omega0 = omega(0.0)
+    train = make_shaper('zv', zeta=0.0, omega_n=omega0)
+
+    def residual(shaper):
+        state = np.zeros(2)
+        times = list(shaper.times) + [3.0]
+        for i, amplitude in enumerate(shaper.amplitudes):
+            state = state + [0.0, -amplitude]  # an impulse of acceleration: a step of y'
+            state = _free_motion(omega, times[i], times[i + 1], *state)
+        # The amplitude of the free motion after the last impulse.
+        return math.hypot(state[0], state[1] / omega(3.0))
+
+    instantaneous = residual(train)
+    phase_only = residual(phase_spaced(train, omega0, omega))
+    weighted = residual(phase_spaced(train, omega0, omega, PENDULUM_AMPLITUDE_POWER['velocity']))
+    assert instantaneous > 0.05 / omega0
+    # Measured: 0.0469, 0.0133, 0.00048 (m s per m/s of step).
+    assert phase_only < 0.5 * instantaneous
+    assert weighted < 0.02 * instantaneous
+    assert weighted < 0.05 * phase_only
+
+
+def test_phase_spaced_refuses_what_gives_no_shaper():
+    train = zvd(zeta=0.0, omega_n=2.0)
+    with pytest.raises(ScheduleError, match='omega_design'):
+        phase_spaced(train, 0.0, lambda tau: np.full_like(tau, 2.0))
+    with pytest.raises(ScheduleError, match='omega\\(0\\)'):
+        phase_spaced(train, 2.0, lambda tau: np.full_like(tau, math.nan))
+    with pytest.raises(ScheduleError, match='finite and > 0'):
+        phase_spaced(train, 2.0, lambda tau: 2.0 - tau)
+    with pytest.raises(ScheduleError, match='reaches only'):
+        phase_spaced(train, 2.0, lambda tau: 2.0 / (1.0 + 10.0 * tau) ** 2)
