@@ -394,25 +394,25 @@ def phase_spaced(train: ImpulseTrain, omega_design: float, omega_of_time,
     if not (math.isfinite(omega_start) and omega_start > 0.0):
         raise ScheduleError(f'omega(0)={omega_start!r} must be a finite frequency > 0')
     step = float(step_s) if step_s else max(phases[-1] / omega_start / 2000.0, 1e-9)
-    grid = np.zeros(1)
-    phase = np.zeros(1)
-    omegas = np.array([omega_start])
+    grids, phase_chunks, omega_chunks = [np.zeros(1)], [np.zeros(1)], [np.array([omega_start])]
     # Integrate in chunks until the phase of the last impulse is reached: a mode that slows
-    # down needs a longer span than the design's.
-    while phase[-1] < phases[-1]:
-        if grid[-1] > 1e3 * phases[-1] / omega_start:
-            raise ScheduleError(f'omega(tau) reaches only {phase[-1]:g} rad of the '
-                                f'{phases[-1]:g} rad the shaper spans by tau = {grid[-1]:g} s')
-        chunk = grid[-1] + step * np.arange(1, 1001)
+    # down needs a longer span than the design's (up to 100 times it).
+    while phase_chunks[-1][-1] < phases[-1]:
+        if grids[-1][-1] > 1e2 * phases[-1] / omega_start:
+            raise ScheduleError(f'omega(tau) reaches only {phase_chunks[-1][-1]:g} rad of the '
+                                f'{phases[-1]:g} rad the shaper spans by tau = '
+                                f'{grids[-1][-1]:g} s')
+        chunk = grids[-1][-1] + step * np.arange(1, 1001)
         values = np.asarray(omega_of_time(chunk), dtype=np.float64)
         if not (np.all(np.isfinite(values)) and np.all(values > 0.0)):
             raise ScheduleError(f'omega(tau) must be finite and > 0; got {values.min():g} '
                                 f'rad/s by tau = {chunk[-1]:g} s')
-        increments = np.cumsum(0.5 * step * (np.concatenate((omegas[-1:], values[:-1]))
-                                             + values))
-        grid = np.concatenate((grid, chunk))
-        phase = np.concatenate((phase, phase[-1] + increments))
-        omegas = np.concatenate((omegas, values))
+        increments = np.cumsum(0.5 * step * (np.concatenate((omega_chunks[-1][-1:],
+                                                             values[:-1])) + values))
+        grids.append(chunk)
+        phase_chunks.append(phase_chunks[-1][-1] + increments)
+        omega_chunks.append(values)
+    grid, phase, omegas = (np.concatenate(c) for c in (grids, phase_chunks, omega_chunks))
     times = np.interp(phases, phase, grid)
     times[0] = 0.0
     weights = np.asarray(train.amplitudes) * (
