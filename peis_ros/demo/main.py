@@ -269,6 +269,10 @@ def _parser() -> argparse.ArgumentParser:
                         help='the adaptive demo instead: peis_identifier retunes the shaper '
                              'live (plant at 2.5 Hz, shaper starting at 2.0 Hz; see '
                              'peis_ros.demo.adapt --help)')
+    parser.add_argument('--crane', action='store_true',
+                        help='the hoisting crane instead: MuJoCo, the rope 2.0 -> 0.5 m while '
+                             'the trolley travels 3 m, fixed vs scheduled shapers (see '
+                             'peis_ros.demo.crane --help)')
     parser.add_argument('--two-modes', action='store_true',
                         help=f'a second plant mode at {SECOND_MODE_FACTOR:g}x the design '
                              "frequency, cancelled by the node's extra mode (modes: [second], "
@@ -409,6 +413,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         # A FollowJointTrajectory goal through the proxy: peis_ros/demo/trajectory.py.
         from peis_ros.demo import trajectory as trajectory_demo
         return trajectory_demo.main([a for a in arguments if a != '--trajectory'])
+    if '--crane' in arguments:
+        # The hoisting crane in MuJoCo, fixed vs scheduled: peis_ros/demo/crane.py.
+        from peis_ros.demo import crane as crane_demo
+        return crane_demo.main([a for a in arguments if a != '--crane'])
     return cli.run_main(PROG, run, argv)
 
 
