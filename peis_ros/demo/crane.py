@@ -340,7 +340,6 @@ def crane_figure(results: Sequence[CaseResult], title: str):
     axes[2].set_xlabel('time, s')
     axes[1].legend(loc='upper left', fontsize=7)
     axes[2].legend(loc='lower right', fontsize=7)
-    figure.tight_layout()
     return figure
 
 
