@@ -172,10 +172,14 @@ def run(case, schedule, duration_s):
                     new, applied = design(measured), measured
             else:
                 span = changes[-1][1].duration
-                ahead = smoothstep(np.array([t[k], t[k] + span]), ELBOW_START, ELBOW_END,
-                                   MOVE_S)
+                ahead = smoothstep(np.array([t[k] - span, t[k] + span]), ELBOW_START,
+                                   ELBOW_END, MOVE_S)
                 if abs(ahead[1] - ahead[0]) > 1e-12 or abs(ahead[0] - applied) > 1e-12:
-                    def omega(tau, now=t[k]):
+                    # The elbow follows its shaped setpoint: the plan delayed by the shaper's
+                    # mean delay (sum A_i t_i) is where it will be.
+                    delay = float(np.dot(changes[-1][1].weights, changes[-1][1].times))
+
+                    def omega(tau, now=t[k] - delay):
                         angles = smoothstep(now + np.asarray(tau), ELBOW_START, ELBOW_END,
                                             MOVE_S)
                         return np.array([schedule.evaluate(a).omega_n for a in angles])
@@ -216,10 +220,11 @@ def main(argv=None) -> int:
               f'sqrt(k/I) = {theory:8.4f} rad/s ({(omega / theory - 1) * 100:+.3f} %)')
     schedule = Schedule('table', x=TABLE_ANGLES, omega_n=measured)
     middle = (ELBOW_START + ELBOW_END) / 2
+    between = float(TABLE_ANGLES[3] + TABLE_ANGLES[4]) / 2
     print(f'table schedule: x = [{", ".join(f"{a:.4g}" for a in TABLE_ANGLES)}] rad, '
-          f'omega_n = [{", ".join(f"{w:.4f}" for w in measured)}] rad/s; at the middle '
-          f'{middle:g} rad it gives {schedule.evaluate(middle).omega_n:.4f} rad/s, measured '
-          f'{measured_mode(middle):.4f}')
+          f'omega_n = [{", ".join(f"{w:.4f}" for w in measured)}] rad/s; between two '
+          f'breakpoints, at {between:.4g} rad, it gives {schedule.evaluate(between).omega_n:.4f}'
+          f' rad/s, measured {measured_mode(between):.4f}')
     duration = MOVE_S + 2.0 * 2 * math.pi / min(measured) + RESIDUAL_WINDOW_S + 0.5
     cases = [('unshaped', 'unshaped'),
              (f'fixed, mode at elbow {ELBOW_START:g} rad (start)', ELBOW_START),
