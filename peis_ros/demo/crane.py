@@ -315,31 +315,42 @@ def format_table(results: Sequence[CaseResult]) -> str:
     return '\n'.join(lines)
 
 
+def _envelope(values: np.ndarray, samples: int) -> np.ndarray:
+    """Return max |values| over the trailing ``samples`` (the start: over what there is)."""
+    padded = np.concatenate((np.zeros(samples - 1), np.abs(values)))
+    return np.lib.stride_tricks.sliding_window_view(padded, samples).max(axis=1)
+
+
 def crane_figure(results: Sequence[CaseResult], title: str):
-    """Return the figure: rope length, tuned frequency and sway of the shown cases."""
+    """Return the figure: rope length, tuned frequency, sway and its envelope (log) per case."""
     from peis_ros.tools import plotting
-    figure = plotting.new_figure(9.0, 8.0)
-    axes = figure.subplots(3, 1, sharex=True)
+    figure = plotting.new_figure(9.0, 10.0)
+    axes = figure.subplots(4, 1, sharex=True)
     base = results[0].trace
     axes[0].plot(base['t'], base['length'], 'k')
     axes[0].set_ylabel('rope length, m')
     axes[0].set_title(title)
     axes[1].plot(base['t'], np.sqrt(GRAVITY / base['length']), 'k:', label='sqrt(g / L)')
-    colours = iter(('C1', 'C3', 'C0', 'C2', 'C4', 'C5'))
+    colours = iter(('C1', 'C3', 'C0', 'C2', 'C4', 'C5', 'C6', 'C8'))
+    # The envelope over one swing at the end length: what is left after each move.
+    samples = int(round(2 * math.pi / math.sqrt(GRAVITY / L_END) / TIMESTEP_S))
     for result in results:
         trace, label = result.trace, result.case.label
-        if result.case.tuned_length is None and not result.case.schedule:
-            axes[2].plot(trace['t'], trace['offset'] * 1e3, 'C7', lw=0.8, label=label,
-                         zorder=0)
-            continue
-        colour = next(colours)
-        axes[1].plot(trace['t'], trace['omega'], colour, label=label)
-        axes[2].plot(trace['t'], trace['offset'] * 1e3, colour, label=label)
+        unshaped = result.case.tuned_length is None and not result.case.schedule
+        colour = 'C7' if unshaped else next(colours)
+        if not unshaped:
+            axes[1].plot(trace['t'], trace['omega'], colour, label=label)
+        axes[2].plot(trace['t'], trace['offset'] * 1e3, colour, label=label,
+                     lw=0.8 if unshaped else 1.2, zorder=0 if unshaped else 1)
+        axes[3].semilogy(trace['t'], np.maximum(_envelope(trace['offset'], samples) * 1e3,
+                                                0.1), colour, label=label)
     axes[1].set_ylabel('tuned omega_n, rad/s')
     axes[2].set_ylabel('sway L sin(theta), mm')
-    axes[2].set_xlabel('time, s')
-    axes[1].legend(loc='upper left', fontsize=7)
-    axes[2].legend(loc='lower right', fontsize=7)
+    axes[3].set_ylabel('sway envelope, mm')
+    axes[3].set_ylim(0.1, None)
+    axes[3].set_xlabel('time, s')
+    axes[1].legend(loc='lower right', fontsize=7)
+    axes[3].legend(loc='lower left', fontsize=7)
     return figure
 
 
