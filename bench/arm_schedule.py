@@ -4,12 +4,12 @@ A two-link arm whose first mode follows its elbow angle, in MuJoCo: fixed vs a `
 The model (MJCF below), in the horizontal plane (gravity along z does not load the joints):
 a motor (a stiff position servo, kp 2e4 N m/rad, kv 200 N m s/rad, on a rotor of 0.5 kg m^2 of
 armature: about 200 rad/s, far above the arm's mode) drives the shoulder through a torsional
-spring (a flexible gearbox: 300 N m/rad, 0.02 N m s/rad of damping: zeta about 1e-3); link 1
+spring (a flexible gearbox: 300 N m/rad, 0.02 N m s/rad of damping: zeta 4e-4 to 8e-4); link 1
 (0.5 m, 3 kg), the elbow (a stiff position servo, kp 2e4, kv 120, its motor's 0.2 kg m^2 of
-armature), link 2 (0.4 m, 1.5 kg) and a 1 kg payload at its tip. No contacts. The arm's first mode, the
-link side swinging on the gearbox spring, is sqrt(k / I(q_elbow)) where the inertia about the
-shoulder I falls as the elbow folds: the mode moves with the elbow angle. Integrator RK4,
-timestep 0.5 ms, headless.
+armature), link 2 (0.4 m, 1.5 kg) and a 1 kg payload at its tip. No contacts. The arm's first
+mode, the link side swinging on the gearbox spring, is sqrt(k / I(q_elbow)) where the inertia
+about the shoulder I falls as the elbow folds: the mode moves with the elbow angle. Integrator
+RK4, timestep 0.5 ms, headless.
 
 1. The modes over the angle: at each of 7 elbow angles the spring is deflected and let swing
    (the motor and the elbow held), the frequency from the zero crossings; the `table` schedule

@@ -121,9 +121,9 @@ def cases(ablation: bool):
                      Case(f'  {channel}: phase only (sqrt(g/L), no weights)',
                           schedule='planned', channel=channel, weighted=False,
                           apparent=False),
-                     Case(f'  {channel}: phase + weights, no L\'\'', schedule='planned',
+                     Case(f"  {channel}: phase + weights, no L''", schedule='planned',
                           channel=channel, apparent=False),
-                     Case(f'  {channel}: phase + L\'\', no weights', schedule='planned',
+                     Case(f"  {channel}: phase + L'', no weights", schedule='planned',
                           channel=channel, weighted=False)]
     return rows
 

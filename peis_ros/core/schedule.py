@@ -343,8 +343,8 @@ def pendulum_frequency(length_m, length_accel_m_s2=0.0, gravity: float = 9.80665
     length = np.asarray(length_m, dtype=np.float64) + float(offset_m)
     apparent = float(gravity) - np.asarray(length_accel_m_s2, dtype=np.float64)
     if not (np.all(length > 0.0) and np.all(apparent > 0.0)):
-        raise ScheduleError('a pendulum needs L + offset > 0 and L\'\' < g: got L + offset '
-                            f'down to {np.min(length):g} m, L\'\' up to '
+        raise ScheduleError("a pendulum needs L + offset > 0 and L'' < g: got L + offset "
+                            f"down to {np.min(length):g} m, L'' up to "
                             f'{float(gravity) - np.min(apparent):g} m/s^2')
     result = np.sqrt(apparent / length)
     return float(result) if result.ndim == 0 else result

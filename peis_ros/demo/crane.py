@@ -392,7 +392,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if case.schedule:
             worst = check_against_core(results[-1])
             if worst > 1e-9:
-                print(f'{PROG}: error: the scheduled shaping differs from the core\'s '
+                print(f'{PROG}: error: the scheduled shaping differs from the core '
                       f'shape_scheduled by {worst:g}', file=sys.stderr)
                 return 1
     print(f'Residual sway (max |L sin theta| over {window:g} s after the shaped setpoint '
