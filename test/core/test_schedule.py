@@ -226,9 +226,11 @@ def _free_motion(omega, start_s, end_s, position, velocity, step_s=1e-3):
     return state
 
 
-def test_phase_spaced_and_weighted_zv_cancels_a_hoisting_pendulum():
-    # The pendulum's offset y'' + Omega(t)^2 y = -a; a velocity step shaped by ZV is two
-    # impulses of acceleration. The rope shortens 2.0 -> 0.8 m at 0.4 m/s over the span.
+@pytest.mark.parametrize('channel', ['velocity', 'position'])
+def test_phase_spaced_and_weighted_zv_cancels_a_hoisting_pendulum(channel):
+    # The pendulum's offset y'' + Omega(t)^2 y = -a. A velocity step shaped by ZV is two
+    # impulses of acceleration (each a step of y'); a position step, two impulse derivatives
+    # (each a step of y). The rope shortens 2.0 -> 0.8 m at 0.4 m/s over the span.
     gravity, start, rate = 9.81, 2.0, -0.4
 
     def omega(t):
@@ -236,24 +238,30 @@ def test_phase_spaced_and_weighted_zv_cancels_a_hoisting_pendulum():
 
     omega0 = omega(0.0)
     train = make_shaper('zv', zeta=0.0, omega_n=omega0)
+    kick = [0.0, -1.0] if channel == 'velocity' else [-1.0, 0.0]
 
     def residual(shaper):
         state = np.zeros(2)
         times = list(shaper.times) + [3.0]
         for i, amplitude in enumerate(shaper.amplitudes):
-            state = state + [0.0, -amplitude]  # an impulse of acceleration: a step of y'
+            state = state + amplitude * np.array(kick)
             state = _free_motion(omega, times[i], times[i + 1], *state)
-        # The amplitude of the free motion after the last impulse.
-        return math.hypot(state[0], state[1] / omega(3.0))
+        # The amplitude of the free motion after the last impulse, as a step of y' (m/s).
+        return math.hypot(state[0] * omega(3.0), state[1])
 
     instantaneous = residual(train)
     phase_only = residual(phase_spaced(train, omega0, omega))
-    weighted = residual(phase_spaced(train, omega0, omega, PENDULUM_AMPLITUDE_POWER['velocity']))
-    assert instantaneous > 0.05 / omega0
-    # Measured: 0.0469, 0.0133, 0.00048 (m s per m/s of step).
+    weighted = residual(phase_spaced(train, omega0, omega, PENDULUM_AMPLITUDE_POWER[channel]))
+    wrong_sign = residual(phase_spaced(train, omega0, omega,
+                                       -PENDULUM_AMPLITUDE_POWER[channel]))
+    scale = 1.0 if channel == 'velocity' else omega0
+    assert instantaneous > 0.05 * scale
+    # Measured (instantaneous, phase only, weighted, wrong sign), per unit step: velocity
+    # 0.164, 0.0467, 0.00168, 0.0935; position 0.404, 0.110, 0.00136, 0.219.
     assert phase_only < 0.5 * instantaneous
     assert weighted < 0.02 * instantaneous
     assert weighted < 0.05 * phase_only
+    assert wrong_sign > 1.5 * phase_only
 
 
 def test_phase_spaced_refuses_what_gives_no_shaper():
