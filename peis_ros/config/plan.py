@@ -20,13 +20,13 @@ from peis_ros.config.schema import range_error, SHAPER_PARAMETERS, SHAPER_SPECS,
 from peis_ros.core.discrete import combine, DiscreteShaper, discretize
 from peis_ros.core.impulse_train import ImpulseTrain
 from peis_ros.core.negative import DEFAULT_NEGATIVE_AMPLITUDE
-from peis_ros.core.rated import design_for_rate
-from peis_ros.core.shapers import DEFAULT_UNCERTAINTY, make_shaper
+from peis_ros.core.rated import design_for_rate, rate_checked
+from peis_ros.core.shapers import DEFAULT_UNCERTAINTY, make_shaper, retimed, scales_with_omega_n
 
 __all__ = [
     'MAX_SPAN_SAMPLES', 'ShaperConfig', 'ShaperDesign', 'build_shaper', 'design_train',
-    'realize', 'ModeConfig', 'ShapingPlan', 'AxisDesign', 'PlanDesign', 'combine_designs',
-    'design_plan',
+    'realize', 'rescaled_design', 'ModeConfig', 'ShapingPlan', 'AxisDesign', 'PlanDesign',
+    'combine_designs', 'design_plan',
 ]
 
 # Longest shaper (samples) the node accepts: 200 s at 1 kHz, a PEI-IS3 of a 0.01 Hz mode. The
@@ -185,6 +185,37 @@ def build_shaper(config: ShaperConfig, sample_period: float) -> ShaperDesign:
 
     """
     return realize(config, design_train(config, sample_period), sample_period)
+
+
+def rescaled_design(source: ShaperDesign, config: ShaperConfig,
+                    sample_period: float) -> Optional[ShaperDesign]:
+    """
+    Return the design of ``config`` from ``source``, its design at another omega_n; or None.
+
+    None unless ``config`` differs from ``source.config`` by omega_n alone (and ``enabled``)
+    and the shaper's train only scales with omega_n (:func:`scales_with_omega_n`) and is not
+    designed to the rate (:func:`peis_ros.core.rated.rate_checked`: SI, auto and the exact EI
+    family must be designed and checked again). Then the train is ``source``'s retimed (no
+    design: the cost of an omega_n schedule's update) and discretized at ``sample_period``
+    (s), equal to :func:`build_shaper`'s to rounding.
+
+    Raises
+    ------
+    ConfigError
+        As :func:`realize` (the rate is too low for the new omega_n, the span too long).
+
+    """
+    old = source.config
+    if old._replace(omega_n=config.omega_n, enabled=config.enabled) != config:
+        return None
+    if not scales_with_omega_n(config.shaper, config.custom_time_unit) or \
+            rate_checked(config.shaper, config.design):
+        return None
+    try:
+        train = retimed(source.train, old.omega_n, config.omega_n)
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
+    return realize(config, train, sample_period)
 
 
 # --------------------------------------------------------------------------------------------

@@ -35,7 +35,7 @@ from peis_ros.core.shapers import make_shaper, shaper_kind
 from peis_ros.core.si_refine import band_worst
 
 __all__ = ['RatedDesign', 'design_for_rate', 'discrete_worst', 'samples_per_period',
-           'RATE_CHECKED', 'MAX_TRIES', 'CHECK_SAMPLES']
+           'RATE_CHECKED', 'rate_checked', 'MAX_TRIES', 'CHECK_SAMPLES']
 
 # The shapers whose promise is a bound on a band, checked and corrected at the rate.
 RATE_CHECKED = ('si', 'auto', 'ei', 'ei2', 'ei3')
@@ -116,9 +116,7 @@ def design_for_rate(shaper: str, sample_period: float, discretization: str = 'ex
 
     """
     kind = shaper_kind(shaper)
-    checked = kind.name in RATE_CHECKED and not (
-        kind.name in _EI_HUMPS and design.get('method', 'exact') == 'fit')
-    if not checked:
+    if not rate_checked(kind.name, design.get('method', 'exact')):
         train = make_shaper(kind.name, **design)
         return RatedDesign(train, discretize(train, sample_period, discretization), None, None,
                            None, 1)
@@ -168,6 +166,12 @@ def design_for_rate(shaper: str, sample_period: float, discretization: str = 'ex
     raise ValueError(_refusal(kind.name, sample_period, vtol, closest,
                               f'{tries} designs down to vtol {100 * design_vtol:.4g} % '
                               f'did not get there{failure}'))
+
+
+def rate_checked(shaper: str, method: str = 'exact') -> bool:
+    """Return whether :func:`design_for_rate` checks ``shaper`` (designed by ``method``)."""
+    kind = shaper_kind(shaper)
+    return kind.name in RATE_CHECKED and not (kind.name in _EI_HUMPS and method == 'fit')
 
 
 def _refusal(name, sample_period, vtol, closest, why):

@@ -41,7 +41,8 @@ __all__ = [
     'hump_peaks', 'make_shaper', 'ShaperKind', 'SHAPERS', 'shaper_kind', 'shaper_family',
     'shaper_label', 'DESIGN_ARGUMENTS', 'HUMP_COUNTS', 'PEI_FIT_REGION', 'PERTURBATION_MAX',
     'EI_MAX_ZETA', 'EI_MAX_VTOL', 'DEFAULT_UNCERTAINTY', 'AUTO_CANDIDATES', 'choose_auto',
-    'AUTO_NEGATIVE_CANDIDATES', 'mzv', 'custom', 'CUSTOM_TIME_UNITS',
+    'AUTO_NEGATIVE_CANDIDATES', 'mzv', 'custom', 'CUSTOM_TIME_UNITS', 'TIME_SCALED',
+    'scales_with_omega_n', 'retimed',
 ]
 
 
@@ -562,6 +563,40 @@ def make_shaper(shaper: str, *, zeta: float, omega_n: float, vtol: float = 0.05,
     if not allow_negative and float(np.min(train.amplitudes)) < 0.0:
         raise ValueError(_negative_refusal(f'this {kind.name} sequence'))
     return train
+
+
+# The shapers whose design reads omega_n only as the time scale: with every other value kept,
+# the train of omega_n' is the train of omega_n with its times scaled by omega_n / omega_n' and
+# its amplitudes kept (their impulse times are multiples of the mode's period: ZV factors,
+# normalized PEI/EI times). Not SI and auto (searches whose result the tests check, and that
+# the node designs to a rate) nor custom in seconds (its times are not the mode's).
+TIME_SCALED = ('pei', 'zv', 'mzv', 'zvd', 'zvdd', 'zvddd', 'ei', 'ei2', 'ei3', 'um_zv', 'um_zvd',
+               'sna', 'none')
+
+
+def scales_with_omega_n(shaper: str, custom_time_unit: str = 's') -> bool:
+    """Return whether a change of omega_n alone only scales ``shaper``'s times (retimed)."""
+    kind = shaper_kind(shaper)
+    return kind.name in TIME_SCALED or (kind.name == 'custom' and custom_time_unit == 'periods')
+
+
+def retimed(train: ImpulseTrain, omega_n: float, new_omega_n: float) -> ImpulseTrain:
+    """
+    Return ``train`` (designed for ``omega_n``, rad/s) as designed for ``new_omega_n``.
+
+    Its times scale by ``omega_n / new_omega_n``, its amplitudes stay, its ZV factors' modes
+    and its ``design['omega_n']`` scale by ``new_omega_n / omega_n``. Exact (to rounding) only
+    for the shapers :func:`scales_with_omega_n` names; the caller checks that.
+    """
+    omega_n, new_omega_n = check_omega_n(omega_n), check_omega_n(new_omega_n)
+    ratio = new_omega_n / omega_n
+    factors = None if train.factors is None else \
+        [ZVFactor(factor.omega_n * ratio, factor.zeta) for factor in train.factors]
+    design = dict(train.design)
+    if 'omega_n' in design:
+        design['omega_n'] = new_omega_n
+    return ImpulseTrain(train.times * (omega_n / new_omega_n), train.amplitudes,
+                        factors=factors, name=train.name, design=design)
 
 
 def _negative_refusal(what: str) -> str:

@@ -28,7 +28,8 @@ import signal
 import threading
 from typing import Optional, Union
 
-from peis_ros.config.plan import build_shaper, design_train, realize, ShaperConfig, ShaperDesign
+from peis_ros.config.plan import build_shaper, design_train, realize, rescaled_design
+from peis_ros.config.plan import ShaperConfig, ShaperDesign
 from peis_ros.config.schema import ConfigError
 from peis_ros.core.impulse_train import ImpulseTrain
 from peis_ros.node.compat import pool_processes, shut_down_pool
@@ -222,18 +223,33 @@ class DesignCache:
     Refusals are cached too (a design that fails takes the longest). ``enabled`` does not
     change the design, so switching the bypass never designs anything. Designs run in
     ``worker`` when there is one (and it can), else in the caller's process.
+
+    With ``rescale``, a configuration that differs from one designed before by omega_n alone
+    is not designed but rescaled from it where that is exact
+    (:func:`peis_ros.config.plan.rescaled_design`; ``rescaled`` counts them): always from a
+    design that was designed (or :meth:`add`-ed), so that rescales never pile up rounding.
     """
 
     def __init__(self, sample_period: float, worker: Optional[DesignWorker] = None,
-                 size: int = DESIGN_CACHE_SIZE):
+                 size: int = DESIGN_CACHE_SIZE, rescale: bool = False):
         self.sample_period = sample_period
         self.worker = worker
         self.size = size
+        self.rescale = rescale
+        self.rescaled = 0
         self._designs: 'OrderedDict[ShaperConfig, Union[ShaperDesign, str]]' = OrderedDict()
+        # rescale: the latest design designed of each configuration but its omega_n.
+        self._sources: 'OrderedDict[ShaperConfig, ShaperDesign]' = OrderedDict()
 
     def __len__(self) -> int:
         """Return the number of designs (and refusals) kept."""
         return len(self._designs)
+
+    def add(self, design: ShaperDesign) -> None:
+        """Keep ``design`` (designed elsewhere: the node's at start-up) as if designed here."""
+        key = design.config._replace(enabled=True)
+        self._keep(key, design._replace(config=key))
+        self._keep_source(key, design._replace(config=key))
 
     def design(self, config: ShaperConfig) -> ShaperDesign:
         """Return the design of ``config`` at the sample period; raise ConfigError why not."""
@@ -241,17 +257,43 @@ class DesignCache:
         cached = self._designs.get(key)
         if cached is None:
             try:
-                cached = self._build(key)
+                cached = self._rescaled(key)
+                if cached is None:
+                    cached = self._build(key)
+                    self._keep_source(key, cached)
+                else:
+                    self.rescaled += 1
             except ConfigError as error:
                 cached = str(error)
-            self._designs[key] = cached
-            while len(self._designs) > self.size:
-                self._designs.popitem(last=False)
+            self._keep(key, cached)
         else:
             self._designs.move_to_end(key)
         if isinstance(cached, str):
             raise ConfigError(cached)
         return cached._replace(config=config)
+
+    def _keep(self, key: ShaperConfig, cached: Union[ShaperDesign, str]) -> None:
+        self._designs[key] = cached
+        self._designs.move_to_end(key)
+        while len(self._designs) > self.size:
+            self._designs.popitem(last=False)
+
+    def _keep_source(self, key: ShaperConfig, design: ShaperDesign) -> None:
+        if not self.rescale:
+            return
+        family = key._replace(omega_n=0.0)
+        self._sources[family] = design
+        self._sources.move_to_end(family)
+        while len(self._sources) > self.size:
+            self._sources.popitem(last=False)
+
+    def _rescaled(self, key: ShaperConfig) -> Optional[ShaperDesign]:
+        if not self.rescale:
+            return None
+        source = self._sources.get(key._replace(omega_n=0.0))
+        if source is None:
+            return None
+        return rescaled_design(source, key, self.sample_period)
 
     def _build(self, config: ShaperConfig) -> ShaperDesign:
         if self.worker is not None:

@@ -9,12 +9,17 @@ the law refuses (NaN, a negative length, a frequency out of range) is counted an
 (throttled) and never used. A thread of its own (``peis_shaper schedules``) then, at most at
 ``<s>.rate_hz`` and only for a change above ``<s>.dead_band`` since the last update, turns the
 newest value into plan changes (``<channel>.omega_n`` or ``<mode>.omega_n``, zeta where the
-law gives it), designs the plan in the node's design worker process (a DesignCache of its own,
-so the parameter thread's is never shared between threads) and swaps it into the streams like
-a parameter retune: bumplessly, under the node's lock, and only if no other retune came in
-meanwhile (else it designs again from the new plan at the next pass). A variable without a
-message for ``<s>.timeout_s`` is stale: the last shaper stays, /diagnostics says so. No
-parameter call is made: the ROS parameters ``<channel>.omega_n`` keep the value the node
+law gives it), designs the plan (a DesignCache of its own, so the parameter thread's is never
+shared between threads) and swaps it into the streams like a parameter retune: bumplessly,
+under the node's lock, and only if no other retune came in meanwhile (else it designs again
+from the new plan at the next pass). A change of omega_n alone of a shaper whose train only
+scales with omega_n (PEI, ZVD^k, EI fits...: :func:`peis_ros.config.plan.rescaled_design`) is
+not designed: the train designed before is retimed and discretized in this thread, a fraction
+of a millisecond; others (zeta changes, SI, auto, the rate-checked EI) are designed in the
+node's design worker process. The latched ~/impulse_train and ~/discrete_taps follow schedule
+updates at most every SHAPER_PUBLISH_PERIOD_S (the first at once, the last always). A variable
+without a message for ``<s>.timeout_s`` is stale: the last shaper stays, /diagnostics says so.
+No parameter call is made: the ROS parameters ``<channel>.omega_n`` keep the value the node
 started with; the shaper in force is on /diagnostics and ~/impulse_train.
 """
 
@@ -35,7 +40,8 @@ from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-__all__ = ['Schedules', 'read_variable', 'MESSAGE_TYPES', 'STALE_CHECK_S']
+__all__ = ['Schedules', 'read_variable', 'MESSAGE_TYPES', 'STALE_CHECK_S',
+           'SHAPER_PUBLISH_PERIOD_S']
 
 # The message class of each <schedule>.type.
 MESSAGE_TYPES = {'float64': Float64, 'joint_state': JointState,
@@ -45,6 +51,11 @@ _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 STALE_CHECK_S = 0.1
 # Seconds between repeats of one schedule's warning of one kind.
 WARN_PERIOD_S = 5.0
+# Shortest time (s) between two publications of the latched shaper tables for schedule
+# updates (two messages of every distinct shaper, built in Python while the samples wait for
+# the GIL, and sent to every subscriber): a schedule may update at any rate_hz; the tables
+# lag the shaper in force by at most this.
+SHAPER_PUBLISH_PERIOD_S = 0.25
 
 
 def read_variable(type_name: str, msg, joint: str = '', index: int = 0) -> float:
@@ -102,7 +113,7 @@ class Schedules:
         self.names = tuple(values.get('schedules') or ())
         self.channels = [c.name for c in node._channels]
         self.modes = tuple(values['modes'])
-        self.cache = DesignCache(node._sample_period)
+        self.cache = DesignCache(node._sample_period, rescale=True)
         self.runners: Dict[str, _Runner] = {}
         self.longest_update_s = self.total_update_s = 0.0
         self.applied_updates = self.design_refusals = 0
@@ -110,6 +121,9 @@ class Schedules:
         self._wake = threading.Event()
         self._thread: Optional[threading.Thread] = None
         self._pending: Dict[str, ScheduleConfig] = {}
+        # The shaper tables: behind the shaper in force since a schedule update, published at.
+        self._tables_behind = False
+        self._tables_published_ns = -(1 << 62)
         for name in self.names:
             self._declare(name, values)
         if self.names:
@@ -179,6 +193,13 @@ class Schedules:
         self.cache.worker = worker
         if not self.names or self._thread is not None:
             return
+        # The start-up designs: the first omega_n update is rescaled from them.
+        plan_design = self.node._plan_design
+        self.cache.add(plan_design.primary)
+        for _, designs in plan_design.channels:
+            for axis_design in designs:
+                for design in axis_design.designs:
+                    self.cache.add(design)
         self._thread = threading.Thread(target=self._run, name='peis_shaper schedules',
                                         daemon=True)
         self._thread.start()
@@ -202,6 +223,22 @@ class Schedules:
 
     def update(self, now_ns: int) -> float:
         """Apply what is due at ``now_ns``; return how long (s) the thread may wait."""
+        wait_s = self._update(now_ns)
+        return min(wait_s, self._publish_tables(now_ns))
+
+    def _publish_tables(self, now_ns: int) -> float:
+        """Publish the shaper tables if behind and the period is over; return the wait (s)."""
+        if not self._tables_behind:
+            return STALE_CHECK_S
+        wait_ns = self._tables_published_ns + round(SHAPER_PUBLISH_PERIOD_S * 1e9) - now_ns
+        if wait_ns > 0:
+            return wait_ns * 1e-9
+        self._tables_behind = False
+        self._tables_published_ns = now_ns
+        self.node._publish_shaper()
+        return STALE_CHECK_S
+
+    def _update(self, now_ns: int) -> float:
         changes, due, wait_s = {}, [], STALE_CHECK_S
         for runner in self.runners.values():
             with runner.lock:
@@ -242,8 +279,9 @@ class Schedules:
             if self._closing:  # the worker was closed under the design: nothing to say
                 return wait_s
             return self._refuse_design(due, error, wait_s)
-        if not self.node._apply_design(plan_design, expected=base):
+        if not self.node._apply_design(plan_design, expected=base, publish=False):
             return 0.0  # a parameter retune came in meanwhile: design again from it
+        self._tables_behind = True
         took_s = time.perf_counter() - started
         self.longest_update_s = max(self.longest_update_s, took_s)
         self.total_update_s += took_s
@@ -362,6 +400,7 @@ class Schedules:
                 'received': str(counts[0]), 'refused': str(counts[1]),
                 'clamped_messages': str(counts[2]), 'last_refusal': refusal,
                 'longest_update_s': repr(self.longest_update_s),
+                'rescaled_designs': str(self.cache.rescaled),
                 'mean_update_s': repr(self.total_update_s / max(self.applied_updates, 1)),
             }
             result.append(DiagnosticStatus(

@@ -225,8 +225,12 @@ class ShaperNode(Node):
         self._check_history(plan_design)
         return plan_design
 
-    def _apply_design(self, plan_design: PlanDesign, expected=None) -> bool:
-        """Swap ``plan_design`` in bumplessly, before the next sample (if ``expected`` is in)."""
+    def _apply_design(self, plan_design: PlanDesign, expected=None, publish=True) -> bool:
+        """
+        Swap ``plan_design`` in bumplessly, before the next sample (if ``expected`` is in).
+
+        ``publish``: publish the shaper tables now (schedules publish them at a lower rate).
+        """
         labels = self._labels()
         with self._lock:
             if expected is not None and self._plan_design is not expected:
@@ -234,7 +238,8 @@ class ShaperNode(Node):
             self._design = plan_design.primary
             self._plan_design = plan_design
             self._set_channel_shapers(plan_design)
-        self._publish_shaper()
+        if publish:
+            self._publish_shaper()
         self._log('info', ('retune',),
                   lambda: f'now shaping with {diagnostics.describe_plan(plan_design, labels)}',
                   RETUNE_LOG_PERIOD_S)

@@ -8,7 +8,9 @@ has its own ``<mode>.<name>`` for the values it sets and the node-wide ones for 
 
 import os
 
-from peis_ros.config.plan import build_shaper, design_plan, ShaperConfig, ShapingPlan
+import numpy as np
+from peis_ros.config.plan import build_shaper, design_plan, rescaled_design, ShaperConfig
+from peis_ros.config.plan import ShapingPlan
 from peis_ros.config.schema import ConfigError, defaults, MODE_DEFAULTS, SHAPER_PARAMETERS
 from peis_ros.core.discrete import combine
 from peis_ros.core.sensitivity import residual_vibration
@@ -159,3 +161,83 @@ def test_a_design_of_per_axis_values_and_an_extra_mode():
     [tool] = designed.axis_designs('tool')
     assert tool.designs[0] is designed.primary  # the node-wide primary designed once
     assert tool.train.name == designed.primary.train.name + '*zv'
+
+
+# --------------------------------------------------------------------------------------------
+# rescaled_design: an omega_n change without a design, where that is exact.
+
+def assert_designs_equal(design, expected, tolerance=1e-12):
+    """Assert two ShaperDesigns have the same config, train and taps (to ``tolerance``)."""
+    assert design.config == expected.config
+    np.testing.assert_allclose(design.train.times, expected.train.times, rtol=0, atol=tolerance)
+    np.testing.assert_allclose(design.train.amplitudes, expected.train.amplitudes, rtol=0,
+                               atol=tolerance)
+    assert dict(design.train.design).keys() == dict(expected.train.design).keys()
+    assert np.array_equal(design.discrete.delays, expected.discrete.delays)
+    np.testing.assert_allclose(design.discrete.weights, expected.discrete.weights, rtol=0,
+                               atol=tolerance)
+
+
+@pytest.mark.parametrize('values', [
+    {'shaper': 'pei', 'humps': 2, 'zeta': 0.05}, {'shaper': 'pei', 'humps': 3, 'zeta': 0.0},
+    {'shaper': 'pei', 'humps': 2, 'zeta': 0.05, 'design': 'fit'},
+    {'shaper': 'zvd', 'zeta': 0.1}, {'shaper': 'zvddd', 'zeta': 0.02},
+    {'shaper': 'zv', 'zeta': 0.3}, {'shaper': 'mzv', 'zeta': 0.0},
+    {'shaper': 'ei', 'zeta': 0.05, 'design': 'fit'},
+    {'shaper': 'ei2', 'zeta': 0.0, 'design': 'fit'},
+    {'shaper': 'pei', 'humps': 2, 'zeta': 0.05, 'discretization': 'linear'},
+    {'shaper': 'zvd', 'zeta': 0.05, 'discretization': 'round'}, {'shaper': 'none'},
+    {'shaper': 'custom', 'custom_amplitudes': (0.25, 0.5, 0.25),
+     'custom_times': (0.0, 0.2, 0.4), 'custom_time_unit': 'periods'},
+])
+def test_rescaled_design_equals_the_full_design(values):
+    sample_period = 1e-3
+    source = build_shaper(ShaperConfig.defaults(omega_n=12.566370614359172, **values),
+                          sample_period)
+    for omega_n in (12.566370614359172 + 1e-9, 13.1, 20.0, 24.57, 31.4159):
+        config = ShaperConfig.defaults(omega_n=omega_n, **values)
+        rescaled = rescaled_design(source, config, sample_period)
+        assert rescaled is not None
+        assert_designs_equal(rescaled, build_shaper(config, sample_period))
+
+
+@pytest.mark.parametrize('values', [
+    {'shaper': 'si', 'zeta': 0.05}, {'shaper': 'auto', 'zeta': 0.05},
+    {'shaper': 'ei', 'zeta': 0.05}, {'shaper': 'ei2', 'zeta': 0.05},
+    {'shaper': 'ei3', 'zeta': 0.0},
+    {'shaper': 'custom', 'custom_amplitudes': (0.5, 0.5), 'custom_times': (0.0, 0.1)},
+])
+def test_rescaled_design_leaves_rated_and_second_timed_shapers_to_the_design(values):
+    # SI, auto and the exact EI family are designed to hold their band at the rate: the check
+    # depends on omega_n in samples, so they must be designed (and checked) again.
+    sample_period = 1e-3
+    source = build_shaper(ShaperConfig.defaults(omega_n=12.0, **values), sample_period)
+    assert rescaled_design(source, ShaperConfig.defaults(omega_n=14.0, **values),
+                           sample_period) is None
+
+
+def test_rescaled_design_only_for_a_change_of_omega_n():
+    sample_period = 1e-3
+    source = build_shaper(ShaperConfig.defaults(shaper='pei', humps=2, zeta=0.05,
+                                                omega_n=12.0), sample_period)
+    for other in ({'zeta': 0.06}, {'humps': 3}, {'vtol': 0.04}, {'shaper': 'zvd'},
+                  {'discretization': 'linear'}, {'design': 'fit'}):
+        config = ShaperConfig.defaults(**{'shaper': 'pei', 'humps': 2, 'zeta': 0.05,
+                                          'omega_n': 14.0, **other})
+        assert rescaled_design(source, config, sample_period) is None, other
+    # enabled does not change the design: a bypassed config rescales too.
+    config = ShaperConfig.defaults(shaper='pei', humps=2, zeta=0.05, omega_n=14.0,
+                                   enabled=False)
+    assert rescaled_design(source, config, sample_period).config == config
+
+
+def test_rescaled_design_refuses_what_the_design_refuses():
+    sample_period = 1e-2
+    source = build_shaper(ShaperConfig.defaults(shaper='zvd', zeta=0.0, omega_n=3.0),
+                          sample_period)
+    fast = ShaperConfig.defaults(shaper='zvd', zeta=0.0, omega_n=400.0)  # faster than 100 Hz
+    with pytest.raises(ConfigError) as full:
+        build_shaper(fast, sample_period)
+    with pytest.raises(ConfigError) as rescaled:
+        rescaled_design(source, fast, sample_period)
+    assert str(rescaled.value) == str(full.value)

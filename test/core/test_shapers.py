@@ -963,3 +963,60 @@ def test_ei_fit_breakdown_is_reported():
         shapers.ei(0.2, 'fit', zeta=0.4, omega_n=WN)
     assert str(error.value) == ('the EI fit breaks down at zeta=0.4, vtol=0.2 (its middle '
                                 'impulse leaves the shaper); lower vtol or zeta')
+
+
+# --------------------------------------------------------------------------------------------
+# A change of omega_n alone: the trains that only scale (retimed).
+
+_RETIME_VALUES = {'vtol': 0.05, 'humps': 2, 'allow_negative': True,
+                  'custom_amplitudes': (0.3, 0.4, 0.3), 'custom_times': (0.0, 0.25, 0.5),
+                  'custom_time_unit': 'periods'}
+
+
+def _assert_trains_equal(train, expected, tolerance=1e-12):
+    assert train.name == expected.name
+    np.testing.assert_allclose(train.times, expected.times, rtol=0, atol=tolerance)
+    np.testing.assert_allclose(train.amplitudes, expected.amplitudes, rtol=0, atol=tolerance)
+    assert (train.factors is None) == (expected.factors is None)
+    if expected.factors is not None:
+        np.testing.assert_allclose(np.array(train.factors).reshape(-1, 2),
+                                   np.array(expected.factors).reshape(-1, 2), rtol=1e-12, atol=0)
+    assert set(train.design) == set(expected.design)
+    for key, value in expected.design.items():
+        assert train.design[key] == pytest.approx(value, rel=1e-12, abs=0), key
+
+
+@pytest.mark.parametrize('method', ['exact', 'fit'])
+@pytest.mark.parametrize('shaper', shapers.TIME_SCALED + ('custom',))
+@pytest.mark.parametrize('zeta', [0.0, 0.05, 0.2])
+def test_retimed_equals_the_design_at_the_new_omega_n(shaper, zeta, method):
+    if method == 'fit' and shaper in ('pei', 'ei') and zeta > 0.1:
+        zeta = 0.1  # (the fits' region)
+    old = shapers.make_shaper(shaper, zeta=zeta, omega_n=12.0, method=method, **_RETIME_VALUES)
+    for new_omega_n in (3.1, 12.0, 47.9):
+        expected = shapers.make_shaper(shaper, zeta=zeta, omega_n=new_omega_n, method=method,
+                                       **_RETIME_VALUES)
+        assert shapers.scales_with_omega_n(shaper, 'periods')
+        _assert_trains_equal(shapers.retimed(old, 12.0, new_omega_n), expected)
+
+
+def test_the_searched_and_second_timed_shapers_do_not_scale():
+    for shaper in ('si', 'auto'):
+        assert not shapers.scales_with_omega_n(shaper)
+    assert not shapers.scales_with_omega_n('custom', 's')
+    assert shapers.scales_with_omega_n('custom', 'periods')
+    # Seconds do not follow omega_n: a retimed custom train would be wrong.
+    values = dict(_RETIME_VALUES, custom_time_unit='s')
+    old = shapers.make_shaper('custom', zeta=0.0, omega_n=2.0, **values)
+    new = shapers.make_shaper('custom', zeta=0.0, omega_n=4.0, **values)
+    assert np.array_equal(old.times, new.times)
+    assert not np.allclose(shapers.retimed(old, 2.0, 4.0).times, new.times)
+    with pytest.raises(ValueError, match='unknown|not one of'):
+        shapers.scales_with_omega_n('zvx')
+
+
+def test_retimed_refuses_a_bad_omega_n():
+    train = shapers.make_shaper('zvd', zeta=0.1, omega_n=5.0)
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match='omega_n'):
+            shapers.retimed(train, 5.0, bad)

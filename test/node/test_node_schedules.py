@@ -132,6 +132,8 @@ def test_node_output_equals_the_core_time_varying_shaping(node):
     assert outputs[-1] == 2.0
     values, status = node.schedule_status()
     assert values['updates'] == '3' and values['scheduled_value'] == '1.2'
+    # Each an omega_n change of a PEI-IS2: rescaled from the start-up design, not designed.
+    assert values['rescaled_designs'] == '3'
     assert float(values['omega_n_rad_s']) == pytest.approx(math.sqrt(GRAVITY / 1.2), rel=1e-15)
     assert status.level == b'\x00', status.message
 
