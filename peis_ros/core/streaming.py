@@ -69,7 +69,7 @@ class _Segment:
     """
 
     __slots__ = ('weights', 'span', 'view_index', 'begin', 'end', 'index', 'gathered',
-                 'per_axis', 'product', 'columns', 'flat_index', 'starts', 'rows')
+                 'per_axis', 'product', 'columns', 'flat_index', 'starts', 'rows', 'axis_taps')
 
     def __init__(self, shapers: tuple, begin: Optional[int], n_axes: int):
         distinct = {id(shaper): shaper for shaper in shapers}
@@ -119,6 +119,73 @@ class _Segment:
         gathered = window.reshape(-1).take(index, out=self.gathered, mode='clip')
         return np.add.reduceat(np.multiply(self.weights, gathered, out=self.product),
                                self.starts)
+
+
+def _axis_taps(segment: _Segment, n_axes: int):
+    """Return a segment's taps as (n_axes, taps) arrays of delays and weights, zero-padded."""
+    if not segment.per_axis:
+        delays = segment.span - segment.view_index
+        return (np.broadcast_to(delays, (n_axes, delays.size)),
+                np.broadcast_to(segment.weights, (n_axes, delays.size)))
+    counts = np.diff(np.append(segment.starts, segment.weights.size))
+    width = int(counts.max())
+    # Padding taps weigh 0 at delay 0 (the newest input: finite), so they add nothing.
+    delays = np.zeros((n_axes, width), np.int64)
+    weights = np.zeros((n_axes, width))
+    position = np.arange(segment.weights.size) - np.repeat(segment.starts, counts)
+    delays[segment.columns, position] = segment.span - segment.view_index
+    weights[segment.columns, position] = segment.weights
+    return delays, weights
+
+
+class _Replaced:
+    """
+    Every replaced segment still pending, as one set of taps: one pass for all of them.
+
+    The taps of each replaced segment side by side, one row per axis (a shared segment's
+    taps in every row; per-axis ones padded with zero weights): a delay ``n``, a weight ``c``
+    and the segment's inputs ``[low, high]`` (absolute indices ``begin .. end``). At step
+    ``k`` they deliver ``sum c u[clip(k - n, low, high)] - sum over segments u[end]`` per
+    axis: a fixed number of numpy calls per step however many segments are pending (a
+    schedule at 20 Hz leaves a span's worth of them; a pass each cost several microseconds
+    apiece). Rebuilt (concatenated) when a segment is added or finishes.
+    """
+
+    __slots__ = ('span', 'expiry', 'delays', 'low', 'high', 'columns', 'weights', 'ends',
+                 'inputs', 'gathered')
+
+    def __init__(self, segments: List[_Segment], n_axes: int):
+        self.span = max(segment.span for segment in segments)
+        # The first step at which a segment has delivered everything (it is dropped then).
+        self.expiry = min(segment.end + segment.span for segment in segments)
+        unbounded = np.iinfo(np.int64).min
+        taps = [segment.axis_taps for segment in segments]
+        widths = [delays.shape[1] for delays, _ in taps]
+        self.delays = np.concatenate([delays for delays, _ in taps], axis=1)
+        self.weights = np.concatenate([weights for _, weights in taps], axis=1)
+        self.low = np.repeat(np.array([unbounded if s.begin is None else s.begin
+                                       for s in segments], np.int64), widths)
+        self.high = np.repeat(np.array([s.end for s in segments], np.int64), widths)
+        self.columns = np.arange(n_axes, dtype=np.int64)[:, None]
+        self.ends = np.array([segment.end for segment in segments], np.int64)
+        self.inputs = np.empty(self.delays.shape, np.int64)
+        self.gathered = np.empty(self.delays.shape)
+
+    def deliver(self, k: int, history: np.ndarray, base: int) -> np.ndarray:
+        """Return what the replaced segments deliver at step ``k`` (row ``base`` holds u[k])."""
+        span = self.span
+        window = history[base - span:base + 1]  # row r holds input k - span + r
+        inputs = np.subtract(k, self.delays, out=self.inputs)
+        np.minimum(inputs, self.high, out=inputs)
+        np.maximum(inputs, self.low, out=inputs)
+        inputs -= k - span
+        inputs *= window.shape[1]
+        inputs += self.columns
+        gathered = window.reshape(-1).take(inputs, out=self.gathered)
+        gathered *= self.weights
+        delivered = gathered.sum(axis=1)
+        delivered -= window.take(self.ends - (k - span), axis=0).sum(axis=0)
+        return delivered
 
 
 class StreamingShaper:
@@ -323,7 +390,9 @@ class StreamingShaper:
         self._grow(max([self._span, self._current.span] + [s.span for s in self._old]))
         last = self._step_index - 1
         self._current.end = last
+        self._current.axis_taps = _axis_taps(self._current, self._n_axes)
         self._old.append(self._current)
+        self._replaced = _Replaced(self._old, self._n_axes)
         self._current = _Segment(new, last, self._n_axes)
 
     def reset(self, value) -> None:
@@ -366,6 +435,7 @@ class StreamingShaper:
         self._last_change = self._step_index - rows  # the ring is full of the current input
         self._current = _Segment(self._shapers, None, self._n_axes)
         self._old: List[_Segment] = []
+        self._replaced: Optional[_Replaced] = None
         self._input_bytes = value.tobytes()
         self._input_values = value.tolist() if self._few else None
         self._output = value.copy()
@@ -445,6 +515,7 @@ class StreamingShaper:
         if k >= due:
             # Every increment has been delivered: the output is the input, bit for bit.
             self._old.clear()
+            self._replaced = None
             self._output = output = u.copy()
             return output
         base = row + rows
@@ -472,31 +543,14 @@ class StreamingShaper:
 
     def _old_segments(self, k: int, history: np.ndarray, base: int, output: np.ndarray):
         """Add what replaced shapers still deliver; drop the finished ones."""
-        keep = []
-        for segment in self._old:
-            span = segment.span
-            if k >= segment.end + span:
-                continue
-            keep.append(segment)
-            # Inputs begin + 1 .. end are this segment's: clip the taps' inputs to that range
-            # (np.minimum and np.maximum: np.clip costs several times more on small arrays).
-            low = None
-            if segment.begin is not None and k - segment.begin < span:
-                low = span - (k - segment.begin)
-            window = history[base - span:base + 1]
-            # sum_i c_i (u[end] - u[...]) is still to come from it (weights sum to 1).
-            if segment.per_axis:
-                output += segment.deliver(window, low, span - (k - segment.end))
-            else:
-                index = np.minimum(segment.view_index, span - (k - segment.end),
-                                   out=segment.index)
-                if low is not None:
-                    np.maximum(index, low, out=index)
-                gathered = window.take(index, axis=0, out=segment.gathered, mode='clip')
-                output += segment.weights.dot(gathered)
-            output -= history[base - (k - segment.end)]
-        if len(keep) != len(self._old):
-            self._old[:] = keep
+        replaced = self._replaced
+        if k >= replaced.expiry:
+            self._old[:] = [segment for segment in self._old if k < segment.end + segment.span]
+            if not self._old:
+                self._replaced = None
+                return
+            self._replaced = replaced = _Replaced(self._old, self._n_axes)
+        output += replaced.deliver(k, history, base)
 
 
 def shape_signal(shaper, signal, sample_period: float, initial=None,

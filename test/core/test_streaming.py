@@ -653,3 +653,24 @@ def test_holds_shorter_than_a_grown_ring_then_moves():
     schedule = {0: short, 8: long_, 12: short}
     out, s = stream(short, signal, 0.01, schedule=schedule)
     assert np.abs(out - increment_reference(signal, schedule, signal[0])).max() < 1e-12
+
+
+def test_many_replaced_shapers_pending_at_once_deliver_their_own_increments():
+    """A schedule's rate: a retune every few samples, shared and per-axis, all still pending."""
+    rng = np.random.default_rng(23)
+    shared = [pei3(mode_hz, 0.01) for mode_hz in (2.0, 2.5, 3.1, 4.0)]
+    short = discretize(zvd(1, zeta=ZETA, omega_n=2 * math.pi * 6.0), 0.01)
+    per_axis = [[shared[0], short, shared[2]], [short, short, shared[3]],
+                [shared[1], shared[3], short]]
+    choices = [[s] * 3 for s in shared] + per_axis
+    schedule = {k: choices[rng.integers(len(choices))] for k in range(7, 500, 7)}
+    first = choices[0]
+    signal = np.cumsum(rng.normal(0.0, 0.05, (700, 3)), axis=0)
+    signal[560:] = signal[559]  # ends at rest: every segment finishes
+    out, s = stream(first, signal, 0.01, schedule=schedule)
+    assert s.settled and out[-1].tobytes() == signal[-1].tobytes()
+    for axis in range(3):
+        column = signal[:, axis:axis + 1]
+        axis_schedule = {0: first[axis], **{k: shapers[axis] for k, shapers in schedule.items()}}
+        expected = increment_reference(column, axis_schedule, column[0])
+        assert np.abs(out[:, axis:axis + 1] - expected).max() < 1e-12
