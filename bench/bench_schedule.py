@@ -6,10 +6,12 @@ load alike): timer mode at 1 kHz, one float64_multi_array channel of 6 axes, PEI
 0.05). One has ``schedules: [load]``, a linear law omega_n = 12.566 + 2 x rad/s applied to the
 channel, ``load.rate_hz`` 20 and no dead band; the other the same parameters without the
 schedule. The driver publishes a slowly moving 6-axis setpoint at 100 Hz to both and the
-variable at 100 Hz (a sine: every update a new omega_n, so a new design). After a warm-up the
-missed ticks of both are read from /diagnostics over the measurement; the difference per
-update is the schedule's cost. The node's own ``mean_update_s`` and ``longest_update_s`` (the
-design in the worker and the swap) are printed. Ratios only, no absolute target asserted.
+variable at 100 Hz (a sine: every update a new omega_n, so a new shaper: rescaled from the one
+designed at start-up, PEI-IS2 only scaling with omega_n). After a warm-up the missed ticks of
+both are read from /diagnostics over the measurement; the difference per update is the
+schedule's cost. The node's own ``mean_update_s`` and ``longest_update_s`` (the design or
+rescale and the swap) and ``rescaled_designs`` are printed. Ratios only, no absolute target
+asserted.
 
 Run: ``python bench/bench_schedule.py [--seconds 60]``.
 """
@@ -119,9 +121,14 @@ def main(argv=None) -> int:
             before = {k: (counters(d, 'peis_shaper: shaper'),
                           counters(d, 'peis_shaper: schedule load')) for k, d in drivers.items()}
             load_before = load()
+            cpu_before = {k: (t.cpu_seconds(), t.children_cpu_seconds())
+                          for k, t in targets.items()}
             spin_for(drivers.values(), args.seconds, publish)
             after = {k: (counters(d, 'peis_shaper: shaper'),
                          counters(d, 'peis_shaper: schedule load')) for k, d in drivers.items()}
+            cpu = {k: (t.cpu_seconds() - cpu_before[k][0],
+                       t.children_cpu_seconds() - cpu_before[k][1])
+                   for k, t in targets.items()}
             load_after = load()
         finally:
             for target in targets.values():
@@ -135,17 +142,25 @@ def main(argv=None) -> int:
     updates = int(after['scheduled'][1]['updates']) - int(before['scheduled'][1]['updates'])
     print(f'{args.seconds:g} s at 1 kHz, 6 axes, PEI-IS2; load average {load_before} -> '
           f'{load_after}')
-    print('| node | ticks | missed ticks | missed per 1000 ticks | schedule updates |')
-    print('| --- | ---: | ---: | ---: | ---: |')
+    print('| node | ticks | missed ticks | missed per 1000 ticks | schedule updates | '
+          'CPU s (node + worker) | CPU us per tick |')
+    print('| --- | ---: | ---: | ---: | ---: | ---: | ---: |')
     for kind in ('plain', 'scheduled'):
         print(f'| {kind} | {ticks[kind]} | {missed[kind]} | '
               f'{1000.0 * missed[kind] / max(ticks[kind], 1):.3f} | '
-              f'{updates if kind == "scheduled" else 0} |')
+              f'{updates if kind == "scheduled" else 0} | {cpu[kind][0]:.2f} + '
+              f'{cpu[kind][1]:.2f} | {1e6 * cpu[kind][0] / max(ticks[kind], 1):.1f} |')
     extra = (missed['scheduled'] - missed['plain']) / max(updates, 1)
+    # The node's CPU beyond the plain node's for as many ticks: what an update costs the
+    # process, whatever share of the machine it gets (missed ticks grow with the load).
+    extra_cpu = (cpu['scheduled'][0] - cpu['plain'][0] * ticks['scheduled'] / max(ticks['plain'], 1)
+                 + cpu['scheduled'][1] - cpu['plain'][1]) / max(updates, 1)
+    print(f'extra CPU per update (node + worker, at equal ticks): {1e3 * extra_cpu:+.3f} ms')
     status = after['scheduled'][1]
-    print(f'extra missed ticks per update: {extra:+.3f}; update (design in the worker + swap): '
+    print(f'extra missed ticks per update: {extra:+.3f}; update (design or rescale + swap): '
           f'mean {float(status["mean_update_s"]) * 1e3:.3f} ms, longest '
-          f'{float(status["longest_update_s"]) * 1e3:.3f} ms')
+          f'{float(status["longest_update_s"]) * 1e3:.3f} ms; rescaled, not designed: '
+          f'{status.get("rescaled_designs", "n/a")} of {status["updates"]} updates')
     return 0
 
 

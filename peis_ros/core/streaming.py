@@ -69,10 +69,11 @@ class _Segment:
     """
 
     __slots__ = ('weights', 'span', 'view_index', 'begin', 'end', 'index', 'gathered',
-                 'per_axis', 'product', 'columns', 'flat_index', 'starts', 'rows', 'axis_taps')
+                 'per_axis', 'product', 'columns', 'flat_index', 'starts', 'rows', 'taps')
 
     def __init__(self, shapers: tuple, begin: Optional[int], n_axes: int):
         distinct = {id(shaper): shaper for shaper in shapers}
+        self.taps = None  # once replaced: its taps as _Replaced takes them (_replaced_taps)
         self.begin = begin
         self.end = None
         self.span = max(shaper.span for shaper in distinct.values())
@@ -121,12 +122,30 @@ class _Segment:
                                self.starts)
 
 
-def _axis_taps(segment: _Segment, n_axes: int):
-    """Return a segment's taps as (n_axes, taps) arrays of delays and weights, zero-padded."""
-    if not segment.per_axis:
-        delays = segment.span - segment.view_index
-        return (np.broadcast_to(delays, (n_axes, delays.size)),
+def _replaced_taps(segment: _Segment, n_axes: int, shared: bool):
+    """
+    Return a replaced segment's taps as :class:`_Replaced` takes them (kept on the segment).
+
+    ``shared`` (every pending segment's shaper is every axis's): its delays and weights, and
+    a last tap of delay 0 and weight -1 (the ``- u[end]``). Else (n_axes, taps) arrays of
+    delays and weights, a shared segment's taps in every row, per-axis ones zero-padded.
+    """
+    if segment.taps is not None and segment.taps[0] == shared:
+        return segment.taps[1]
+    delays = segment.span - segment.view_index
+    if shared:
+        taps = (np.append(delays, 0), np.append(segment.weights, -1.0))
+    elif not segment.per_axis:
+        taps = (np.broadcast_to(delays, (n_axes, delays.size)),
                 np.broadcast_to(segment.weights, (n_axes, delays.size)))
+    else:
+        taps = _padded_taps(segment, n_axes)
+    segment.taps = (shared, taps)
+    return taps
+
+
+def _padded_taps(segment: _Segment, n_axes: int):
+    """Return a per-axis segment's taps as (n_axes, taps) arrays, zero-padded."""
     counts = np.diff(np.append(segment.starts, segment.weights.size))
     width = int(counts.max())
     # Padding taps weigh 0 at delay 0 (the newest input: finite), so they add nothing.
@@ -151,23 +170,38 @@ class _Replaced:
     apiece). Rebuilt (concatenated) when a segment is added or finishes.
     """
 
-    __slots__ = ('span', 'expiry', 'delays', 'low', 'high', 'columns', 'weights', 'ends',
-                 'inputs', 'gathered')
+    __slots__ = ('span', 'expiry', 'shared', 'delays', 'low', 'high', 'columns', 'weights',
+                 'ends', 'inputs', 'gathered')
 
     def __init__(self, segments: List[_Segment], n_axes: int):
         self.span = max(segment.span for segment in segments)
         # The first step at which a segment has delivered everything (it is dropped then).
         self.expiry = min(segment.end + segment.span for segment in segments)
         unbounded = np.iinfo(np.int64).min
-        taps = [segment.axis_taps for segment in segments]
+        lows = np.array([unbounded if s.begin is None else s.begin for s in segments], np.int64)
+        ends = np.array([segment.end for segment in segments], np.int64)
+        # Every axis shares each segment's shaper (a schedule's updates): one row of taps, a
+        # gather of whole input rows and one dot; each segment's - u[end] is one more tap
+        # (weight -1 on the input clipped to [end, end]).
+        self.shared = not any(segment.per_axis for segment in segments)
+        taps = [_replaced_taps(segment, n_axes, self.shared) for segment in segments]
+        if self.shared:
+            widths = [delays.size for delays, _ in taps]
+            self.delays = np.concatenate([delays for delays, _ in taps])
+            self.weights = np.concatenate([weights for _, weights in taps])
+            self.low = np.repeat(lows, widths)
+            self.low[np.cumsum(widths) - 1] = ends
+            self.high = np.repeat(ends, widths)
+            self.inputs = np.empty(self.delays.size, np.int64)
+            self.gathered = np.empty((self.delays.size, n_axes))
+            return
         widths = [delays.shape[1] for delays, _ in taps]
         self.delays = np.concatenate([delays for delays, _ in taps], axis=1)
         self.weights = np.concatenate([weights for _, weights in taps], axis=1)
-        self.low = np.repeat(np.array([unbounded if s.begin is None else s.begin
-                                       for s in segments], np.int64), widths)
-        self.high = np.repeat(np.array([s.end for s in segments], np.int64), widths)
+        self.low = np.repeat(lows, widths)
+        self.high = np.repeat(ends, widths)
         self.columns = np.arange(n_axes, dtype=np.int64)[:, None]
-        self.ends = np.array([segment.end for segment in segments], np.int64)
+        self.ends = ends
         self.inputs = np.empty(self.delays.shape, np.int64)
         self.gathered = np.empty(self.delays.shape)
 
@@ -179,6 +213,8 @@ class _Replaced:
         np.minimum(inputs, self.high, out=inputs)
         np.maximum(inputs, self.low, out=inputs)
         inputs -= k - span
+        if self.shared:
+            return self.weights.dot(window.take(inputs, axis=0, out=self.gathered))
         inputs *= window.shape[1]
         inputs += self.columns
         gathered = window.reshape(-1).take(inputs, out=self.gathered)
@@ -390,7 +426,6 @@ class StreamingShaper:
         self._grow(max([self._span, self._current.span] + [s.span for s in self._old]))
         last = self._step_index - 1
         self._current.end = last
-        self._current.axis_taps = _axis_taps(self._current, self._n_axes)
         self._old.append(self._current)
         self._replaced = _Replaced(self._old, self._n_axes)
         self._current = _Segment(new, last, self._n_axes)
