@@ -153,8 +153,9 @@ def main(argv=None) -> int:
     extra = (missed['scheduled'] - missed['plain']) / max(updates, 1)
     # The node's CPU beyond the plain node's for as many ticks: what an update costs the
     # process, whatever share of the machine it gets (missed ticks grow with the load).
-    extra_cpu = (cpu['scheduled'][0] - cpu['plain'][0] * ticks['scheduled'] / max(ticks['plain'], 1)
-                 + cpu['scheduled'][1] - cpu['plain'][1]) / max(updates, 1)
+    plain_node_s = cpu['plain'][0] * ticks['scheduled'] / max(ticks['plain'], 1)
+    extra_cpu = (cpu['scheduled'][0] - plain_node_s + cpu['scheduled'][1]
+                 - cpu['plain'][1]) / max(updates, 1)
     print(f'extra CPU per update (node + worker, at equal ticks): {1e3 * extra_cpu:+.3f} ms')
     status = after['scheduled'][1]
     print(f'extra missed ticks per update: {extra:+.3f}; update (design or rescale + swap): '

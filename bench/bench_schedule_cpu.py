@@ -58,7 +58,7 @@ def main(argv=None) -> int:
     start = design_plan(plan, {'setpoint': AXES}, make_cache(sample_period, None, False).design,
                         sample_period)
     worker = DesignWorker()
-    worker.start()
+    worker.design(plan.primary, sample_period)  # started and warm: its start-up is not counted
     cache = make_cache(sample_period, worker, not args.no_rescale)
     if hasattr(cache, 'add'):
         cache.add(start.primary)
@@ -66,7 +66,7 @@ def main(argv=None) -> int:
     streams = [StreamingShaper(shaper, sample_period, AXES, initial=np.zeros(AXES))
                for _ in range(2)]
     retuned, plain = streams
-    worker_cpu = worker_cpu_seconds(worker)
+    worker_cpu, worker_designs = worker_cpu_seconds(worker), worker.designs
     design_us, swap_us, samples_us = [], [], []
     k = 0
     try:
@@ -88,28 +88,32 @@ def main(argv=None) -> int:
                     steps_ns[index] += time.thread_time_ns() - t
                 k += 1
             if update == 19:
-                worker_cpu = worker_cpu_seconds(worker)
+                worker_cpu, worker_designs = worker_cpu_seconds(worker), worker.designs
             if update >= 20:  # after the first updates (the worker starting, the ring growing)
                 design_us.append((designed_ns - began) * 1e-3)
                 swap_us.append((swapped_ns - designed_ns) * 1e-3)
                 samples_us.append((steps_ns[0] - steps_ns[1]) * 1e-3)
         worker_cpu = worker_cpu_seconds(worker) - worker_cpu
+        worker_designs = worker.designs - worker_designs
     finally:
         worker.close()
+    how = 'rescale on' if getattr(cache, 'rescale', False) else 'designed in the worker'
     print(f'{args.updates} updates of 6 axes, PEI-IS2 at 1 kHz, one per {SAMPLES_PER_UPDATE} '
-          f'samples; {"designed in the worker" if args.no_rescale else "rescale on"} '
+          f'samples; {how} '
           f'(rescaled: {getattr(cache, "rescaled", "n/a")}); pending replaced shapers at the '
           f'end: {len(retuned._old)}')
     print('| part (per update) | median CPU us | mean CPU us |')
     print('| --- | ---: | ---: |')
     for name, values in (('design (this process)', design_us), ('swap (set_shaper)', swap_us),
-                         (f'samples: {SAMPLES_PER_UPDATE} steps beyond the plain stream\'s',
+                         (f"samples: {SAMPLES_PER_UPDATE} steps beyond the plain stream's",
                           samples_us)):
         print(f'| {name} | {statistics.median(values):.1f} | {statistics.mean(values):.1f} |')
     total = [a + b + c for a, b, c in zip(design_us, swap_us, samples_us)]
-    print(f'| total in the node\'s process | {statistics.median(total):.1f} | '
+    print(f"| total in the node's process | {statistics.median(total):.1f} | "
           f'{statistics.mean(total):.1f} |')
-    print(f'worker process CPU: {1e6 * worker_cpu / max(args.updates, 1):.1f} us per update')
+    print(f'worker process: {worker_designs} designs, '
+          f'{1e6 * worker_cpu / max(args.updates, 1):.0f} us of CPU per update (clock ticks of '
+          '10 ms: coarse)')
     return 0
 
 
