@@ -262,7 +262,9 @@ class Schedules:
                 mode = runner.applied_mode  # what is in force stays (or comes back)
             if mode is not None:
                 changes.update(config.changes(mode))
-        if not changes:
+        if not due or not changes:
+            # Nothing new (a message within the rate period or the dead band): the plan holds
+            # what is in force; not rebuilt and compared at every message (tens of us each).
             return wait_s
         base = self.node._plan_design
         try:
