@@ -152,11 +152,14 @@ def main(argv=None) -> int:
               f'{cpu[kind][1]:.2f} | {1e6 * cpu[kind][0] / max(ticks[kind], 1):.1f} |')
     extra = (missed['scheduled'] - missed['plain']) / max(updates, 1)
     # The node's CPU beyond the plain node's for as many ticks: what an update costs the
-    # process, whatever share of the machine it gets (missed ticks grow with the load).
+    # process, whatever share of the machine it gets (missed ticks grow with the load). An
+    # upper bound: part of the plain node's CPU (its inputs, DDS) does not shrink with its
+    # ticks. The workers' apart: a worker still starting after the warm-up is noise here.
     plain_node_s = cpu['plain'][0] * ticks['scheduled'] / max(ticks['plain'], 1)
-    extra_cpu = (cpu['scheduled'][0] - plain_node_s + cpu['scheduled'][1]
-                 - cpu['plain'][1]) / max(updates, 1)
-    print(f'extra CPU per update (node + worker, at equal ticks): {1e3 * extra_cpu:+.3f} ms')
+    extra_cpu = (cpu['scheduled'][0] - plain_node_s) / max(updates, 1)
+    print(f'extra node CPU per update (at equal ticks): {1e3 * extra_cpu:+.3f} ms; the '
+          f'workers: {1e3 * (cpu["scheduled"][1] - cpu["plain"][1]) / max(updates, 1):+.3f} '
+          'ms per update')
     status = after['scheduled'][1]
     print(f'extra missed ticks per update: {extra:+.3f}; update (design or rescale + swap): '
           f'mean {float(status["mean_update_s"]) * 1e3:.3f} ms, longest '
