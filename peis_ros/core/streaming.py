@@ -27,7 +27,10 @@ are one contiguous window (memory ``2 (span + 1) x axes`` floats); a step gather
 tap and segment, cost O(taps x axes) independent of the span. Once the last change of the
 input is one span old nothing is pending and the output is the input itself, bit for bit (no
 running sum, so no round-off to accumulate). A replaced shaper's segment stays active for one
-span of its own, then is dropped. While the input holds at rest a step is a byte comparison.
+span of its own, then is dropped; the replaced segments still pending are one set of taps
+(:class:`_Replaced`, rebuilt when one is added or dropped), delivered in a fixed number of numpy
+calls however many there are (a schedule retuning at 20 Hz leaves a span's worth of them).
+While the input holds at rest a step is a byte comparison.
 
 Axes with shapers of their own
 ------------------------------
