@@ -130,6 +130,9 @@ def test_node_output_equals_the_core_time_varying_shaping(node):
     assert np.max(np.abs(expected - unscheduled)) > 1e-2, 'the schedule changes nothing here'
     np.testing.assert_allclose(outputs, expected, rtol=0, atol=1e-9)
     assert outputs[-1] == 2.0
+    # The same length again (inside the dead band: no update) so that a slow drive above
+    # cannot have let the variable go stale (timeout_s 1.5) before the status is read.
+    node.rope.publish(Float64(data=1.2))
     values, status = node.schedule_status()
     assert values['updates'] == '3' and values['scheduled_value'] == '1.2'
     # Each an omega_n change of a PEI-IS2: rescaled from the start-up design, not designed.
@@ -228,18 +231,18 @@ def test_a_table_set_while_an_update_is_designed_is_evaluated_next():
     runner.latest, runner.received_ns = 1.0, time.monotonic_ns()
     applied = []
 
-    def apply_design(plan_design, expected=None):
+    def apply_design(plan_design, expected=None, publish=True):
         node._plan_design = plan_design
         applied.append(plan_design.plan.axis_list('trolley', 'omega_n'))
         return True
 
     node = SimpleNamespace(_plan_design=SimpleNamespace(plan=ShapingPlan.from_values(
-        {}, ['trolley'])), _apply_design=apply_design, _warn=lambda *args: None)
-    schedules = Schedules.__new__(Schedules)
-    schedules.node, schedules.runners = node, {'rope': runner}
-    schedules.longest_update_s = schedules.total_update_s = 0.0
-    schedules.applied_updates = schedules.design_refusals = 0
-    schedules._closing = False
+        {}, ['trolley'])), _apply_design=apply_design, _warn=lambda *args: None,
+        _channels=[SimpleNamespace(name='trolley')], _sample_period=1e-3,
+        _publish_shaper=lambda: None)
+    # No schedule declared (no parameters to declare): the runner is put in by hand.
+    schedules = Schedules(node, {'schedules': [], 'modes': []})
+    schedules.runners = {'rope': runner}
 
     def design(plan):
         if not applied:  # the new table is set (Schedules._apply) while this one designs
