@@ -185,6 +185,13 @@ def _hermite_matrix(degree):
 
 
 _HERMITE = {degree: _hermite_matrix(degree) for degree in (1, 3, 5)}
+# Values (times x joints) evaluated per vectorized step: their arrays (256 kB) stay in the cache
+# and are reused, where whole-array temporaries of MBs cost more in page faults than in
+# arithmetic.
+_CHUNK_VALUES = 1 << 15
+# _FALLING[k][m] = k! / (k - m)!: the factor of s^(k - m) in the m-th derivative of s^k.
+_FALLING = [[math.factorial(k) // math.factorial(k - m) if m <= k else 0 for m in range(6)]
+            for k in range(6)]
 
 
 class HermiteTrajectory:
@@ -211,6 +218,7 @@ class HermiteTrajectory:
                 or np.any(np.diff(self.offsets_ns) <= 0):
             raise ValueError('knot times must be a non-empty strictly increasing 1-D array')
         self._coefficients = None
+        self._table = None
 
     @property
     def times(self) -> np.ndarray:
@@ -238,6 +246,32 @@ class HermiteTrajectory:
             self._coefficients = np.einsum('kc,scj->skj', _HERMITE[self.degree], data)
         return self._coefficients
 
+    def _tables(self):
+        """
+        Return (starts_s, inverse widths_s, coefficient table) with the holds as segments.
+
+        Row 0 is the hold before the first knot, rows 1 .. M - 1 the segments, row M the hold
+        after the last: constant polynomials, so a time anywhere is evaluated by the row
+        ``searchsorted(knots, t, 'right')`` without masks. Table shape (M + 1, degree + 1, J),
+        contiguous per coefficient and joint: ``table[k, j]`` is coefficient k of joint j in every
+        row, shape (degree + 1, J, M + 1).
+        """
+        if self._table is None:
+            knots = self.times
+            rows = knots.size + 1
+            joints = self.positions.shape[1]
+            table = np.zeros((self.degree + 1, joints, rows))
+            table[0, :, 0] = self.positions[0]
+            table[0, :, -1] = self.positions[-1]
+            if knots.size > 1:
+                table[:, :, 1:-1] = self.coefficients().transpose(1, 2, 0)
+            starts = np.concatenate((knots[:1], knots))
+            inverse = np.ones(rows)
+            if knots.size > 1:
+                inverse[1:-1] = _NS / np.diff(self.offsets_ns)
+            self._table = (starts, inverse, table)
+        return self._table
+
     def evaluate(self, offsets_s, order=0, joint=None):
         """
         Return the derivative ``order`` (0, 1, 2) at times ``offsets_s`` (s after the origin).
@@ -248,39 +282,44 @@ class HermiteTrajectory:
 
     def evaluate_orders(self, offsets_s, orders, joints=None):
         """Return :meth:`evaluate` for each of ``orders``, the segment search done once."""
+        if joints is None or not np.isscalar(joints):
+            return [value.T for value in self._evaluate_rows(offsets_s, orders, joints)]
+        return [value[0] for value in self._evaluate_rows(offsets_s, orders, [joints])]
+
+    def _evaluate_rows(self, offsets_s, orders, joints=None):
+        """Return the derivatives ``orders`` at ``offsets_s``, each of shape (G, n)."""
         t = np.asarray(offsets_s, dtype=np.float64).ravel()
-        knots = self.times
-        columns = slice(None) if joints is None else joints
-        first, last = self.positions[0, columns], self.positions[-1, columns]
-        outs = []
-        for order in orders:
-            out = np.zeros((t.size,) + np.shape(first))
-            if order == 0:
-                out[:] = first
-                out[t >= knots[-1]] = last
-            outs.append(out)
-        inside = (t >= knots[0]) & (t < knots[-1]) if knots.size > 1 else np.zeros(0, bool)
-        if not np.any(inside):
-            return outs
-        ti = t[inside]
-        segment = np.clip(np.searchsorted(knots, ti, side='right') - 1, 0, knots.size - 2)
-        width = (self.offsets_ns[segment + 1] - self.offsets_ns[segment]) / _NS
-        s = (ti - knots[segment]) / width
-        coefficients = self.coefficients()[:, :, columns][segment]  # (n, d+1[, G])
-        degree = self.degree
-        powers = s[:, None] ** np.arange(degree + 1)
-        for order, out in zip(orders, outs):
-            weights = np.zeros((ti.size, degree + 1))
-            for k in range(order, degree + 1):
-                weights[:, k] = math.factorial(k) / math.factorial(k - order) \
-                    * powers[:, k - order]
-            if coefficients.ndim == 3:
-                value = np.einsum('nk,nkj->nj', weights, coefficients)
-                value /= (width ** order)[:, None]
-            else:
-                value = np.einsum('nk,nk->n', weights, coefficients) / width ** order
-            out[inside] = value
+        starts, inverse, table = self._tables()
+        if joints is not None:
+            table = table[:, joints]
+        outs = [np.empty((table.shape[1], t.size)) for _ in orders]
+        step = max(1, _CHUNK_VALUES // table.shape[1])
+        for first in range(0, t.size, step):
+            chunk = slice(first, first + step)
+            self._evaluate_chunk(t[chunk], orders, starts, inverse, table,
+                                 [out[:, chunk] for out in outs])
         return outs
+
+    def _evaluate_chunk(self, t, orders, starts, inverse, table, outs):
+        row = np.searchsorted(self.times, t, side='right')
+        scale = inverse[row]
+        s = (t - starts[row]) * scale
+        # One gather of each coefficient row, then Horner for each derivative, in place, in
+        # rows of joints (s broadcast along the contiguous axis).
+        gathered = [np.take(table[k], row, axis=1) for k in range(self.degree + 1)]
+        for order, out in zip(orders, outs):
+            if order > self.degree:
+                out[:] = 0.0
+                continue
+            np.multiply(gathered[self.degree], _FALLING[self.degree][order], out=out)
+            for k in range(self.degree - 1, order - 1, -1):
+                out *= s
+                if order:
+                    out += gathered[k] * _FALLING[k][order]
+                else:
+                    out += gathered[k]
+            for _ in range(order):
+                out *= scale
 
     def state_at(self, offset_ns):
         """Return [positions, (velocities, (accelerations))] at one time: the degree's fields."""
@@ -469,6 +508,42 @@ def convolve(raw: HermiteTrajectory, trains, offsets_s, order=0):
     return out
 
 
+def _convolve_at_own(raw, times_ns, amplitudes, orders, joints, from_ns):
+    """
+    Return (knots, fields): ``sum_i A_i q^(order)(u - t_i)`` at the joints' own breakpoints u.
+
+    The breakpoints are ``u = t_k + t_j`` (``raw``'s knots, the impulse times), from
+    ``from_ns`` on, so ``u - t_i = t_k + (t_j - t_i)``: ``q`` is evaluated once at every knot
+    plus every distinct difference of impulse times (trains of equally spaced impulses have far
+    fewer than I^2: PEI-IS3 * ZVD has 505 of 2025), and the sum over impulses is a matrix
+    product with ``W[d, j] = sum of A_i with t_j - t_i = d``. Integer ns throughout: the same
+    time is the same float, so nothing differs from evaluating every copy.
+    """
+    count = times_ns.size
+    differences = np.subtract.outer(times_ns, times_ns)  # [j, i] = t_j - t_i
+    distinct, index = np.unique(differences, return_inverse=True)
+    weights = np.zeros((distinct.size, count))
+    np.add.at(weights, (index.reshape(count, count), np.arange(count)[:, None]),
+              np.broadcast_to(amplitudes, (count, count)))
+    knots = raw.offsets_ns
+    points = (knots[:, None] + distinct[None, :]).ravel() / _NS
+    pairs = np.add.outer(knots, times_ns).ravel()  # [k, j] = t_k + t_j
+    own, first = np.unique(pairs, return_index=True)
+    keep = slice(None) if from_ns is None else own > from_ns
+    own, first = own[keep], first[keep]
+    fields = []
+    for value in raw._evaluate_rows(points, orders, joints):
+        # (G, K, D) x (D, I) -> (G, K, I): the convolution at every t_k + t_j.
+        at_pairs = np.matmul(value.reshape(len(joints), knots.size, distinct.size), weights)
+        fields.append(at_pairs.reshape(len(joints), knots.size * count)[:, first].T)
+    if from_ns is not None:
+        start = (int(from_ns) - times_ns) / _NS
+        for field_index, value in enumerate(raw.evaluate_orders(start, orders, joints)):
+            fields[field_index] = np.vstack((amplitudes @ value, fields[field_index]))
+        own = np.concatenate(([int(from_ns)], own))
+    return own, fields
+
+
 def shape_trajectory(raw: HermiteTrajectory, trains, from_ns: Optional[int] = None,
                      max_points: int = DEFAULT_MAX_POINTS) -> HermiteTrajectory:
     """
@@ -535,15 +610,10 @@ def shape_terms(terms, from_ns: Optional[int] = None,
         for joints in groups.values():
             times_ns, amplitudes = per_joint[joints[0]]
             # The joints' own convolution is a spline on their own union of breakpoints:
-            # its values there (every shifted copy evaluated in one call), then its Hermite
-            # interpolant (exact: the same spline) at the union of everything.
-            own = np.unique(np.add.outer(raw.offsets_ns, times_ns).ravel())
-            if from_ns is not None:
-                own = np.unique(np.concatenate(([int(from_ns)], own[own > from_ns])))
-            shifted = (own[:, None] - times_ns[None, :]).ravel() / _NS
-            values = [np.einsum('nig,i->ng', value.reshape(own.size, times_ns.size, -1),
-                                amplitudes)
-                      for value in raw.evaluate_orders(shifted, orders, joints)]
+            # its values there, then its Hermite interpolant (exact: the same spline) at the
+            # union of everything.
+            own, values = _convolve_at_own(raw, times_ns, amplitudes, orders, joints,
+                                           from_ns)
             if own.size != union.size:  # own is a subset of union: else the same knots
                 spline = HermiteTrajectory([raw.joint_names[j] for j in joints],
                                            raw.origin_ns, own, *values)
