@@ -38,7 +38,8 @@ import numpy as np
 
 __all__ = ['TrajectoryError', 'JointTrajectoryData', 'HermiteTrajectory', 'raw_command',
            'join', 'shape_trajectory', 'shape_terms', 'combine', 'convolve', 'quantized_train',
-           'DEFAULT_MAX_POINTS', 'DEFAULT_JOIN_TOLERANCE']
+           'DEFAULT_MAX_POINTS', 'DEFAULT_JOIN_TOLERANCE',
+           'DEFAULT_REPLAN_TOLERANCE']
 
 # Largest trajectory taken in and sent out (points). A union of breakpoints past it is refused:
 # the shaped message would be larger than a controller is built to take at once.
@@ -47,6 +48,11 @@ DEFAULT_MAX_POINTS = 20000
 # raw command is (positions, velocities, accelerations); within this (units of the positions) it
 # is taken to start exactly there.
 DEFAULT_JOIN_TOLERANCE = 1e-4
+# A replanned trajectory (time_from_start 0 while one runs) starts at the robot's state, near
+# the running *shaped* command: within this of it (position units) it is joined as a replan.
+# MoveIt checks its start against the robot's state to allowed_start_tolerance (0.01 rad); this
+# allows for that and the robot's tracking error.
+DEFAULT_REPLAN_TOLERANCE = 0.05
 # The JTC's test for a zero velocity at the last point: |v| <= FLT_EPSILON
 # (validate_trajectory_msg, "allow_nonzero_velocity_at_trajectory_end").
 _REST_TOLERANCE = float(np.finfo(np.float32).eps)
@@ -425,16 +431,25 @@ def _start_ns(traj, receipt_ns):
 
 def join(running: HermiteTrajectory, traj: JointTrajectoryData, receipt_ns: int,
          keep_from_ns: Optional[int] = None, allow_partial_joints: bool = False,
-         join_tolerance: float = DEFAULT_JOIN_TOLERANCE) -> HermiteTrajectory:
+         join_tolerance: float = DEFAULT_JOIN_TOLERANCE, shaped_positions=None,
+         replan_tolerance: float = DEFAULT_REPLAN_TOLERANCE,
+         fade_ns: int = 0) -> HermiteTrajectory:
     """
     Return the raw command: ``running`` until the new trajectory takes over, then ``traj``.
 
     It takes over at ``receipt_ns`` (absolute, the clock of ``header.stamp``). A first point
     later than that gets the JTC's bridge from the running command's state there (its
     positions, velocities, accelerations: the join is as smooth as the trajectories). A first
-    point exactly then must be that state (within ``join_tolerance``; it is then taken to be
-    exactly it); a first point before then is refused: the running shaped trajectory already
-    went on. Joints the trajectory does not name (with ``allow_partial_joints``) hold where the
+    point exactly then is either that state (within ``join_tolerance``; it is then taken to be
+    exactly it) or a **replan** from where the robot is: within ``replan_tolerance`` of
+    ``shaped_positions``, the running shaped output there (MoveIt starts a replanned
+    trajectory at the current state, which under shaping lags the raw command). The raw
+    command then goes on from the running command's state and follows the new trajectory
+    offset by the difference (positions, velocities, accelerations), the offset fading to zero
+    over ``fade_ns`` (the shaper's duration: the time the lag built up over) in one Hermite
+    segment of the trajectories' degree: the shaped output continues without a jump, to that
+    degree's order, and ends at rest exactly at the new last point. A first point before then
+    is refused: the running shaped trajectory already went on. Joints the trajectory does not name (with ``allow_partial_joints``) hold where the
     running command is, which must be at rest there. Knots before ``keep_from_ns`` (offset from
     ``running``'s origin: the shaped output's start minus the shaper's duration) are dropped.
     """
@@ -464,23 +479,53 @@ def join(running: HermiteTrajectory, traj: JointTrajectoryData, receipt_ns: int,
     fields = _arrange(traj, joint_names, state[0])
     offsets = start_ns + traj.times_ns - running.origin_ns
     if first == switch:
-        for name, value, field in zip(('positions', 'velocities', 'accelerations'), state,
-                                      fields):
-            gap = np.abs(field[0] - value)
-            if np.any(gap > join_tolerance):
-                j = int(np.argmax(gap))
-                raise TrajectoryError(
-                    f'its first point is at time_from_start 0 while a shaped trajectory runs, '
-                    f'and its {name} of {joint_names[j]} ({field[0, j]:.9g}) are not those of '
-                    f'the running command ({value[j]:.9g}): start it later than 0 to bridge '
-                    'from there')
-            field[0] = value
+        gaps = [value - field[0] for value, field in zip(state, fields)]
+        if all(np.all(np.abs(gap) <= join_tolerance) for gap in gaps):
+            for field, value in zip(fields, state):
+                field[0] = value
+        else:
+            _check_replan(joint_names, fields, state, shaped_positions, join_tolerance,
+                          replan_tolerance)
+            if fade_ns <= 0:
+                fade_ns = int(offsets[1] - offsets[0]) if offsets.size > 1 else 1
+            new = HermiteTrajectory(joint_names, running.origin_ns, offsets, *fields)
+            fade = HermiteTrajectory(joint_names, running.origin_ns,
+                                     [switch, switch + int(fade_ns)],
+                                     *[np.vstack((gap, np.zeros_like(gap))) for gap in gaps])
+            new = combine(new, fade)
+            offsets, fields = new.offsets_ns, new._fields()
         fields = [field[1:] for field in fields]
         offsets = offsets[1:]
     old_offsets, old_fields = running.restricted(switch, keep_from_ns)
     fields = [np.vstack((old, new)) for old, new in zip(old_fields, fields)]
     return HermiteTrajectory(joint_names, running.origin_ns,
                              np.concatenate((old_offsets, offsets)), *fields)
+
+
+def _check_replan(joint_names, fields, state, shaped_positions, join_tolerance,
+                  replan_tolerance):
+    """Raise TrajectoryError unless a first point at the switch is a replan's start."""
+    positions = fields[0][0]
+    if shaped_positions is not None:
+        gap = np.abs(positions - np.asarray(shaped_positions, dtype=np.float64))
+        if np.all(gap <= replan_tolerance):
+            return
+        j = int(np.argmax(gap))
+        raise TrajectoryError(
+            f'its first point is at time_from_start 0 while a shaped trajectory runs, and its '
+            f'positions of {joint_names[j]} ({positions[j]:.9g}) are neither the running '
+            f'shaped command ({shaped_positions[j]:.9g}, replan_tolerance '
+            f'{replan_tolerance:g}) nor the raw one ({state[0][j]:.9g}, join_tolerance '
+            f'{join_tolerance:g}): start it later than 0 to bridge from there')
+    for name, value, field in zip(('positions', 'velocities', 'accelerations'), state, fields):
+        gap = np.abs(field[0] - value)
+        if np.any(gap > join_tolerance):
+            j = int(np.argmax(gap))
+            raise TrajectoryError(
+                f'its first point is at time_from_start 0 while a shaped trajectory runs, '
+                f'and its {name} of {joint_names[j]} ({field[0, j]:.9g}) are not those of '
+                f'the running command ({value[j]:.9g}): start it later than 0 to bridge '
+                'from there')
 
 
 # --------------------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ that re-implementation samples it (the bridge from the start state included).
 
 import math
 
-from jtc_interpolation import JtcTrajectory, TrajectoryPoint
+from jtc_interpolation import interpolate_between_points, JtcTrajectory, TrajectoryPoint
 import numpy as np
 from peis_ros.core.shapers import make_shaper
 from peis_ros.core.trajectory import (combine, convolve, DEFAULT_MAX_POINTS, HermiteTrajectory,
@@ -270,6 +270,75 @@ def test_a_new_trajectory_joins_the_running_one_bumplessly(degree):
     expected = direct_convolution(joined_raw, train_list, samples, START)
     assert np.max(np.abs(out_jtc.sample_array(samples)[0] - expected)) < 1e-9
     assert np.allclose(shaped.positions[-1], new_fields[1][-1], atol=1e-12)
+
+
+@pytest.mark.parametrize('degree', [1, 3, 5])
+def test_a_replan_from_the_shaped_state_continues_without_a_jump(degree):
+    """
+    MoveIt's replan: time_from_start 0 at the robot's state, the running *shaped* command.
+
+    The output goes on from the running output (to the degree's order) and is, to 1e-9 as the
+    JTC samples it, the convolution of the raw command built independently here: the old
+    message until the switch, then the new one plus the offset (running raw state minus its
+    first point) fading to zero over the shaper's duration in one Hermite segment.
+    """
+    train_list = trains()
+    duration_ns = max(int(quantized_train(t)[0][-1]) for t in train_list)
+    times_ns, positions, velocities, accelerations = trajectory_fields(degree, 0.5, seed=2)
+    old = raw_command(data(JOINTS, times_ns, positions, velocities, accelerations), JOINTS,
+                      RECEIPT_NS, start_positions=START)
+    old_shaped = shape_trajectory(old, train_list)
+    switch_ns = RECEIPT_NS + times_ns[2] + 123_457  # mid-segment, mid-motion
+    from_ns = switch_ns - RECEIPT_NS
+    fields = (degree + 1) // 2
+    robot = [old_shaped.evaluate([from_ns / NS], order)[0] for order in range(fields)]
+    new_times, new_positions, new_velocities, new_accelerations = trajectory_fields(
+        degree, 0.0, seed=3, count=4, start=robot[0])
+    new_times = [t - new_times[0] for t in new_times]
+    new_fields = [new_positions, new_velocities, new_accelerations][:fields]
+    for order in range(1, fields):
+        new_fields[order][0] = robot[order]
+    new_fields += [None] * (3 - fields)
+    new = data(JOINTS, new_times, *new_fields)
+    # The raw command is far from where the robot is: a plain join refuses it.
+    assert np.max(np.abs(old.state_at(from_ns)[0] - robot[0])) > 0.01
+    with pytest.raises(TrajectoryError, match='are not those of the running command'):
+        join(old, new, switch_ns)
+    with pytest.raises(TrajectoryError, match='neither the running shaped command'):
+        join(old, new, switch_ns, shaped_positions=robot[0] + 0.2, fade_ns=duration_ns)
+    joined = join(old, new, switch_ns, shaped_positions=robot[0], fade_ns=duration_ns)
+    shaped = shape_trajectory(joined, train_list, from_ns=from_ns)
+    assert shaped.offsets_ns[0] == from_ns
+    for order in range(fields):
+        after = [shaped.positions, shaped.velocities, shaped.accelerations][order][0]
+        assert np.max(np.abs(after - robot[order])) < 1e-9
+    # The joined raw command, independently of the module.
+    old_jtc = JtcTrajectory(message_points(times_ns, positions, velocities, accelerations),
+                            before=(RECEIPT_NS, TrajectoryPoint(0, START)))
+    old_jtc.sample(RECEIPT_NS)
+    new_jtc = JtcTrajectory(message_points(new_times, *new_fields), stamp_ns=switch_ns)
+    state = old_jtc.sample(switch_ns)
+    first = new_jtc.sample(switch_ns)
+    gap = TrajectoryPoint(0, *[np.subtract(state[k], first[k]) for k in range(fields)])
+    rest = TrajectoryPoint(0, *[np.zeros(len(JOINTS))] * fields)
+
+    def joined_raw(t_ns):
+        if t_ns < switch_ns:
+            return old_jtc.sample(t_ns)
+        value = new_jtc.sample(t_ns)
+        if t_ns < switch_ns + duration_ns:
+            fade = interpolate_between_points(switch_ns, gap, switch_ns + duration_ns, rest,
+                                              t_ns)
+            value = [np.add(value[k], fade[k]) for k in range(3)]
+        return value
+    out_jtc = jtc_of(shaped)
+    end_ns = shaped.origin_ns + shaped.end_ns
+    samples = sample_times(switch_ns, end_ns + NS // 4)
+    expected = direct_convolution(joined_raw, train_list, samples, START)
+    assert np.max(np.abs(out_jtc.sample_array(samples)[0] - expected)) < 1e-9
+    # At rest exactly at the new last point; no later than the fade or the new end allows.
+    assert np.allclose(shaped.positions[-1], new_positions[-1], atol=1e-12)
+    assert end_ns == switch_ns + max(new_times[-1], duration_ns) + duration_ns
 
 
 def test_join_refusals():
