@@ -519,6 +519,19 @@ def trajectory_parameters(channel: str) -> Tuple[ParameterSpec, ...]:
             'where the running raw command is, within this (position units); it is then '
             'taken to start exactly there.', read_only=True, minimum=0.0, maximum=1e3),
         ParameterSpec(
+            f'{channel}.replan_tolerance', 0.05,
+            "A replan (time_from_start 0 while a shaped trajectory runs, MoveIt's kind) starts "
+            'at the robot: within this (position units) of the running shaped command it is '
+            'joined bumplessly (the raw command follows it offset, the offset fading over the '
+            "shaper's duration); farther, and not at the raw command, it is refused.",
+            read_only=True, minimum=0.0, maximum=1e3),
+        ParameterSpec(
+            f'{channel}.join_lead_s', 0.1,
+            'A trajectory arriving while one runs takes over this long after it arrived '
+            '(the running one goes on until then): shaping and sending it must fit in it, or '
+            'the controller jumps by what the outputs diverged (counted, warned).',
+            read_only=True, minimum=0.0, maximum=60.0),
+        ParameterSpec(
             f'{channel}.controller_action', '',
             "The controller's FollowJointTrajectory action (e.g. "
             '/arm_controller/follow_joint_trajectory); non-empty: serve the proxy action '

@@ -226,6 +226,13 @@ class HermiteTrajectory:
         self._coefficients = None
         self._table = None
 
+    def moved(self, origin_ns: int) -> 'HermiteTrajectory':
+        """Return the same trajectory from another origin (later or earlier as a whole)."""
+        moved = HermiteTrajectory.__new__(HermiteTrajectory)
+        moved.__dict__.update(self.__dict__)  # the arrays and caches are origin-relative
+        moved.origin_ns = int(origin_ns)
+        return moved
+
     @property
     def times(self) -> np.ndarray:
         """Knot times in s after the origin."""

@@ -104,6 +104,8 @@ class ShaperNode(Node):
         if self._parameter_host is not None:
             self._parameter_host.close()
             self._parameter_host = None
+        for channel in getattr(self, '_trajectories', ()):
+            channel.close()  # their shaping threads
         super().destroy_node()
 
     # ----------------------------------------------------------------------------------------

@@ -16,14 +16,17 @@ the reason (counted, a throttled warning) and what runs is left as it is.
 """
 
 import array
+import concurrent.futures
 from typing import Callable, List, NamedTuple, Optional
 
 from builtin_interfaces.msg import Duration as DurationMsg
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+import numpy as np
 from peis_ros.config.schema import ConfigError, misplaced_parameters, trajectory_parameters
 from peis_ros.config.schema import TRAJECTORY_TYPE
-from peis_ros.core.trajectory import combine, HermiteTrajectory, join, JointTrajectoryData
+from peis_ros.core.trajectory import combine, DEFAULT_REPLAN_TOLERANCE, HermiteTrajectory, join
+from peis_ros.core.trajectory import JointTrajectoryData
 from peis_ros.core.trajectory import quantized_train, raw_command, shape_terms
 from peis_ros.core.trajectory import TrajectoryError
 from peis_ros.node import compat
@@ -31,7 +34,7 @@ from peis_ros.node.parameters import channel_specs, declare, declare_if_given
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-__all__ = ['TrajectoryShaping', 'Prepared', 'TrajectoryChannel', 'TrajectoryError',
+__all__ = ['TrajectoryShaping', 'Prepared', 'Snapshot', 'TrajectoryChannel', 'TrajectoryError',
            'trajectory_data', 'trajectory_message', 'split_channels',
            'make_trajectory_channels']
 
@@ -53,22 +56,33 @@ def trajectory_data(msg: JointTrajectory, max_points: int) -> JointTrajectoryDat
 
 
 def trajectory_message(shaped: HermiteTrajectory, frame_id: str = '') -> JointTrajectory:
-    """Return ``shaped`` as a message: stamped at its first knot, times from there."""
+    """
+    Return ``shaped`` as a message: stamped at its first knot, times from there.
+
+    Built for speed (a shaped goal has tens of thousands of points): each field is one
+    ``array.array('d')`` of all points, sliced per point (the message's own type, so
+    ROS_PYTHON_CHECK_FIELDS takes it as it is), times split into sec/nanosec by numpy. What is
+    left, one JointTrajectoryPoint and one Duration per point, is rclpy's floor (about 9 us a
+    point: bench/bench_trajectory.py).
+    """
     first = int(shaped.offsets_ns[0])
     start = shaped.origin_ns + first
     msg = JointTrajectory()
     msg.header.stamp = TimeMsg(sec=start // _NS, nanosec=start % _NS)
     msg.header.frame_id = frame_id
     msg.joint_names = list(shaped.joint_names)
-    fields = [(name, getattr(shaped, name)) for name in
-              ('positions', 'velocities', 'accelerations') if getattr(shaped, name) is not None]
+    joints = len(shaped.joint_names)
+    fields = {name: array.array('d', np.ascontiguousarray(getattr(shaped, name)).tobytes())
+              for name in ('positions', 'velocities', 'accelerations')
+              if getattr(shaped, name) is not None}
+    seconds, nanoseconds = np.divmod(shaped.offsets_ns - first, _NS)
     points = []
-    for k, offset in enumerate((shaped.offsets_ns - first).tolist()):
-        point = JointTrajectoryPoint(time_from_start=DurationMsg(sec=offset // _NS,
-                                                                 nanosec=offset % _NS))
-        for name, values in fields:
-            setattr(point, name, array.array('d', values[k]))
-        points.append(point)
+    append = points.append
+    for k, (sec, nanosec) in enumerate(zip(seconds.tolist(), nanoseconds.tolist())):
+        begin, end = k * joints, (k + 1) * joints
+        append(JointTrajectoryPoint(
+            time_from_start=DurationMsg(sec=sec, nanosec=nanosec),
+            **{name: values[begin:end] for name, values in fields.items()}))
     msg.points = points
     return msg
 
@@ -80,60 +94,99 @@ class Prepared(NamedTuple):
     terms: tuple               # (raw increment, trains): the shaping of each part of raw
     shaped: HermiteTrajectory
     message: JointTrajectory
-    now_ns: int
+    now_ns: int                # when the raw trajectory arrived
     raw_duration_s: float      # the input's end after now (what MoveIt expects)
     shaped_duration_s: float   # the shaped trajectory's end after now
+    switch_ns: Optional[int]   # a join: when the new raw command takes over; None: a start
+    restamp: bool              # a start with stamp 0: moved to when it is sent
+
+
+class Snapshot(NamedTuple):
+    """What :meth:`TrajectoryShaping.prepare` reads of the running state (taken locked)."""
+
+    running: Optional[HermiteTrajectory]
+    terms: tuple
+    shaped: Optional[HermiteTrajectory]
+    end_ns: int
 
 
 class TrajectoryShaping:
     """
     The raw command a controller runs and the shaping of the next trajectory.
 
-    Not thread-safe: the node calls it with its lock held.
+    Not thread-safe: :meth:`snapshot`, :meth:`commit`, :meth:`forget` are called with the
+    channel's lock held; :meth:`prepare` reads only its snapshot, so it runs unlocked (in the
+    channel's shaping thread).
+
+    A trajectory arriving while the shaped one moves takes over ``join_lead_s`` after it
+    arrived (its switch): until then the raw command, and so the shaped output, are the running
+    ones, and the shaped message starts at the arrival. The controller takes it up to that lead
+    later (shaping it, sending it) without the least jump; later than the switch it would jump
+    by what the outputs diverged meanwhile: :meth:`finish` counts that as late.
     """
 
-    def __init__(self, joints, max_points, allow_partial_joints=False, join_tolerance=1e-4):
+    def __init__(self, joints, max_points, allow_partial_joints=False, join_tolerance=1e-4,
+                 replan_tolerance=DEFAULT_REPLAN_TOLERANCE, join_lead_s=0.1):
         self.joints = tuple(joints)
         self.max_points = int(max_points)
         self.allow_partial_joints = bool(allow_partial_joints)
         self.join_tolerance = float(join_tolerance)
+        self.replan_tolerance = float(replan_tolerance)
+        self.join_lead_ns = int(round(float(join_lead_s) * _NS))
         self.running: Optional[HermiteTrajectory] = None
         # The running command in parts shaped with different trains (a retune meanwhile):
         # (raw increment, trains), summing to ``running``.
         self.terms = ()
+        self.shaped: Optional[HermiteTrajectory] = None  # what the controller runs
         self.end_ns = 0          # when the shaped output is at rest (ROS time, ns)
         self.generation = 0      # counts commits (a goal's end forgets only its own)
+        self.late = 0            # joins sent after their switch
+        self.last_late_s = 0.0   # by how much the last of them was late
+
+    def snapshot(self) -> Snapshot:
+        """Return the running state :meth:`prepare` shapes against."""
+        return Snapshot(self.running, self.terms, self.shaped, self.end_ns)
 
     def prepare(self, msg: JointTrajectory, now_ns: int, trains,
-                start_positions=None) -> Prepared:
+                start_positions=None, snapshot: Optional[Snapshot] = None) -> Prepared:
         """Shape ``msg`` arriving at ``now_ns`` with one train per joint; nothing committed."""
+        state = self.snapshot() if snapshot is None else snapshot
         data = trajectory_data(msg, self.max_points)
+        trains = list(trains)
         duration_ns = max(int(quantized_train(t)[0][-1]) for t in trains)
-        if self.running is not None and now_ns < self.end_ns:
-            origin = self.running.origin_ns
-            raw = join(self.running, data, now_ns, keep_from_ns=now_ns - origin - duration_ns,
+        switch_ns = None
+        if state.running is not None and now_ns < state.end_ns:
+            origin = state.running.origin_ns
+            switch_ns = now_ns + self.join_lead_ns
+            if data.stamp_ns:  # a stamped start sooner than the lead is joined there
+                switch_ns = max(now_ns, min(switch_ns, data.stamp_ns + int(data.times_ns[0])))
+            shaped_positions = state.shaped.evaluate([(now_ns - origin) / _NS])[0]
+            raw = join(state.running, data, switch_ns,
+                       keep_from_ns=now_ns - origin - duration_ns,
                        allow_partial_joints=self.allow_partial_joints,
-                       join_tolerance=self.join_tolerance)
-            terms = self._joined_terms(raw, list(trains))
+                       join_tolerance=self.join_tolerance, shaped_positions=shaped_positions,
+                       replan_tolerance=self.replan_tolerance, fade_ns=duration_ns)
+            terms = self._joined_terms(state, raw, trains)
         else:
             raw = raw_command(data, self.joints, now_ns, start_positions,
                               allow_partial_joints=self.allow_partial_joints)
-            terms = ((raw, list(trains)),)
+            terms = ((raw, trains),)
         shaped = shape_terms(terms, from_ns=now_ns - raw.origin_ns,
                              max_points=self.max_points)
         raw_end = raw.origin_ns + raw.end_ns
         shaped_end = shaped.origin_ns + shaped.end_ns
         return Prepared(raw, terms, shaped, trajectory_message(shaped, msg.header.frame_id),
                         now_ns, max(0, raw_end - now_ns) / _NS,
-                        max(0, shaped_end - now_ns) / _NS)
+                        max(0, shaped_end - now_ns) / _NS, switch_ns,
+                        switch_ns is None and data.stamp_ns == 0)
 
-    def _joined_terms(self, joined, trains):
+    def _joined_terms(self, state, joined, trains):
         """Return the terms of ``joined``: the running ones, the change with ``trains``."""
-        if len(self.terms) == 1 and self.terms[0][1] == trains:
+        if len(state.terms) == 1 and state.terms[0][1] == trains:
             return ((joined, trains),)
-        change = combine(joined, self.running, -1.0)
+        change = combine(joined, state.running, -1.0)
         terms = []
-        for raw, term_trains in self.terms:
+        for raw, term_trains in state.terms:
             if term_trains == trains and change is not None:
                 raw, change = combine(raw, change), None
             terms.append((raw, term_trains))
@@ -141,10 +194,33 @@ class TrajectoryShaping:
             terms.append((change, trains))
         return tuple(terms)
 
+    def finish(self, prepared: Prepared, send_ns: int) -> Prepared:
+        """
+        Return ``prepared`` as sent at ``send_ns``; count a join sent after its switch.
+
+        A start with stamp 0 moves as a whole to ``send_ns`` (the JTC starts a stamp-0
+        trajectory when it takes it: shaping time is not skipped), exactly: it starts at rest.
+        """
+        if prepared.switch_ns is not None and send_ns > prepared.switch_ns:
+            self.late += 1
+            self.last_late_s = (send_ns - prepared.switch_ns) / _NS
+        if not prepared.restamp or send_ns <= prepared.now_ns:
+            return prepared
+        shift = send_ns - prepared.now_ns
+        start = prepared.shaped.origin_ns + int(prepared.shaped.offsets_ns[0]) + shift
+        prepared.message.header.stamp = TimeMsg(sec=start // _NS, nanosec=start % _NS)
+        return prepared._replace(
+            raw=prepared.raw.moved(prepared.raw.origin_ns + shift),
+            terms=tuple((raw.moved(raw.origin_ns + shift), trains)
+                        for raw, trains in prepared.terms),
+            shaped=prepared.shaped.moved(prepared.shaped.origin_ns + shift),
+            now_ns=send_ns, restamp=False)
+
     def commit(self, prepared: Prepared) -> int:
         """Make ``prepared`` the running command; return its generation."""
         self.running = prepared.raw
         self.terms = prepared.terms
+        self.shaped = prepared.shaped
         self.end_ns = prepared.shaped.origin_ns + prepared.shaped.end_ns
         self.generation += 1
         return self.generation
@@ -154,6 +230,7 @@ class TrajectoryShaping:
         if generation is None or generation == self.generation:
             self.running = None
             self.terms = ()
+            self.shaped = None
             self.end_ns = 0
 
 
@@ -182,8 +259,14 @@ class TrajectoryChannel:
         self.values = values
         self.shaping = TrajectoryShaping(joints, values['max_points'],
                                          values['allow_partial_joints'],
-                                         values['join_tolerance'])
+                                         values['join_tolerance'], values['replan_tolerance'],
+                                         values['join_lead_s'])
+        # Shaping runs here, off the executor: the stream channels' ticks go on meanwhile.
+        # One thread: trajectories are shaped (and joined) in the order they arrived.
+        self.worker = concurrent.futures.ThreadPoolExecutor(
+            max_workers=1, thread_name_prefix=f'peis-{name}-shaping')
         self.received = self.shaped = self.refused = 0
+        self._late_warned = 0
         self.last_refusal = ''
         self._state = {}
         try:
@@ -239,11 +322,45 @@ class TrajectoryChannel:
         """Return the node clock's ROS time (the clock of header.stamp), ns."""
         return self.node.get_clock().now().nanoseconds
 
-    def prepare(self, msg: JointTrajectory) -> Prepared:
-        """Shape ``msg`` now (the lock held by the caller); TrajectoryError if refused."""
-        self.received += 1
-        return self.shaping.prepare(msg, self.now_ns(), self.trains(),
-                                    self.start_positions())
+    def prepare(self, msg: JointTrajectory, receipt_ns: Optional[int] = None) -> Prepared:
+        """
+        Shape ``msg`` (received at ``receipt_ns``, default now); TrajectoryError if refused.
+
+        Takes the channel's lock only to read the running state: call it unlocked (from
+        the shaping thread, :meth:`submit`).
+        """
+        with self.lock:
+            self.received += 1
+            snapshot = self.shaping.snapshot()
+            trains, start = self.trains(), self.start_positions()
+        receipt_ns = self.now_ns() if receipt_ns is None else receipt_ns
+        return self.shaping.prepare(msg, receipt_ns, trains, start, snapshot)
+
+    def submit(self, job, *args) -> concurrent.futures.Future:
+        """Run ``job(*args)`` in the channel's shaping thread; an unexpected error is logged."""
+        def run():
+            try:
+                return job(*args)
+            except TrajectoryError:
+                raise  # a refusal: the caller reports it
+            except Exception as error:  # nothing else would see it: a thread's future
+                self.node.get_logger().error(
+                    f'{self.name}: shaping failed: {type(error).__name__}: {error}')
+                raise
+        return self.worker.submit(run)
+
+    def finish(self, prepared: Prepared) -> Prepared:
+        """Return ``prepared`` as sent now (lock held): restamped, a late join counted."""
+        prepared = self.shaping.finish(prepared, self.now_ns())
+        if prepared.switch_ns is not None and self.shaping.last_late_s \
+                and self.shaping.late != self._late_warned:
+            self._late_warned = self.shaping.late
+            self.warn(('trajectory', self.name, 'late'), lambda: (
+                f'{self.name}: a joined trajectory was sent '
+                f'{self.shaping.last_late_s:.3f} s after its switch ({self.shaping.late} so '
+                f'far): the controller jumps by what the outputs diverged meanwhile; raise '
+                f'{self.name}.join_lead_s above the shaping time'))
+        return prepared
 
     def refuse(self, what: str, error: Exception) -> str:
         """Count a refusal and warn (throttled); return the reason."""
@@ -256,15 +373,25 @@ class TrajectoryChannel:
         return reason
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
-        with self.lock:
-            try:
-                prepared = self.prepare(msg)
-            except TrajectoryError as error:
+        self.submit(self._shape_and_publish, msg, self.now_ns())
+
+    def _shape_and_publish(self, msg: JointTrajectory, receipt_ns: int) -> None:
+        """Shape, commit and publish one trajectory (the shaping thread)."""
+        try:
+            prepared = self.prepare(msg, receipt_ns)
+        except TrajectoryError as error:
+            with self.lock:
                 self.refuse('trajectory', error)
-                return
+            return
+        with self.lock:
+            prepared = self.finish(prepared)
             self.shaping.commit(prepared)
             self.shaped += 1
         self.publisher.publish(prepared.message)
+
+    def close(self) -> None:
+        """Stop the shaping thread once what it has is done."""
+        self.worker.shutdown(wait=False, cancel_futures=True)
 
     def status_values(self) -> dict:
         """Return the channel's counters for /diagnostics."""
@@ -272,6 +399,7 @@ class TrajectoryChannel:
                 'trajectories_received': str(self.received),
                 'trajectories_shaped': str(self.shaped),
                 'trajectories_refused': str(self.refused), 'last_refusal': self.last_refusal,
+                'joins_late': str(self.shaping.late),
                 'proxy': self.proxy.describe() if self.proxy else 'off'}
 
 

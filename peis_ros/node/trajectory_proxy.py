@@ -24,6 +24,9 @@ from rclpy.task import Future
 
 __all__ = ['make_proxy', 'TrajectoryProxy', 'allowed_duration_s']
 
+# How often a goal's coroutine looks whether its shaping is done, s.
+_POLL_S = 0.002
+
 try:
     from action_msgs.msg import GoalStatus
     from control_msgs.action import FollowJointTrajectory
@@ -83,12 +86,17 @@ class TrajectoryProxy:
     async def _on_goal(self, goal):
         """Shape the goal and forward it; accept it if the controller accepts it."""
         channel = self.channel
-        with channel.lock:
-            try:
-                prepared = channel.prepare(goal.trajectory)
-            except TrajectoryError as error:
+        # Shaped in the channel's shaping thread; this coroutine waits without holding the
+        # executor (the stream channels tick meanwhile).
+        shaping = channel.submit(channel.prepare, goal.trajectory, channel.now_ns())
+        while not shaping.done():
+            await self._sleep(_POLL_S)
+        try:
+            prepared = shaping.result()
+        except TrajectoryError as error:
+            with channel.lock:
                 channel.refuse('goal', error)
-                return self._reject(str(error))
+            return self._reject(str(error))
         allowed = allowed_duration_s(prepared.raw_duration_s, self.scaling, self.margin_s)
         if prepared.shaped_duration_s > allowed:
             over = (f'the shaped trajectory lasts {prepared.shaped_duration_s:.3f} s, more than '
@@ -102,6 +110,8 @@ class TrajectoryProxy:
         if not await self._server_ready():
             return self._reject(f"the controller's action {self.controller_action} is not "
                                 f'available (waited {self.timeout_s:g} s)')
+        with channel.lock:
+            prepared = channel.finish(prepared)
         forwarded = FollowJointTrajectory.Goal(
             trajectory=prepared.message, path_tolerance=goal.path_tolerance,
             component_path_tolerance=goal.component_path_tolerance,

@@ -15,7 +15,7 @@ import time
 from action_msgs.msg import GoalStatus
 from builtin_interfaces.msg import Duration
 from control_msgs.action import FollowJointTrajectory
-from jtc_interpolation import JtcTrajectory, TrajectoryPoint
+from jtc_interpolation import interpolate_between_points, JtcTrajectory, TrajectoryPoint
 import numpy as np
 from peis_ros.core.trajectory import quantized_train
 import pytest
@@ -24,7 +24,8 @@ from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from ros_helpers import ros2, ros2cli_missing, ros_env
-from trajectory_harness import expected_positions, JOINTS, node_process, NS, StandInRunner
+from trajectory_harness import expected_positions, JOIN_LEAD_NS, JOINTS, node_process, NS
+from trajectory_harness import StandInRunner
 from trajectory_harness import START, trains, trajectory_yaml
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -224,8 +225,11 @@ def test_a_second_goal_preempts_and_joins_the_first_exactly(proxy):
     assert result.result.error_string == 'Current goal preempted by new incoming action.'
     result = client.wait(second.get_result_async())
     assert result.status == GoalStatus.STATUS_SUCCEEDED, node.output()
-    # The joined command: MOVE until the second arrived, then OTHER bridged from MOVE there.
-    first_stamp, switch = stamp_ns(jtc.received[0][1]), stamp_ns(jtc.received[1][1])
+    # The joined command: MOVE until join_lead_s after the second arrived (the joined
+    # message's start), then OTHER bridged from MOVE there.
+    first_stamp, arrival = stamp_ns(jtc.received[0][1]), stamp_ns(jtc.received[1][1])
+    switch = arrival + JOIN_LEAD_NS
+    assert jtc.received[1][2] < switch, 'taken after the switch: raise JOIN_LEAD_S'
     old = JtcTrajectory(MOVE, before=(first_stamp, TrajectoryPoint(0, START)))
     old.sample(first_stamp)
     state = old.sample(switch)
@@ -235,7 +239,7 @@ def test_a_second_goal_preempts_and_joins_the_first_exactly(proxy):
     def joined(t_ns):
         return old.sample(t_ns) if t_ns < switch else new.sample(t_ns)
     assert check_exact(jtc, 1, joined, START) < 1e-9
-    # Bumpless: the joined message starts, at the switch, at the running shaped one's state
+    # Bumpless: the joined message starts, on arrival, at the running shaped one's state
     # (positions, velocities, accelerations, as the JTC interpolates the first message).
     message = jtc.received[0][1]
     running = JtcTrajectory([TrajectoryPoint(
@@ -244,7 +248,7 @@ def test_a_second_goal_preempts_and_joins_the_first_exactly(proxy):
     running.sample(first_stamp)
     first_point = jtc.received[1][1].points[0]
     for k, field in enumerate(('positions', 'velocities', 'accelerations')):
-        gap = np.abs(np.array(getattr(first_point, field)) - running.sample(switch)[k])
+        gap = np.abs(np.array(getattr(first_point, field)) - running.sample(arrival)[k])
         assert np.max(gap) < 1e-9, (field, gap)
 
 
@@ -269,3 +273,55 @@ def test_a_cancel_is_relayed_and_the_next_goal_starts_from_the_state(proxy):
     raw = JtcTrajectory(OTHER, before=(stamp_ns(shaped), TrajectoryPoint(0, held)))
     raw.sample(stamp_ns(shaped))
     assert check_exact(jtc, len(jtc.received) - 1, raw.sample, held) < 1e-9
+
+
+def test_a_replan_from_the_robots_state_continues_without_a_jump(proxy):
+    """
+    MoveIt's replan mid-motion: a goal whose first point (time_from_start 0) is the robot's
+    state, the running shaped command, not the raw one. Accepted and joined bumplessly: the
+    stand-in's command is, to 1e-9, the convolution of MOVE until the switch, then the new goal
+    plus the offset (MOVE's state there minus the goal's start) fading over the shaper's
+    duration in one quintic segment (built here from the JTC's interpolation, not peis_ros).
+    """
+    runner, node, client = proxy
+    jtc = runner.jtc
+    first = client.send(MOVE)
+    runner.wait_for(lambda: len(client.feedback) > 3, 30.0, 'feedback')
+    robot = jtc.desired(jtc.get_clock().now().nanoseconds)
+    replan = [TrajectoryPoint(0, *robot),
+              TrajectoryPoint(0.8 * NS, [0.4, 0.6], [0.0, 0.0], [0.0, 0.0])]
+    second = client.send(replan)
+    assert client.wait(first.get_result_async()).status == GoalStatus.STATUS_ABORTED
+    result = client.wait(second.get_result_async())
+    assert result.status == GoalStatus.STATUS_SUCCEEDED, node.output()
+    first_stamp, arrival = stamp_ns(jtc.received[0][1]), stamp_ns(jtc.received[1][1])
+    switch = arrival + JOIN_LEAD_NS
+    assert jtc.received[1][2] < switch, 'taken after the switch: raise JOIN_LEAD_S'
+    old = JtcTrajectory(MOVE, before=(first_stamp, TrajectoryPoint(0, START)))
+    old.sample(first_stamp)
+    new = JtcTrajectory(replan, stamp_ns=switch)
+    state, start = old.sample(switch), new.sample(switch)
+    # The robot was behind the raw command (that is what a plain join would refuse).
+    assert np.max(np.abs(np.subtract(state[0], start[0]))) > 1e-3
+    duration_ns = max(int(quantized_train(t)[0][-1]) for t in trains())
+    gap = TrajectoryPoint(0, *[np.subtract(state[k], start[k]) for k in range(3)])
+    rest = TrajectoryPoint(0, [0.0] * len(JOINTS), [0.0] * len(JOINTS), [0.0] * len(JOINTS))
+
+    def joined(t_ns):
+        if t_ns < switch:
+            return old.sample(t_ns)
+        value = new.sample(t_ns)
+        if t_ns < switch + duration_ns:
+            fade = interpolate_between_points(switch, gap, switch + duration_ns, rest, t_ns)
+            value = [np.add(value[k], fade[k]) for k in range(3)]
+        return value
+    assert check_exact(jtc, 1, joined, START) < 1e-9
+    # No jump where the stand-in took it: the new message there is the old one.
+    take = jtc.received[1][2]
+    running = JtcTrajectory([TrajectoryPoint(
+        p.time_from_start.sec * NS + p.time_from_start.nanosec, p.positions, p.velocities,
+        p.accelerations) for p in jtc.received[0][1].points], stamp_ns=first_stamp)
+    running.sample(first_stamp)
+    assert np.max(np.abs(np.subtract(jtc.desired(take)[0], running.sample(take)[0]))) < 1e-9
+    assert np.allclose(jtc.desired(jtc.get_clock().now().nanoseconds)[0], [0.4, 0.6],
+                       atol=1e-9)

@@ -22,7 +22,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import Graph, NodeProcess, ros2, ros2cli_missing, ros_env
 from std_msgs.msg import Float64MultiArray
-from trajectory_harness import expected_positions, EXTRA_OMEGA_N, JOINTS, node_process, NS
+from trajectory_harness import expected_positions, EXTRA_OMEGA_N, JOIN_LEAD_NS, JOINTS
+from trajectory_harness import node_process, NS
 from trajectory_harness import OMEGA_N
 from trajectory_harness import StandInRunner, START, trains, trajectory_yaml, ZETA
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -198,9 +199,13 @@ def test_a_trajectory_after_a_retune_joins_without_a_jump(ros_domain_id, tmp_pat
         finally:
             graph.close()
     first_stamp = stamp_of(jtc.received[0][1])
-    switch = stamp_of(jtc.received[1][1])
+    # The joined message starts when the second arrived; its raw command takes over
+    # join_lead_s later (the switch), after the stand-in took it.
+    arrival = stamp_of(jtc.received[1][1])
+    switch = arrival + JOIN_LEAD_NS
+    assert jtc.received[1][2] < switch, 'taken after the switch: raise JOIN_LEAD_S'
     shaped_end = stamp_of(jtc.received[0][1]) + QUINTIC[-1].time_from_start_ns
-    assert switch < shaped_end + int(max(t.duration for t in trains()) * NS), 'not joined'
+    assert arrival < shaped_end + int(max(t.duration for t in trains()) * NS), 'not joined'
     old = JtcTrajectory(QUINTIC, before=(first_stamp, TrajectoryPoint(0, START)))
     old.sample(first_stamp)
     state = old.sample(switch)
@@ -216,13 +221,13 @@ def test_a_trajectory_after_a_retune_joins_without_a_jump(ros_domain_id, tmp_pat
     expected = (convolution(old.sample, trains(), times) + convolution(joined, new_trains, times)
                 - convolution(old.sample, new_trains, times))
     assert np.max(np.abs(actual - expected)) < 1e-9
-    # Bumpless: the joined message starts at the running one's state at the switch.
+    # Bumpless: the joined message starts at the running one's state when it arrived.
     running = JtcTrajectory([TrajectoryPoint(
         p.time_from_start.sec * NS + p.time_from_start.nanosec, p.positions, p.velocities,
         p.accelerations) for p in jtc.received[0][1].points], stamp_ns=first_stamp)
     running.sample(first_stamp)
     for k, field in enumerate(('positions', 'velocities', 'accelerations')):
-        gap = np.abs(np.array(getattr(message.points[0], field)) - running.sample(switch)[k])
+        gap = np.abs(np.array(getattr(message.points[0], field)) - running.sample(arrival)[k])
         assert np.max(gap) < 1e-9, (field, gap)
 
 

@@ -22,7 +22,8 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from ros_helpers import NodeProcess, STARTUP_TIMEOUT_S
 
-__all__ = ['JOINTS', 'START', 'OMEGA_N', 'ZETA', 'trains', 'StandInRunner', 'node_process',
+__all__ = ['JOINTS', 'START', 'OMEGA_N', 'ZETA', 'JOIN_LEAD_NS', 'trains', 'StandInRunner',
+           'node_process',
            'expected_positions', 'trajectory_yaml', 'NS']
 
 NS = 1_000_000_000
@@ -31,6 +32,10 @@ START = (0.2, -0.3)
 OMEGA_N = (2 * math.pi * 1.5, 2 * math.pi * 2.5)  # per joint, rad/s
 ZETA = 0.05
 EXTRA_OMEGA_N = 2 * math.pi * 6.0  # one extra mode on both joints (zvd)
+# A joined trajectory takes over this long after it arrived (its switch): ample for the
+# tests' small trajectories to be shaped and taken by the stand-in first on a loaded machine.
+JOIN_LEAD_S = 0.5
+JOIN_LEAD_NS = int(JOIN_LEAD_S * NS)
 
 
 def trains():
@@ -65,6 +70,7 @@ def node_process(domain_id, tmp_path, extra=(), margin_s=2.0):
     arm.state_topic: /joint_states
     arm.controller_action: /arm_controller/follow_joint_trajectory
     arm.duration_margin_s: {margin_s!r}
+    arm.join_lead_s: {JOIN_LEAD_S!r}
 """)
     return NodeProcess(domain_id, ['--params-file', str(params)] + list(extra))
 
