@@ -38,6 +38,7 @@ import numpy as np
 
 __all__ = ['TrajectoryError', 'JointTrajectoryData', 'HermiteTrajectory', 'raw_command',
            'join', 'shape_trajectory', 'shape_terms', 'combine', 'convolve', 'quantized_train',
+           'without_redundant_knots',
            'DEFAULT_MAX_POINTS', 'DEFAULT_JOIN_TOLERANCE',
            'DEFAULT_REPLAN_TOLERANCE']
 
@@ -444,20 +445,20 @@ def join(running: HermiteTrajectory, traj: JointTrajectoryData, receipt_ns: int,
     """
     Return the raw command: ``running`` until the new trajectory takes over, then ``traj``.
 
-    It takes over at ``receipt_ns`` (absolute, the clock of ``header.stamp``). A first point
-    later than that gets the JTC's bridge from the running command's state there (its
-    positions, velocities, accelerations: the join is as smooth as the trajectories). A first
-    point exactly then is either that state (within ``join_tolerance``; it is then taken to be
-    exactly it) or a **replan** from where the robot is: within ``replan_tolerance`` of
-    ``shaped_positions``, the running shaped output there (MoveIt starts a replanned
-    trajectory at the current state, which under shaping lags the raw command). The raw
-    command then goes on from the running command's state and follows the new trajectory
-    offset by the difference (positions, velocities, accelerations), the offset fading to zero
-    over ``fade_ns`` (the shaper's duration: the time the lag built up over) in one Hermite
-    segment of the trajectories' degree: the shaped output continues without a jump, to that
-    degree's order, and ends at rest exactly at the new last point. A first point before then
-    is refused: the running shaped trajectory already went on. Joints the trajectory does not name (with ``allow_partial_joints``) hold where the
-    running command is, which must be at rest there. Knots before ``keep_from_ns`` (offset from
+    It takes over at ``receipt_ns`` (absolute, the clock of ``header.stamp``). A first point later
+    than that gets the JTC's bridge from the running command's state there (its positions,
+    velocities, accelerations: the join is as smooth as the trajectories). A first point exactly
+    then is either that state (within ``join_tolerance``; it is then taken to be exactly it) or a
+    **replan** from where the robot is: within ``replan_tolerance`` of ``shaped_positions``, the
+    running shaped output there (MoveIt starts a replanned trajectory at the current state, which
+    under shaping lags the raw command). The raw command then goes on from the running command's
+    state and follows the new trajectory offset by the difference (positions, velocities,
+    accelerations), the offset fading to zero over ``fade_ns`` (the shaper's duration: the time the
+    lag built up over) in one Hermite segment of the trajectories' degree: the shaped output
+    continues without a jump, to that degree's order, and ends at rest exactly at the new last
+    point. A first point before then is refused: the running shaped trajectory already went on.
+    Joints the trajectory does not name (with ``allow_partial_joints``) hold where the running
+    command is, which must be at rest there. Knots before ``keep_from_ns`` (offset from
     ``running``'s origin: the shaped output's start minus the shaper's duration) are dropped.
     """
     joint_names = running.joint_names
@@ -560,6 +561,55 @@ def convolve(raw: HermiteTrajectory, trains, offsets_s, order=0):
     return out
 
 
+# A raw knot is left out when the segment across it reproduces it to this, relative to the
+# largest position (derivatives m times the segment's width^m: in position units). One
+# polynomial sampled at time stamps rounded to the ns (as Duration holds them) agrees to
+# ~1e-11 there; genuine breakpoints differ by far more.
+_REDUNDANT_RELATIVE = 1e-9
+
+
+def without_redundant_knots(raw: HermiteTrajectory) -> HermiteTrajectory:
+    """
+    Return ``raw`` without the knots where one polynomial runs on through (the same spline).
+
+    A knot is redundant when the Hermite segment between its two neighbours reproduces its
+    positions (and velocities, accelerations, times the segment's width^m) to
+    ``_REDUNDANT_RELATIVE`` of the largest position: both sides are then one polynomial of the
+    degree (it agrees with each side's segment at both that segment's ends, as many conditions as
+    coefficients), so the spline is the same and the knot is no breakpoint. Passes over alternate
+    knots (never two neighbours at once) until none is left out. A sampled minimum-jerk move is one
+    quintic: 100 points become 2, where each breakpoint costs (impulse times) shaped points.
+    """
+    offsets, fields = raw.offsets_ns, raw._fields()
+    tolerance = _REDUNDANT_RELATIVE * (1.0 + np.max(np.abs(fields[0])))
+    matrix = _HERMITE[raw.degree]
+    changed, parity = True, 0
+    while offsets.size >= 3 and (changed or parity == 1):
+        changed = changed if parity else False
+        width = (offsets[2:] - offsets[:-2]) / _NS
+        s = (offsets[1:-1] - offsets[:-2]) / (offsets[2:] - offsets[:-2])
+        data = np.stack([field[end] * (width ** m)[:, None]
+                         for end in (slice(None, -2), slice(2, None))
+                         for m, field in enumerate(fields)], axis=1)
+        coefficients = np.einsum('kc,ncj->nkj', matrix, data)
+        redundant = np.ones(s.size, dtype=bool)
+        for m, field in enumerate(fields):
+            # Derivative m at the knot, times width^m: its gap in position units.
+            value = sum(_FALLING[k][m] * coefficients[:, k] * (s ** (k - m))[:, None]
+                        for k in range(m, raw.degree + 1))
+            gap = np.abs(value - field[1:-1] * (width ** m)[:, None])
+            redundant &= np.all(gap <= tolerance, axis=1)
+        redundant[parity::2] = False  # never two neighbours in one pass
+        parity = 1 - parity
+        if np.any(redundant):
+            keep = np.concatenate(([True], ~redundant, [True]))
+            offsets, fields = offsets[keep], [field[keep] for field in fields]
+            changed = True
+    if offsets.size == raw.offsets_ns.size:
+        return raw
+    return HermiteTrajectory(raw.joint_names, raw.origin_ns, offsets, *fields)
+
+
 def _convolve_at_own(raw, times_ns, amplitudes, orders, joints, from_ns):
     """
     Return (knots, fields): ``sum_i A_i q^(order)(u - t_i)`` at the joints' own breakpoints u.
@@ -632,6 +682,7 @@ def shape_terms(terms, from_ns: Optional[int] = None,
     before the switch) gets the new trains, so the output goes on without a jump (the
     increments of the stream channels, in continuous time). Knots: the union over the terms.
     """
+    terms = [(without_redundant_knots(raw), trains) for raw, trains in terms]
     first = terms[0][0]
     for raw, trains in terms:
         if len(trains) != len(raw.joint_names):

@@ -13,7 +13,8 @@ import numpy as np
 from peis_ros.core.shapers import make_shaper
 from peis_ros.core.trajectory import (combine, convolve, DEFAULT_MAX_POINTS, HermiteTrajectory,
                                       join, JointTrajectoryData, quantized_train, raw_command,
-                                      shape_terms, shape_trajectory, TrajectoryError)
+                                      shape_terms, shape_trajectory, TrajectoryError,
+                                      without_redundant_knots)
 import pytest
 
 NS = 1_000_000_000
@@ -275,7 +276,7 @@ def test_a_new_trajectory_joins_the_running_one_bumplessly(degree):
 @pytest.mark.parametrize('degree', [1, 3, 5])
 def test_a_replan_from_the_shaped_state_continues_without_a_jump(degree):
     """
-    MoveIt's replan: time_from_start 0 at the robot's state, the running *shaped* command.
+    A replan as MoveIt sends it: time_from_start 0 at the robot's state (the shaped command).
 
     The output goes on from the running output (to the degree's order) and is, to 1e-9 as the
     JTC samples it, the convolution of the raw command built independently here: the old
@@ -446,3 +447,41 @@ def test_an_unknown_joint_is_named_before_anything_else():
     running = raw_command(data(JOINTS, times_ns, positions), JOINTS, RECEIPT_NS)
     with pytest.raises(TrajectoryError, match='unknown joints: hand'):
         join(running, traj, RECEIPT_NS + times_ns[1])
+
+
+def test_knots_one_polynomial_runs_through_are_left_out_exactly():
+    """A sampled quintic (a minimum-jerk move) is 2 knots; genuine breakpoints all stay."""
+    times = np.linspace(0.0, 2.0, 40)
+    s = times / 2.0
+    travel = np.array([0.5, -0.3, 1.1])
+    fields = [START + travel * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5)[:, None],
+              travel * ((30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / 2.0)[:, None],
+              travel * ((60 * s - 180 * s ** 2 + 120 * s ** 3) / 4.0)[:, None]]
+    times_ns = [int(round(t * NS)) for t in times]
+    traj = data(JOINTS, times_ns, *fields)
+    raw = raw_command(traj, JOINTS, RECEIPT_NS, start_positions=START)
+    reduced = without_redundant_knots(raw)
+    assert reduced.offsets_ns.tolist() == [0, times_ns[-1]]
+    samples = np.linspace(-0.1, 2.1, 997)
+    # The 40 points are one quintic to what ns-rounded times leave of it (about 1e-11 in
+    # positions; the derivatives by the segments' widths, 0.05 s, less).
+    for order, bound in enumerate((1e-9, 1e-7, 1e-5)):
+        assert np.max(np.abs(reduced.evaluate(samples, order)
+                             - raw.evaluate(samples, order))) < bound
+    # The shaped trajectory has (2 breakpoints) x (impulse times) points and is, as the JTC
+    # samples it, the convolution of the 40-point message.
+    train_list = trains()
+    shaped = shape_trajectory(raw, train_list)
+    assert shaped.offsets_ns.size <= 2 * sum(len(t) for t in train_list)
+    raw_jtc = JtcTrajectory(message_points(times_ns, *fields))
+    raw_jtc.sample(RECEIPT_NS)
+    duration_ns = max(quantized_train(t)[0][-1] for t in train_list)
+    sampled = sample_times(RECEIPT_NS, RECEIPT_NS + times_ns[-1] + duration_ns + NS // 4)
+    expected = direct_convolution(raw_jtc.sample, train_list, sampled, START)
+    assert np.max(np.abs(jtc_of(shaped).sample_array(sampled)[0] - expected)) < 1e-9
+    # Genuine breakpoints (a kink in the jerk at every knot) are all kept.
+    bumped = [field.copy() for field in fields]
+    bumped[2][1:-1] += 1e-3 * np.cos(np.arange(38))[:, None]
+    kept = without_redundant_knots(raw_command(data(JOINTS, times_ns, *bumped), JOINTS,
+                                               RECEIPT_NS, start_positions=START))
+    assert kept.offsets_ns.size == 40

@@ -277,8 +277,10 @@ def test_a_cancel_is_relayed_and_the_next_goal_starts_from_the_state(proxy):
 
 def test_a_replan_from_the_robots_state_continues_without_a_jump(proxy):
     """
-    MoveIt's replan mid-motion: a goal whose first point (time_from_start 0) is the robot's
-    state, the running shaped command, not the raw one. Accepted and joined bumplessly: the
+    A replan as MoveIt sends it mid-motion: its first point is where the robot is.
+
+    The goal's first point (time_from_start 0) is the robot's state, the running shaped
+    command, not the raw one. Accepted and joined bumplessly: the
     stand-in's command is, to 1e-9, the convolution of MOVE until the switch, then the new goal
     plus the offset (MOVE's state there minus the goal's start) fading over the shaper's
     duration in one quintic segment (built here from the JTC's interpolation, not peis_ros).
