@@ -21,7 +21,9 @@ a point (the generated classes' constructors), nothing filled in. A second case 
 the same train (the first joint's): the union of breakpoints is then 45 shifts of the 100 points,
 not 7 x 45 (the point count, not the arithmetic, is what costs).
 
-Prints the medians and the output point count; docs/benchmarks.md quotes them (ratios are
+Times are CPU time of the bench's thread (``time.thread_time``): on a machine shared with other
+work, wall time says more about the others than about the shaping. Prints the medians and the
+output point count; docs/benchmarks.md quotes them (ratios are
 what carries across machines).
 
 ``--ticks`` measures instead what shaping such a goal costs a 1 kHz stream channel of the same
@@ -98,38 +100,39 @@ def trains():
 
 
 def run(train_list, repeat, generic):
-    """Return the medians (s) of each step and the shaped point count."""
+    """Return the medians (s, CPU time of this thread) of each step and the point count."""
+    clock = time.thread_time
     serialized = serialize_message(goal(generic))
     timings = {'deserialize': [], 'convolution': [], 'message': [], 'shape': [],
                'serialize': [], 'floor': []}
     now_ns = 1_800_000_000 * NS
     points = None
     for _ in range(repeat):
-        started = time.perf_counter()
+        started = clock()
         request = deserialize_message(serialized, FollowJointTrajectory.Goal)
-        timings['deserialize'].append(time.perf_counter() - started)
-        started = time.perf_counter()
+        timings['deserialize'].append(clock() - started)
+        started = clock()
         raw = raw_command(trajectory_data(request.trajectory, 100_000), JOINTS, now_ns)
         shaped = shape_trajectory(raw, train_list, from_ns=0, max_points=100_000)
-        timings['convolution'].append(time.perf_counter() - started)
-        started = time.perf_counter()
+        timings['convolution'].append(clock() - started)
+        started = clock()
         trajectory_message(shaped)
-        timings['message'].append(time.perf_counter() - started)
+        timings['message'].append(clock() - started)
         # rclpy's floor: one empty point and one Duration a point, nothing filled in.
-        started = time.perf_counter()
+        started = clock()
         [JointTrajectoryPoint(time_from_start=Duration()) for _ in range(shaped.offsets_ns.size)]
-        timings['floor'].append(time.perf_counter() - started)
+        timings['floor'].append(clock() - started)
         shaping = TrajectoryShaping(JOINTS, max_points=100_000)
-        started = time.perf_counter()
+        started = clock()
         prepared = shaping.prepare(request.trajectory, now_ns, train_list)
         forwarded = FollowJointTrajectory.Goal(
             trajectory=prepared.message, path_tolerance=request.path_tolerance,
             goal_tolerance=request.goal_tolerance,
             goal_time_tolerance=request.goal_time_tolerance)
-        timings['shape'].append(time.perf_counter() - started)
-        started = time.perf_counter()
+        timings['shape'].append(clock() - started)
+        started = clock()
         serialize_message(forwarded)
-        timings['serialize'].append(time.perf_counter() - started)
+        timings['serialize'].append(clock() - started)
         points = len(prepared.message.points)
     return {name: statistics.median(values) for name, values in timings.items()}, points
 
