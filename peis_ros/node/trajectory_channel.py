@@ -62,8 +62,8 @@ def trajectory_message(shaped: HermiteTrajectory, frame_id: str = '') -> JointTr
     Built for speed (a shaped goal has tens of thousands of points): each field is one
     ``array.array('d')`` of all points, sliced per point (the message's own type, so
     ROS_PYTHON_CHECK_FIELDS takes it as it is), times split into sec/nanosec by numpy. What is
-    left, one JointTrajectoryPoint and one Duration per point, is rclpy's floor (about 9 us a
-    point: bench/bench_trajectory.py).
+    left, one JointTrajectoryPoint and one Duration per point, is rclpy's floor (bench/
+    bench_trajectory.py, "Trajectories" in docs/benchmarks.md).
     """
     first = int(shaped.offsets_ns[0])
     start = shaped.origin_ns + first
@@ -78,11 +78,15 @@ def trajectory_message(shaped: HermiteTrajectory, frame_id: str = '') -> JointTr
     seconds, nanoseconds = np.divmod(shaped.offsets_ns - first, _NS)
     points = []
     append = points.append
+    fields = list(fields.items())
     for k, (sec, nanosec) in enumerate(zip(seconds.tolist(), nanoseconds.tolist())):
         begin, end = k * joints, (k + 1) * joints
-        append(JointTrajectoryPoint(
-            time_from_start=DurationMsg(sec=sec, nanosec=nanosec),
-            **{name: values[begin:end] for name, values in fields.items()}))
+        point = JointTrajectoryPoint(time_from_start=DurationMsg(sec=sec, nanosec=nanosec))
+        # Assigned, not passed to the constructor: its setter takes an array.array('d') as
+        # it is (checked), where the constructor would copy it once more.
+        for name, values in fields:
+            setattr(point, name, values[begin:end])
+        append(point)
     msg.points = points
     return msg
 
