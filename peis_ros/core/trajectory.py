@@ -38,7 +38,9 @@ import numpy as np
 
 __all__ = ['TrajectoryError', 'JointTrajectoryData', 'HermiteTrajectory', 'raw_command',
            'join', 'shape_trajectory', 'shape_terms', 'combine', 'convolve', 'quantized_train',
-           'DEFAULT_MAX_POINTS', 'DEFAULT_JOIN_TOLERANCE']
+           'without_redundant_knots',
+           'DEFAULT_MAX_POINTS', 'DEFAULT_JOIN_TOLERANCE',
+           'DEFAULT_REPLAN_TOLERANCE']
 
 # Largest trajectory taken in and sent out (points). A union of breakpoints past it is refused:
 # the shaped message would be larger than a controller is built to take at once.
@@ -47,6 +49,11 @@ DEFAULT_MAX_POINTS = 20000
 # raw command is (positions, velocities, accelerations); within this (units of the positions) it
 # is taken to start exactly there.
 DEFAULT_JOIN_TOLERANCE = 1e-4
+# A replanned trajectory (time_from_start 0 while one runs) starts at the robot's state, near
+# the running *shaped* command: within this of it (position units) it is joined as a replan.
+# MoveIt checks its start against the robot's state to allowed_start_tolerance (0.01 rad); this
+# allows for that and the robot's tracking error.
+DEFAULT_REPLAN_TOLERANCE = 0.05
 # The JTC's test for a zero velocity at the last point: |v| <= FLT_EPSILON
 # (validate_trajectory_msg, "allow_nonzero_velocity_at_trajectory_end").
 _REST_TOLERANCE = float(np.finfo(np.float32).eps)
@@ -185,6 +192,13 @@ def _hermite_matrix(degree):
 
 
 _HERMITE = {degree: _hermite_matrix(degree) for degree in (1, 3, 5)}
+# Values (times x joints) evaluated per vectorized step: their arrays (256 kB) stay in the cache
+# and are reused, where whole-array temporaries of MBs cost more in page faults than in
+# arithmetic.
+_CHUNK_VALUES = 1 << 15
+# _FALLING[k][m] = k! / (k - m)!: the factor of s^(k - m) in the m-th derivative of s^k.
+_FALLING = [[math.factorial(k) // math.factorial(k - m) if m <= k else 0 for m in range(6)]
+            for k in range(6)]
 
 
 class HermiteTrajectory:
@@ -211,6 +225,14 @@ class HermiteTrajectory:
                 or np.any(np.diff(self.offsets_ns) <= 0):
             raise ValueError('knot times must be a non-empty strictly increasing 1-D array')
         self._coefficients = None
+        self._table = None
+
+    def moved(self, origin_ns: int) -> 'HermiteTrajectory':
+        """Return the same trajectory from another origin (later or earlier as a whole)."""
+        moved = HermiteTrajectory.__new__(HermiteTrajectory)
+        moved.__dict__.update(self.__dict__)  # the arrays and caches are origin-relative
+        moved.origin_ns = int(origin_ns)
+        return moved
 
     @property
     def times(self) -> np.ndarray:
@@ -238,6 +260,32 @@ class HermiteTrajectory:
             self._coefficients = np.einsum('kc,scj->skj', _HERMITE[self.degree], data)
         return self._coefficients
 
+    def _tables(self):
+        """
+        Return (starts_s, inverse widths_s, coefficient table) with the holds as segments.
+
+        Row 0 is the hold before the first knot, rows 1 .. M - 1 the segments, row M the hold
+        after the last: constant polynomials, so a time anywhere is evaluated by the row
+        ``searchsorted(knots, t, 'right')`` without masks. Table shape (M + 1, degree + 1, J),
+        contiguous per coefficient and joint: ``table[k, j]`` is coefficient k of joint j in every
+        row, shape (degree + 1, J, M + 1).
+        """
+        if self._table is None:
+            knots = self.times
+            rows = knots.size + 1
+            joints = self.positions.shape[1]
+            table = np.zeros((self.degree + 1, joints, rows))
+            table[0, :, 0] = self.positions[0]
+            table[0, :, -1] = self.positions[-1]
+            if knots.size > 1:
+                table[:, :, 1:-1] = self.coefficients().transpose(1, 2, 0)
+            starts = np.concatenate((knots[:1], knots))
+            inverse = np.ones(rows)
+            if knots.size > 1:
+                inverse[1:-1] = _NS / np.diff(self.offsets_ns)
+            self._table = (starts, inverse, table)
+        return self._table
+
     def evaluate(self, offsets_s, order=0, joint=None):
         """
         Return the derivative ``order`` (0, 1, 2) at times ``offsets_s`` (s after the origin).
@@ -248,39 +296,44 @@ class HermiteTrajectory:
 
     def evaluate_orders(self, offsets_s, orders, joints=None):
         """Return :meth:`evaluate` for each of ``orders``, the segment search done once."""
+        if joints is None or not np.isscalar(joints):
+            return [value.T for value in self._evaluate_rows(offsets_s, orders, joints)]
+        return [value[0] for value in self._evaluate_rows(offsets_s, orders, [joints])]
+
+    def _evaluate_rows(self, offsets_s, orders, joints=None):
+        """Return the derivatives ``orders`` at ``offsets_s``, each of shape (G, n)."""
         t = np.asarray(offsets_s, dtype=np.float64).ravel()
-        knots = self.times
-        columns = slice(None) if joints is None else joints
-        first, last = self.positions[0, columns], self.positions[-1, columns]
-        outs = []
-        for order in orders:
-            out = np.zeros((t.size,) + np.shape(first))
-            if order == 0:
-                out[:] = first
-                out[t >= knots[-1]] = last
-            outs.append(out)
-        inside = (t >= knots[0]) & (t < knots[-1]) if knots.size > 1 else np.zeros(0, bool)
-        if not np.any(inside):
-            return outs
-        ti = t[inside]
-        segment = np.clip(np.searchsorted(knots, ti, side='right') - 1, 0, knots.size - 2)
-        width = (self.offsets_ns[segment + 1] - self.offsets_ns[segment]) / _NS
-        s = (ti - knots[segment]) / width
-        coefficients = self.coefficients()[:, :, columns][segment]  # (n, d+1[, G])
-        degree = self.degree
-        powers = s[:, None] ** np.arange(degree + 1)
-        for order, out in zip(orders, outs):
-            weights = np.zeros((ti.size, degree + 1))
-            for k in range(order, degree + 1):
-                weights[:, k] = math.factorial(k) / math.factorial(k - order) \
-                    * powers[:, k - order]
-            if coefficients.ndim == 3:
-                value = np.einsum('nk,nkj->nj', weights, coefficients)
-                value /= (width ** order)[:, None]
-            else:
-                value = np.einsum('nk,nk->n', weights, coefficients) / width ** order
-            out[inside] = value
+        starts, inverse, table = self._tables()
+        if joints is not None:
+            table = table[:, joints]
+        outs = [np.empty((table.shape[1], t.size)) for _ in orders]
+        step = max(1, _CHUNK_VALUES // table.shape[1])
+        for first in range(0, t.size, step):
+            chunk = slice(first, first + step)
+            self._evaluate_chunk(t[chunk], orders, starts, inverse, table,
+                                 [out[:, chunk] for out in outs])
         return outs
+
+    def _evaluate_chunk(self, t, orders, starts, inverse, table, outs):
+        row = np.searchsorted(self.times, t, side='right')
+        scale = inverse[row]
+        s = (t - starts[row]) * scale
+        # One gather of each coefficient row, then Horner for each derivative, in place, in
+        # rows of joints (s broadcast along the contiguous axis).
+        gathered = [np.take(table[k], row, axis=1) for k in range(self.degree + 1)]
+        for order, out in zip(orders, outs):
+            if order > self.degree:
+                out[:] = 0.0
+                continue
+            np.multiply(gathered[self.degree], _FALLING[self.degree][order], out=out)
+            for k in range(self.degree - 1, order - 1, -1):
+                out *= s
+                if order:
+                    out += gathered[k] * _FALLING[k][order]
+                else:
+                    out += gathered[k]
+            for _ in range(order):
+                out *= scale
 
     def state_at(self, offset_ns):
         """Return [positions, (velocities, (accelerations))] at one time: the degree's fields."""
@@ -386,17 +439,26 @@ def _start_ns(traj, receipt_ns):
 
 def join(running: HermiteTrajectory, traj: JointTrajectoryData, receipt_ns: int,
          keep_from_ns: Optional[int] = None, allow_partial_joints: bool = False,
-         join_tolerance: float = DEFAULT_JOIN_TOLERANCE) -> HermiteTrajectory:
+         join_tolerance: float = DEFAULT_JOIN_TOLERANCE, shaped_positions=None,
+         replan_tolerance: float = DEFAULT_REPLAN_TOLERANCE,
+         fade_ns: int = 0) -> HermiteTrajectory:
     """
     Return the raw command: ``running`` until the new trajectory takes over, then ``traj``.
 
-    It takes over at ``receipt_ns`` (absolute, the clock of ``header.stamp``). A first point
-    later than that gets the JTC's bridge from the running command's state there (its
-    positions, velocities, accelerations: the join is as smooth as the trajectories). A first
-    point exactly then must be that state (within ``join_tolerance``; it is then taken to be
-    exactly it); a first point before then is refused: the running shaped trajectory already
-    went on. Joints the trajectory does not name (with ``allow_partial_joints``) hold where the
-    running command is, which must be at rest there. Knots before ``keep_from_ns`` (offset from
+    It takes over at ``receipt_ns`` (absolute, the clock of ``header.stamp``). A first point later
+    than that gets the JTC's bridge from the running command's state there (its positions,
+    velocities, accelerations: the join is as smooth as the trajectories). A first point exactly
+    then is either that state (within ``join_tolerance``; it is then taken to be exactly it) or a
+    **replan** from where the robot is: within ``replan_tolerance`` of ``shaped_positions``, the
+    running shaped output there (MoveIt starts a replanned trajectory at the current state, which
+    under shaping lags the raw command). The raw command then goes on from the running command's
+    state and follows the new trajectory offset by the difference (positions, velocities,
+    accelerations), the offset fading to zero over ``fade_ns`` (the shaper's duration: the time the
+    lag built up over) in one Hermite segment of the trajectories' degree: the shaped output
+    continues without a jump, to that degree's order, and ends at rest exactly at the new last
+    point. A first point before then is refused: the running shaped trajectory already went on.
+    Joints the trajectory does not name (with ``allow_partial_joints``) hold where the running
+    command is, which must be at rest there. Knots before ``keep_from_ns`` (offset from
     ``running``'s origin: the shaped output's start minus the shaper's duration) are dropped.
     """
     joint_names = running.joint_names
@@ -425,23 +487,53 @@ def join(running: HermiteTrajectory, traj: JointTrajectoryData, receipt_ns: int,
     fields = _arrange(traj, joint_names, state[0])
     offsets = start_ns + traj.times_ns - running.origin_ns
     if first == switch:
-        for name, value, field in zip(('positions', 'velocities', 'accelerations'), state,
-                                      fields):
-            gap = np.abs(field[0] - value)
-            if np.any(gap > join_tolerance):
-                j = int(np.argmax(gap))
-                raise TrajectoryError(
-                    f'its first point is at time_from_start 0 while a shaped trajectory runs, '
-                    f'and its {name} of {joint_names[j]} ({field[0, j]:.9g}) are not those of '
-                    f'the running command ({value[j]:.9g}): start it later than 0 to bridge '
-                    'from there')
-            field[0] = value
+        gaps = [value - field[0] for value, field in zip(state, fields)]
+        if all(np.all(np.abs(gap) <= join_tolerance) for gap in gaps):
+            for field, value in zip(fields, state):
+                field[0] = value
+        else:
+            _check_replan(joint_names, fields, state, shaped_positions, join_tolerance,
+                          replan_tolerance)
+            if fade_ns <= 0:
+                fade_ns = int(offsets[1] - offsets[0]) if offsets.size > 1 else 1
+            new = HermiteTrajectory(joint_names, running.origin_ns, offsets, *fields)
+            fade = HermiteTrajectory(joint_names, running.origin_ns,
+                                     [switch, switch + int(fade_ns)],
+                                     *[np.vstack((gap, np.zeros_like(gap))) for gap in gaps])
+            new = combine(new, fade)
+            offsets, fields = new.offsets_ns, new._fields()
         fields = [field[1:] for field in fields]
         offsets = offsets[1:]
     old_offsets, old_fields = running.restricted(switch, keep_from_ns)
     fields = [np.vstack((old, new)) for old, new in zip(old_fields, fields)]
     return HermiteTrajectory(joint_names, running.origin_ns,
                              np.concatenate((old_offsets, offsets)), *fields)
+
+
+def _check_replan(joint_names, fields, state, shaped_positions, join_tolerance,
+                  replan_tolerance):
+    """Raise TrajectoryError unless a first point at the switch is a replan's start."""
+    positions = fields[0][0]
+    if shaped_positions is not None:
+        gap = np.abs(positions - np.asarray(shaped_positions, dtype=np.float64))
+        if np.all(gap <= replan_tolerance):
+            return
+        j = int(np.argmax(gap))
+        raise TrajectoryError(
+            f'its first point is at time_from_start 0 while a shaped trajectory runs, and its '
+            f'positions of {joint_names[j]} ({positions[j]:.9g}) are neither the running '
+            f'shaped command ({shaped_positions[j]:.9g}, replan_tolerance '
+            f'{replan_tolerance:g}) nor the raw one ({state[0][j]:.9g}, join_tolerance '
+            f'{join_tolerance:g}): start it later than 0 to bridge from there')
+    for name, value, field in zip(('positions', 'velocities', 'accelerations'), state, fields):
+        gap = np.abs(field[0] - value)
+        if np.any(gap > join_tolerance):
+            j = int(np.argmax(gap))
+            raise TrajectoryError(
+                f'its first point is at time_from_start 0 while a shaped trajectory runs, '
+                f'and its {name} of {joint_names[j]} ({field[0, j]:.9g}) are not those of '
+                f'the running command ({value[j]:.9g}): start it later than 0 to bridge '
+                'from there')
 
 
 # --------------------------------------------------------------------------------------------
@@ -467,6 +559,91 @@ def convolve(raw: HermiteTrajectory, trains, offsets_s, order=0):
         for time_ns, amplitude in zip(times_ns, amplitudes):
             out[:, j] += amplitude * raw.evaluate(t - time_ns / _NS, order, joint=j)
     return out
+
+
+# A raw knot is left out when the segment across it reproduces it to this, relative to the
+# largest position (derivatives m times the segment's width^m: in position units). One
+# polynomial sampled at time stamps rounded to the ns (as Duration holds them) agrees to
+# ~1e-11 there; genuine breakpoints differ by far more.
+_REDUNDANT_RELATIVE = 1e-9
+
+
+def without_redundant_knots(raw: HermiteTrajectory) -> HermiteTrajectory:
+    """
+    Return ``raw`` without the knots where one polynomial runs on through (the same spline).
+
+    A knot is redundant when the Hermite segment between its two neighbours reproduces its
+    positions (and velocities, accelerations, times the segment's width^m) to
+    ``_REDUNDANT_RELATIVE`` of the largest position: both sides are then one polynomial of the
+    degree (it agrees with each side's segment at both that segment's ends, as many conditions as
+    coefficients), so the spline is the same and the knot is no breakpoint. Passes over alternate
+    knots (never two neighbours at once) until none is left out. A sampled minimum-jerk move is one
+    quintic: 100 points become 2, where each breakpoint costs (impulse times) shaped points.
+    """
+    offsets, fields = raw.offsets_ns, raw._fields()
+    tolerance = _REDUNDANT_RELATIVE * (1.0 + np.max(np.abs(fields[0])))
+    matrix = _HERMITE[raw.degree]
+    changed, parity = True, 0
+    while offsets.size >= 3 and (changed or parity == 1):
+        changed = changed if parity else False
+        width = (offsets[2:] - offsets[:-2]) / _NS
+        s = (offsets[1:-1] - offsets[:-2]) / (offsets[2:] - offsets[:-2])
+        data = np.stack([field[end] * (width ** m)[:, None]
+                         for end in (slice(None, -2), slice(2, None))
+                         for m, field in enumerate(fields)], axis=1)
+        coefficients = np.einsum('kc,ncj->nkj', matrix, data)
+        redundant = np.ones(s.size, dtype=bool)
+        for m, field in enumerate(fields):
+            # Derivative m at the knot, times width^m: its gap in position units.
+            value = sum(_FALLING[k][m] * coefficients[:, k] * (s ** (k - m))[:, None]
+                        for k in range(m, raw.degree + 1))
+            gap = np.abs(value - field[1:-1] * (width ** m)[:, None])
+            redundant &= np.all(gap <= tolerance, axis=1)
+        redundant[parity::2] = False  # never two neighbours in one pass
+        parity = 1 - parity
+        if np.any(redundant):
+            keep = np.concatenate(([True], ~redundant, [True]))
+            offsets, fields = offsets[keep], [field[keep] for field in fields]
+            changed = True
+    if offsets.size == raw.offsets_ns.size:
+        return raw
+    return HermiteTrajectory(raw.joint_names, raw.origin_ns, offsets, *fields)
+
+
+def _convolve_at_own(raw, times_ns, amplitudes, orders, joints, from_ns):
+    """
+    Return (knots, fields): ``sum_i A_i q^(order)(u - t_i)`` at the joints' own breakpoints u.
+
+    The breakpoints are ``u = t_k + t_j`` (``raw``'s knots, the impulse times), from
+    ``from_ns`` on, so ``u - t_i = t_k + (t_j - t_i)``: ``q`` is evaluated once at every knot
+    plus every distinct difference of impulse times (trains of equally spaced impulses have far
+    fewer than I^2: PEI-IS3 * ZVD has 505 of 2025), and the sum over impulses is a matrix
+    product with ``W[d, j] = sum of A_i with t_j - t_i = d``. Integer ns throughout: the same
+    time is the same float, so nothing differs from evaluating every copy.
+    """
+    count = times_ns.size
+    differences = np.subtract.outer(times_ns, times_ns)  # [j, i] = t_j - t_i
+    distinct, index = np.unique(differences, return_inverse=True)
+    weights = np.zeros((distinct.size, count))
+    np.add.at(weights, (index.reshape(count, count), np.arange(count)[:, None]),
+              np.broadcast_to(amplitudes, (count, count)))
+    knots = raw.offsets_ns
+    points = (knots[:, None] + distinct[None, :]).ravel() / _NS
+    pairs = np.add.outer(knots, times_ns).ravel()  # [k, j] = t_k + t_j
+    own, first = np.unique(pairs, return_index=True)
+    keep = slice(None) if from_ns is None else own > from_ns
+    own, first = own[keep], first[keep]
+    fields = []
+    for value in raw._evaluate_rows(points, orders, joints):
+        # (G, K, D) x (D, I) -> (G, K, I): the convolution at every t_k + t_j.
+        at_pairs = np.matmul(value.reshape(len(joints), knots.size, distinct.size), weights)
+        fields.append(at_pairs.reshape(len(joints), knots.size * count)[:, first].T)
+    if from_ns is not None:
+        start = (int(from_ns) - times_ns) / _NS
+        for field_index, value in enumerate(raw.evaluate_orders(start, orders, joints)):
+            fields[field_index] = np.vstack((amplitudes @ value, fields[field_index]))
+        own = np.concatenate(([int(from_ns)], own))
+    return own, fields
 
 
 def shape_trajectory(raw: HermiteTrajectory, trains, from_ns: Optional[int] = None,
@@ -505,6 +682,7 @@ def shape_terms(terms, from_ns: Optional[int] = None,
     before the switch) gets the new trains, so the output goes on without a jump (the
     increments of the stream channels, in continuous time). Knots: the union over the terms.
     """
+    terms = [(without_redundant_knots(raw), trains) for raw, trains in terms]
     first = terms[0][0]
     for raw, trains in terms:
         if len(trains) != len(raw.joint_names):
@@ -535,15 +713,10 @@ def shape_terms(terms, from_ns: Optional[int] = None,
         for joints in groups.values():
             times_ns, amplitudes = per_joint[joints[0]]
             # The joints' own convolution is a spline on their own union of breakpoints:
-            # its values there (every shifted copy evaluated in one call), then its Hermite
-            # interpolant (exact: the same spline) at the union of everything.
-            own = np.unique(np.add.outer(raw.offsets_ns, times_ns).ravel())
-            if from_ns is not None:
-                own = np.unique(np.concatenate(([int(from_ns)], own[own > from_ns])))
-            shifted = (own[:, None] - times_ns[None, :]).ravel() / _NS
-            values = [np.einsum('nig,i->ng', value.reshape(own.size, times_ns.size, -1),
-                                amplitudes)
-                      for value in raw.evaluate_orders(shifted, orders, joints)]
+            # its values there, then its Hermite interpolant (exact: the same spline) at the
+            # union of everything.
+            own, values = _convolve_at_own(raw, times_ns, amplitudes, orders, joints,
+                                           from_ns)
             if own.size != union.size:  # own is a subset of union: else the same knots
                 spline = HermiteTrajectory([raw.joint_names[j] for j in joints],
                                            raw.origin_ns, own, *values)
