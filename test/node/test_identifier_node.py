@@ -265,7 +265,10 @@ def test_apply_schedule_adds_the_mode_to_the_table_at_the_variable(ros_domain_id
 
 def test_apply_schedule_refuses_a_schedule_that_is_not_a_table(ros_domain_id):
     run = _run_with_variable(
-        ros_domain_id, 1.0, TABLE_SCHEDULE + ['-p', 'rope.law:=pendulum'],
+        # The pendulum's frequency at L = 1 m is the table's (g = 12.566^2): the shaper is as
+        # short as in the table tests, so the moves' windows end within the run.
+        ros_domain_id, 1.0, TABLE_SCHEDULE + ['-p', 'rope.law:=pendulum',
+                                              '-p', 'rope.gravity:=157.91367041742973'],
         ['-p', 'target.schedule:=rope'], [FIRST] * 2)
     detail = (run.identifier_log[-3000:], run.identifier_diagnostics)
     assert 'schedule rope has law pendulum, not table' in run.identifier_log, detail
