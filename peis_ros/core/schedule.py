@@ -43,6 +43,12 @@ trolley's acceleration. Its free motion is, to first order in the rate of change
 ``(Omega(tau_i) / Omega(0))^(+1/2)`` when the shaper shapes a velocity command (its
 impulses are impulses of acceleration), ``^(-1/2)`` for a position command
 (:data:`PENDULUM_AMPLITUDE_POWER`); then renormalized to unit sum.
+
+:func:`planned_shaper` is what the node's schedule does with a plan of its variable (a
+``trajectory_msgs/JointTrajectory`` of the hoist, run as the joint_trajectory_controller
+interpolates it: :class:`peis_ros.core.trajectory.HermiteTrajectory`): the frequency over the
+span from the planned variable and its second derivative (:func:`planned_frequency`), past the
+plan's end its last point held, and the train phase-spaced on it.
 """
 
 import bisect
@@ -53,9 +59,11 @@ import numpy as np
 
 from peis_ros.core.impulse_train import ImpulseTrain
 from peis_ros.core.streaming import StreamingShaper
+from peis_ros.core.trajectory import HermiteTrajectory
 
 __all__ = ['LAWS', 'ScheduleError', 'ScheduledMode', 'Schedule', 'shape_scheduled',
-           'phase_spaced', 'pendulum_frequency', 'PENDULUM_AMPLITUDE_POWER',
+           'phase_spaced', 'pendulum_frequency', 'planned_frequency', 'planned_shaper',
+           'PENDULUM_AMPLITUDE_POWER',
            'OMEGA_N_MIN', 'OMEGA_N_MAX', 'VARIABLE_LIMIT']
 
 LAWS = ('pendulum', 'linear', 'table')
@@ -420,3 +428,80 @@ def phase_spaced(train: ImpulseTrain, omega_design: float, omega_of_time,
     design = dict(train.design)
     design['phase_spaced'] = 1.0
     return ImpulseTrain(times, weights / math.fsum(weights), name=train.name, design=design)
+
+
+def planned_frequency(schedule: Schedule, values, second_derivatives) -> np.ndarray:
+    """
+    Return the mode's frequency (rad/s) along a planned motion of the schedule's variable.
+
+    ``values`` and ``second_derivatives`` are the planned variable and its second time
+    derivative at the same times (arrays). pendulum: :func:`pendulum_frequency` with the
+    schedule's gravity and offset (the rope's acceleration changes the apparent gravity);
+    linear: ``a + b x``; a table over one variable: interpolated, clamped to its ends (as
+    :meth:`Schedule.evaluate`).
+
+    Raises
+    ------
+    ScheduleError
+        For a table over two variables (a plan carries one), a value outside the schedule's
+        valid range, or a frequency out of [OMEGA_N_MIN, OMEGA_N_MAX].
+
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if schedule.variables != 1:
+        raise ScheduleError('a table over two variables cannot follow a plan of one')
+    low = max(schedule.minimum, -VARIABLE_LIMIT)
+    high = min(schedule.maximum, VARIABLE_LIMIT)
+    if not (np.all(np.isfinite(values)) and np.all(values >= low) and np.all(values <= high)):
+        bad = values[~(np.isfinite(values) & (values >= low) & (values <= high))][0]
+        raise ScheduleError(f'the planned variable reaches {bad:g}, outside its valid range '
+                            f'[{low:g}, {high:g}]')
+    if schedule.law == 'pendulum':
+        omega = np.asarray(pendulum_frequency(values, second_derivatives, schedule.gravity,
+                                              schedule.offset), dtype=np.float64)
+    elif schedule.law == 'linear':
+        omega = schedule.a + schedule.b * values
+    else:
+        omega = np.interp(values, schedule.x, schedule.omega_n)
+    omega = np.atleast_1d(omega)
+    outside = ~(np.isfinite(omega) & (omega >= OMEGA_N_MIN) & (omega <= OMEGA_N_MAX))
+    if np.any(outside):
+        _check_frequency(f'the planned variable {schedule.describe()}', float(omega[outside][0]))
+    return omega
+
+
+def planned_shaper(train: ImpulseTrain, omega_design: float, schedule: Schedule,
+                   plan: HermiteTrajectory, joint: int, from_s: float,
+                   amplitude_power: float = 0.0) -> ImpulseTrain:
+    """
+    Return ``train`` phase-spaced on the frequency a plan of the variable gives from ``from_s``.
+
+    Parameters
+    ----------
+    train, omega_design
+        The shaper designed for the constant frequency ``omega_design`` (rad/s).
+    schedule : Schedule
+        The law from the variable to the frequency (:func:`planned_frequency`).
+    plan : HermiteTrajectory
+        The variable's planned motion, interpolated as the joint_trajectory_controller does;
+        before its first knot and after its last it holds (at rest).
+    joint : int
+        The index of the variable's joint in ``plan``.
+    from_s : float
+        The time (s after ``plan``'s origin) of the first increment the shaper shapes.
+    amplitude_power : float
+        :func:`phase_spaced`'s amplitude weights (:data:`PENDULUM_AMPLITUDE_POWER`).
+
+    Raises
+    ------
+    ScheduleError
+        As :func:`planned_frequency` and :func:`phase_spaced`.
+
+    """
+    def omega_of_time(tau):
+        at = float(from_s) + np.asarray(tau, dtype=np.float64)
+        # Linear segments (positions only) give L'' = 0 between the knots.
+        values, accelerations = plan.evaluate_orders(at, (0, 2), joint)
+        return planned_frequency(schedule, values, accelerations)
+
+    return phase_spaced(train, omega_design, omega_of_time, amplitude_power)

@@ -19,6 +19,15 @@ of a millisecond; others (zeta changes, SI, auto, the rate-checked EI) are desig
 node's design worker process. The latched ~/impulse_train and ~/discrete_taps follow schedule
 updates at most every SHAPER_PUBLISH_PERIOD_S (the first at once, the last always). A variable
 without a message for ``<s>.timeout_s`` is stale: the last shaper stays, /diagnostics says so.
+With ``<s>.plan_topic`` (a trajectory_msgs/JointTrajectory carrying the variable's planned
+motion, ``<s>.joint`` its joint: a hoist's JTC command), a plan is checked whole on arrival
+(:func:`peis_ros.config.schedules.read_plan`: refused with the reason and counted, nothing
+disturbed) and runs on the node's clock as the JTC runs it. An update while a plan covers its
+moment (rate_hz as without; the dead band does not hold it, the coming motion is what moves)
+re-spaces the designed shaper in accumulated phase of the planned motion
+(:func:`peis_ros.config.schedules.phase_spaced_plan`); those trains are never cached or
+rescaled from. Otherwise (no plan, before it or after it) the present design, as without; the
+first update after a plan's end puts it back. /diagnostics counts both.
 No parameter call is made: the ROS parameters ``<channel>.omega_n`` keep the value the node
 started with; the shaper in force is on /diagnostics and ~/impulse_train.
 """
@@ -30,17 +39,18 @@ from typing import Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from peis_ros.config.plan import design_plan, PlanDesign
-from peis_ros.config.schedules import build_schedule, LIVE_SCHEDULE_FIELDS, ScheduleConfig
-from peis_ros.config.schedules import schedule_parameters
+from peis_ros.config.schedules import build_schedule, LIVE_SCHEDULE_FIELDS, phase_spaced_plan
+from peis_ros.config.schedules import read_plan, schedule_parameters, ScheduleConfig
 from peis_ros.config.schema import ConfigError, NODE_PARAMETER_NAMES
-from peis_ros.core.schedule import ScheduleError
+from peis_ros.core.schedule import planned_shaper, ScheduleError
 from peis_ros.node.design_worker import DesignCache, DesignWorker
 from peis_ros.node.parameters import declare, declare_if_given, declare_list, format_value
 from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
-__all__ = ['Schedules', 'read_variable', 'MESSAGE_TYPES', 'STALE_CHECK_S',
+__all__ = ['Schedules', 'read_variable', 'plan_fields', 'MESSAGE_TYPES', 'STALE_CHECK_S',
            'SHAPER_PUBLISH_PERIOD_S']
 
 # The message class of each <schedule>.type.
@@ -75,6 +85,21 @@ def read_variable(type_name: str, msg, joint: str = '', index: int = 0) -> float
     return float(msg.data[index])
 
 
+def _ns(time_msg) -> int:
+    return int(time_msg.sec) * 1_000_000_000 + int(time_msg.nanosec)
+
+
+def plan_fields(msg) -> Dict[str, object]:
+    """Return a JointTrajectory's fields as :func:`read_plan`'s keyword arguments."""
+    points = list(msg.points)
+    return {'joint_names': list(msg.joint_names), 'stamp_ns': _ns(msg.header.stamp),
+            'times_ns': [_ns(p.time_from_start) for p in points],
+            'positions': [list(p.positions) for p in points],
+            'velocities': [list(p.velocities) for p in points],
+            'accelerations': [list(p.accelerations) for p in points],
+            'effort': [list(p.effort) for p in points]}
+
+
 class _Runner:
     """One schedule's state: its config, the newest accepted variable and its counters."""
 
@@ -96,6 +121,24 @@ class _Runner:
         self.updated_ns = -(1 << 62)
         self.force = False  # evaluate the newest value again (the law changed)
         self.subscription = None
+        # The plan of the variable: its trajectory and the monotonic ns of its origin.
+        self.plan = None
+        self.plan_origin_ns = 0
+        self.plans_received = self.plans_refused = 0
+        self.last_plan_refusal = ''
+        self.planned_updates = self.present_updates = 0
+        self.plan_in_force = False  # the shaper in force is phase-spaced on a plan
+        self.plan_subscription = None
+
+    def covering_plan(self, now_ns: int):
+        """Return (plan, its offset in s at monotonic ``now_ns``) if a plan covers it."""
+        plan = self.plan
+        if plan is None:
+            return None
+        offset_ns = now_ns - self.plan_origin_ns
+        if not int(plan.offsets_ns[0]) <= offset_ns <= plan.end_ns:
+            return None
+        return plan, offset_ns * 1e-9
 
 
 class Schedules:
@@ -155,6 +198,10 @@ class Schedules:
             MESSAGE_TYPES[runner.type_name], runner.topic,
             lambda msg, runner=runner: self._on_variable(runner, msg), 10)
         runner.topic = runner.subscription.topic_name
+        if config.plan_topic:
+            runner.plan_subscription = self.node.create_subscription(
+                JointTrajectory, config.plan_topic,
+                lambda msg, runner=runner: self._on_plan(runner, msg), 10)
         self.runners[name] = runner
 
     # ----------------------------------------------------------------------------------------
@@ -183,6 +230,28 @@ class Schedules:
                 name = runner.config.name
                 self.node._warn(('schedule', name, 'clamped'),
                                 lambda: f'schedule {name}: {mode.note}')
+        self._wake.set()
+
+    def _on_plan(self, runner: _Runner, msg) -> None:
+        receipt_ns, monotonic_ns = self.node.get_clock().now().nanoseconds, time.monotonic_ns()
+        with runner.lock:
+            config, current = runner.config, runner.latest
+        try:
+            plan = read_plan(config, runner.joint, receipt_ns=receipt_ns, current=current,
+                             **plan_fields(msg))
+        except ConfigError as error:
+            reason = str(error)
+            with runner.lock:
+                runner.plans_refused += 1
+                runner.last_plan_refusal = reason
+            name = config.name
+            self.node._warn(('schedule', name, 'plan'), lambda: (
+                f'schedule {name}: {reason}; the plan in force stays '
+                f'({runner.plans_refused} refused so far)'))
+            return
+        with runner.lock:
+            runner.plan, runner.plan_origin_ns = plan, monotonic_ns
+            runner.plans_received += 1
         self._wake.set()
 
     # ----------------------------------------------------------------------------------------
@@ -245,8 +314,14 @@ class Schedules:
                 config, value, received_ns = runner.config, runner.latest, runner.received_ns
             period_ns = round(1e9 / config.rate_hz)
             self._check_stale(runner, config, received_ns, now_ns)
-            fresh = value is not None and (runner.force or runner.applied_value is None or abs(
-                value - runner.applied_value) > config.dead_band)
+            with runner.lock:
+                covering = runner.covering_plan(now_ns)
+            # While a plan covers now, every period updates (the coming motion moves); the
+            # first update after it puts the present design back.
+            fresh = value is not None and (
+                runner.force or runner.applied_value is None or covering is not None
+                or runner.plan_in_force
+                or abs(value - runner.applied_value) > config.dead_band)
             if fresh and now_ns - runner.updated_ns < period_ns:
                 wait_s = min(wait_s, (runner.updated_ns + period_ns - now_ns) * 1e-9)
                 fresh = False
@@ -257,7 +332,7 @@ class Schedules:
                 except ScheduleError:  # the law changed since the message came: refused
                     mode = None
             if mode is not None:
-                due.append((runner, value, mode, config))
+                due.append((runner, value, mode, config, covering))
             else:
                 mode = runner.applied_mode  # what is in force stays (or comes back)
             if mode is not None:
@@ -271,7 +346,8 @@ class Schedules:
             plan = base.plan.replace(changes)
         except ConfigError as error:
             return self._refuse_design(due, error, wait_s)
-        if plan == base.plan:
+        planned = any(d[4] is not None or d[0].plan_in_force for d in due)
+        if plan == base.plan and not planned:
             self._mark(due, now_ns)
             return wait_s
         started = time.perf_counter()
@@ -281,6 +357,13 @@ class Schedules:
             if self._closing:  # the worker was closed under the design: nothing to say
                 return wait_s
             return self._refuse_design(due, error, wait_s)
+        spaced = []
+        for entry in due:
+            result = self._phase_space(entry, plan_design)
+            if result is not None:
+                plan_design = result
+            spaced.append(result is not None)
+        due = [entry[:4] + (flag,) for entry, flag in zip(due, spaced)]
         if not self.node._apply_design(plan_design, expected=base, publish=False):
             return 0.0  # a parameter retune came in meanwhile: design again from it
         self._tables_behind = True
@@ -291,6 +374,31 @@ class Schedules:
         self._mark(due, now_ns)
         return wait_s
 
+    def _phase_space(self, due, plan_design: PlanDesign) -> Optional[PlanDesign]:
+        """Return ``plan_design`` phase-spaced on the runner's covering plan, or None."""
+        runner, _, _, config, covering = due
+        if covering is None:
+            return None
+        trajectory, from_s = covering
+
+        def spaced(train, omega_design):
+            return planned_shaper(train, omega_design, config.schedule, trajectory, 0, from_s,
+                                  config.amplitude_power)
+
+        try:
+            result = phase_spaced_plan(plan_design, config, spaced, self.node._sample_period)
+            self.node._check_history(result)
+        except ConfigError as error:  # the present design instead: said and counted
+            reason = str(error)
+            with runner.lock:
+                runner.plans_refused += 1
+                runner.last_plan_refusal = reason
+            self.node._warn(('schedule', config.name, 'plan'), lambda: (
+                f'schedule {config.name}: the plan cannot space the shaper ({reason}); '
+                'the present design instead'))
+            return None
+        return result
+
     def _design(self, plan) -> PlanDesign:
         node = self.node
         axes = {channel.name: channel.codec.axes for channel in node._channels}
@@ -299,8 +407,13 @@ class Schedules:
         return plan_design
 
     def _mark(self, due, now_ns: int) -> None:
-        for runner, value, mode, config in due:
+        for runner, value, mode, config, spaced in due:
             runner.applied_value, runner.applied_mode = value, mode
+            runner.plan_in_force = bool(spaced)
+            if spaced:
+                runner.planned_updates += 1
+            else:
+                runner.present_updates += 1
             runner.updated_ns = now_ns
             # A law set live while this update was designed (the identifier's table) is
             # still to be evaluated: its force stays.
@@ -310,7 +423,7 @@ class Schedules:
 
     def _refuse_design(self, due, error: ConfigError, wait_s: float) -> float:
         self.design_refusals += 1
-        for runner, value, _, config in due:
+        for runner, value, _, config, _ in due:
             with runner.lock:
                 runner.refused += 1
                 runner.last_refusal = f'{value:g}: {error}'
@@ -406,6 +519,14 @@ class Schedules:
                 'longest_update_s': repr(self.longest_update_s),
                 'rescaled_designs': str(self.cache.rescaled),
                 'mean_update_s': repr(self.total_update_s / max(self.applied_updates, 1)),
+                'plan_topic': config.plan_topic,
+                'shaper_from': ('' if runner.updates == 0 else 'plan (phase-spaced)'
+                                if runner.plan_in_force else 'present design'),
+                'planned_updates': str(runner.planned_updates),
+                'present_updates': str(runner.present_updates),
+                'plans_received': str(runner.plans_received),
+                'plans_refused': str(runner.plans_refused),
+                'last_plan_refusal': runner.last_plan_refusal,
             }
             result.append(DiagnosticStatus(
                 level=level, name=f'{node.get_name()}: schedule {name}', message=message,
