@@ -89,16 +89,17 @@ def schedule_parameters(name: str) -> Tuple[ParameterSpec, ...]:
                       'most this much since the last update (units of the variable).',
                       minimum=0.0, maximum=1e6),
         ParameterSpec(f'{name}.plan_topic', '', 'Topic of the planned motion of the variable '
-                      '(trajectory_msgs/JointTrajectory, e.g. the command of the hoist\'s '
+                      '(trajectory_msgs/JointTrajectory, e.g. the command of the hoist '
                       'joint_trajectory_controller; <schedule>.joint names the joint). While a '
                       'plan covers the moment of an update, its shaper is re-spaced in the '
                       'accumulated phase of the planned motion (the frequency from the planned '
-                      'variable over the shaper\'s span, its last point held past its end). '
+                      'variable over the span of the shaper, its last point held past its '
+                      'end). '
                       "'' (the default): no plan.", read_only=True),
         ParameterSpec(f'{name}.plan_weights', 'position',
                       "plan_topic: the impulses' amplitude weights, by what the targets' "
                       'channels command: position ((omega(tau_i) / omega(0))^-1/2), velocity '
-                      '(^+1/2; the variable-length pendulum\'s free motion) or none.',
+                      '(^+1/2), by the free motion of the variable-length pendulum; or none.',
                       choices=PLAN_WEIGHTS),
         ParameterSpec(f'{name}.timeout_s', 1.0, 'Seconds without a message after which the '
                       'variable is stale: the last shaper stays, /diagnostics says so; 0: '

@@ -251,3 +251,138 @@ def test_a_table_set_while_an_update_is_designed_is_evaluated_next():
     assert applied == [(3.0,)]
     schedules.update(time.monotonic_ns() + 10**9)
     assert applied == [(3.0,), (4.0,)] and not runner.force
+
+
+def _schedules_on_a_plan(plan_weights='velocity'):
+    """Return (Schedules, runner, applied designs) on a stand-in node, rope with a plan."""
+    from types import SimpleNamespace
+    from peis_ros.config.plan import build_shaper, design_plan, ShapingPlan
+    from peis_ros.config.schedules import build_schedule
+    from peis_ros.node.design_worker import DesignCache
+    from peis_ros.node.schedules import _Runner, Schedules
+    sample_period = 0.001
+    config = build_schedule('rope', {'rope.applies_to': ['trolley'], 'rope.joint': 'hoist',
+                                     'rope.plan_topic': 'hoist_plan', 'rope.rate_hz': 20.0,
+                                     'rope.plan_weights': plan_weights}, ['trolley'], [])
+    runner = _Runner(config, {'type': 'float64', 'topic': '/rope', 'joint': 'hoist',
+                              'index': 0})
+    applied = []
+
+    def apply_design(plan_design, expected=None, publish=True):
+        node._plan_design = plan_design
+        applied.append(plan_design)
+        return True
+
+    start = ShapingPlan.from_values({'shaper': 'pei', 'humps': 2, 'zeta': 0.0,
+                                     'omega_n': 3.0}, ['trolley'])
+    node = SimpleNamespace(
+        _plan_design=design_plan(start, {'trolley': 1},
+                                 lambda c: build_shaper(c, sample_period), sample_period),
+        _apply_design=apply_design, _warn=lambda *args: None, _check_history=lambda d: None,
+        _sample_period=sample_period,
+        _channels=[SimpleNamespace(name='trolley', codec=SimpleNamespace(axes=1))],
+        get_clock=lambda: SimpleNamespace(now=lambda: SimpleNamespace(nanoseconds=5 * 10**9)))
+    schedules = Schedules.__new__(Schedules)
+    schedules.node, schedules.runners = node, {'rope': runner}
+    schedules.cache = DesignCache(sample_period, rescale=True)
+    schedules.longest_update_s = schedules.total_update_s = 0.0
+    schedules.applied_updates = schedules.design_refusals = 0
+    schedules._closing = False
+    schedules._wake = SimpleNamespace(set=lambda: None)
+    schedules._tables_behind, schedules._tables_published_ns = False, -(1 << 62)
+    schedules.node._publish_shaper = lambda: None
+    return schedules, runner, applied
+
+
+def _hoist_plan(**fields):
+    """Return a JointTrajectory of the hoist: 2.0 -> 0.5 m over 4 s (quintic, at rest)."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    msg = JointTrajectory(joint_names=fields.get('joint_names', ['hoist']))
+    for seconds, length, velocity in ((0, 2.0, 0.0), (2, 1.25, -0.5625), (4, 0.5, 0.0)):
+        msg.points.append(JointTrajectoryPoint(
+            positions=[fields.get('nan', length) if seconds == 2 else length],
+            velocities=[velocity], accelerations=[0.0],
+            time_from_start=Duration(sec=seconds)))
+    return msg
+
+
+def test_an_update_inside_a_plan_is_the_core_phase_spaced_shaper():
+    """The node's update, fed a plan, applies core.schedule.planned_shaper's train exactly."""
+    from peis_ros.config.schedules import read_plan
+    from peis_ros.core.schedule import planned_shaper, shape_scheduled
+    from peis_ros.node.schedules import plan_fields
+    from peis_ros.core.streaming import StreamingShaper
+    schedules, runner, applied = _schedules_on_a_plan()
+    now = 10**12
+    runner.latest, runner.received_ns = 2.0, now
+    schedules._on_plan(runner, _hoist_plan())
+    assert runner.plans_received == 1 and runner.plans_refused == 0
+    runner.plan_origin_ns = now - 500_000_000  # the plan came 0.5 s before this update
+    schedules.update(now)
+    [design] = applied
+    [[axis]] = [designs for _, designs in design.channels]
+    plan = read_plan(runner.config, 'hoist', receipt_ns=5 * 10**9, **plan_fields(_hoist_plan()))
+    omega = math.sqrt(GRAVITY / 2.0)
+    expected = planned_shaper(pei(2, zeta=0.0, omega_n=omega), omega, runner.config.schedule,
+                              plan, 0, 0.5, 0.5)
+    np.testing.assert_allclose(axis.train.times, expected.times, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(axis.train.amplitudes, expected.amplitudes, rtol=0, atol=1e-12)
+    assert axis.train.design['phase_spaced'] == 1.0
+    assert np.max(np.abs(np.asarray(expected.times)
+                         - pei(2, zeta=0.0, omega_n=omega).times)) > 0.05
+    assert runner.plan_in_force and (runner.planned_updates, runner.present_updates) == (1, 0)
+    # Each period inside the plan updates (no dead band: the coming motion moves) ...
+    schedules.update(now + 60_000_000)
+    assert len(applied) == 2 and runner.planned_updates == 2
+    # ... and the first update after its end puts the present design back.
+    schedules.update(now + 4_000_000_000)
+    assert len(applied) == 3 and not runner.plan_in_force and runner.present_updates == 1
+    [[present]] = [designs for _, designs in applied[-1].channels]
+    assert 'phase_spaced' not in present.train.design
+    np.testing.assert_allclose(present.train.times, pei(2, zeta=0.0, omega_n=omega).times,
+                               rtol=0, atol=1e-12)
+    # The streams shape with the shapers in force, bumplessly: as the core's reference.
+    shapers = [schedules.node._plan_design.primary.discrete] + [
+        dict(d.channels)['trolley'][0].discrete for d in applied]
+    signal = np.clip(np.arange(9000) * 0.001 / 3.0, 0.0, 1.0) ** 2
+    changes = list(zip((0, 100, 160, 4100), shapers))
+    streaming = StreamingShaper(shapers[0], 0.001, initial=0.0)
+    outputs = []
+    for k, value in enumerate(signal):
+        for at, shaper in changes[1:]:
+            if k == at:
+                streaming.set_shaper(shaper)
+        outputs.append(streaming.step(value))
+    np.testing.assert_allclose(outputs, shape_scheduled(changes, signal, 0.001, initial=0.0),
+                               rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize('fields, reason', [
+    ({'joint_names': ['boom']}, "joint 'hoist' is not in it"),
+    ({'nan': math.nan}, 'must be finite'),
+])
+def test_a_refused_plan_is_counted_and_disturbs_nothing(fields, reason):
+    schedules, runner, applied = _schedules_on_a_plan()
+    schedules._on_plan(runner, _hoist_plan())
+    kept = runner.plan
+    schedules._on_plan(runner, _hoist_plan(**fields))
+    assert runner.plan is kept and runner.plans_refused == 1 and runner.plans_received == 1
+    assert reason in runner.last_plan_refusal and not applied
+    values = {kv.key: kv.value for kv in _statuses(schedules)[0].values}
+    assert values['plans_refused'] == '1' and reason in values['last_plan_refusal']
+    # A plan that does not cover now: the present design, as without a plan.
+    runner.latest, runner.received_ns = 1.0, 10**12
+    runner.plan_origin_ns = 10**12 - 5 * 10**9
+    schedules.update(10**12)
+    assert runner.present_updates == 1 and runner.planned_updates == 0
+    [[axis]] = [designs for _, designs in applied[-1].channels]
+    assert 'phase_spaced' not in axis.train.design
+
+
+def _statuses(schedules):
+    from types import SimpleNamespace
+    schedules.node.get_name = lambda: 'peis_shaper'
+    schedules.node.get_fully_qualified_name = lambda: '/peis_shaper'
+    schedules.cache = getattr(schedules, 'cache', SimpleNamespace(rescaled=0))
+    return schedules.statuses()
