@@ -22,7 +22,12 @@ integrated (a velocity channel):
   variable-length pendulum (:func:`peis_ros.core.schedule.phase_spaced`); with its parts off
   (``--ablation``: phase spacing alone, no L'' in the frequency, no amplitude weights) to
   measure what the pendulum's ``2 L' theta'`` term contributes, and a linear extrapolation
-  of the measured length by its measured rate (what a node could predict without the plan).
+  of the measured length by its measured rate (what a node could predict without the plan);
+* "node: rope.plan_topic": the node's schedule code itself (peis_ros.node.schedules'
+  ``Schedules.update`` on a stand-in node, no ROS graph) fed the measured length at every
+  step and the hoist's plan as its JTC gets it (a JointTrajectory of 2 points with
+  velocities: the cubic Hermite the JTC runs is the smoothstep), ``plan_weights`` the
+  channel's, 20 Hz, 5 mm dead band.
 
 The script checks that every scheduled output equals
 :func:`peis_ros.core.schedule.shape_scheduled` of the same changes to 1e-9. Residual sway:
@@ -103,6 +108,113 @@ def extrapolated_case(case: Case, duration_s: float, shaper: str, scenario: str)
                             len(changes) - 1, changes, command, shaped, {})
 
 
+# The node's shaper parameters of each of crane.SHAPERS.
+NODE_SHAPERS = {'pei2': {'shaper': 'pei', 'humps': 2}, 'zvd': {'shaper': 'zvd'},
+                'zv': {'shaper': 'zv'}}
+
+
+def _stand_in_node(shaper: str, channel: str):
+    """Return (Schedules, its runner, applied designs): the node's schedule code, no ROS graph."""
+    from types import SimpleNamespace
+    from peis_ros.config.plan import build_shaper, design_plan, ShapingPlan
+    from peis_ros.config.schedules import build_schedule
+    from peis_ros.node.design_worker import DesignCache
+    from peis_ros.node.schedules import _Runner, Schedules
+    config = build_schedule('rope', {
+        'rope.applies_to': ['trolley'], 'rope.gravity': GRAVITY, 'rope.joint': 'hoist',
+        'rope.plan_topic': 'hoist_plan', 'rope.plan_weights': channel,
+        'rope.rate_hz': crane.SCHEDULE_RATE_HZ, 'rope.dead_band': crane.DEAD_BAND_M,
+        'rope.timeout_s': 0.0}, ['trolley'], [])
+    runner = _Runner(config, {'type': 'joint_state', 'topic': '/hoist', 'joint': 'hoist',
+                              'index': 0})
+    applied = []
+
+    def apply_design(plan_design, expected=None, publish=True):
+        node._plan_design = plan_design
+        applied.append(plan_design)
+        return True
+
+    start = ShapingPlan.from_values({**NODE_SHAPERS[shaper], 'zeta': 0.0,
+                                     'omega_n': math.sqrt(GRAVITY / L_START)}, ['trolley'])
+    node = SimpleNamespace(
+        _plan_design=design_plan(start, {'trolley': 1},
+                                 lambda c: build_shaper(c, TIMESTEP_S), TIMESTEP_S),
+        _apply_design=apply_design, _warn=lambda *args: None, _check_history=lambda d: None,
+        _sample_period=TIMESTEP_S, _publish_shaper=lambda: None,
+        _channels=[SimpleNamespace(name='trolley', codec=SimpleNamespace(axes=1))],
+        get_clock=lambda: SimpleNamespace(now=lambda: SimpleNamespace(nanoseconds=0)))
+    schedules = Schedules.__new__(Schedules)
+    schedules.node, schedules.runners = node, {'rope': runner}
+    schedules.cache = DesignCache(TIMESTEP_S, rescale=True)
+    schedules.cache.add(node._plan_design.primary)
+    schedules.longest_update_s = schedules.total_update_s = 0.0
+    schedules.applied_updates = schedules.design_refusals = 0
+    schedules._closing = False
+    schedules._wake = SimpleNamespace(set=lambda: None)
+    schedules._tables_behind, schedules._tables_published_ns = False, -(1 << 62)
+    return schedules, runner, applied
+
+
+def hoist_trajectory(scenario: str):
+    """Return the hoist's plan as its JTC gets it: 2 points, cubic (the smoothstep exactly)."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    start_s = 0.0 if scenario == 'travelling' else crane.BETWEEN_HOIST_START_S
+    msg = JointTrajectory(joint_names=['hoist'])
+    for at_s, length in ((start_s, L_START), (start_s + crane.HOIST_S, L_END)):
+        msg.points.append(JointTrajectoryPoint(
+            positions=[length], velocities=[0.0],
+            time_from_start=Duration(sec=int(at_s), nanosec=int(round(at_s % 1 * 1e9)))))
+    return msg
+
+
+def node_case(case: Case, duration_s: float, shaper: str, scenario: str):
+    """
+    Simulate the node's schedule code fed the hoist's plan (peis_ros.node.schedules).
+
+    Its update (Schedules.update, at every 1 ms step: it keeps rate_hz and the dead band
+    itself) reads the measured hoist length and the plan (a JointTrajectory, stamp 0,
+    received at 0 s), and each shaper it applies is set on the stream at that step.
+    """
+    schedules, runner, applied = _stand_in_node(shaper, case.channel)
+    steps = int(round(duration_s / TIMESTEP_S))
+    t = np.arange(steps) * TIMESTEP_S
+    velocity, lengths = crane.profile(scenario, t)
+    command = velocity if case.channel == 'velocity' else np.cumsum(velocity) * TIMESTEP_S
+    model, data = crane.new_sim(L_START)
+    hoist, sway = model.joint('hoist').qposadr[0], model.joint('sway').qposadr[0]
+    first = schedules.node._plan_design.primary.discrete
+    streaming = StreamingShaper(first, TIMESTEP_S, initial=0.0)
+    changes = [(0, first)]
+    shaped, setpoints, offset = np.empty(steps), np.empty(steps), np.empty(steps)
+    travelled, origin_ns = 0.0, 10**12
+    runner.latest = L_START  # measured before the plan: its bridge starts there
+    schedules._on_plan(runner, hoist_trajectory(scenario), monotonic_ns=origin_ns)
+    assert runner.plans_received == 1, runner.last_plan_refusal
+    for k in range(steps):
+        now_ns = origin_ns + k * 1_000_000
+        runner.latest, runner.received_ns = float(data.qpos[hoist]), now_ns
+        count = len(applied)
+        schedules.update(now_ns)
+        if len(applied) > count:
+            new = dict(applied[-1].channels)['trolley'][0].discrete
+            streaming.set_shaper(new)
+            changes.append((k, new))
+        shaped[k] = streaming.step(float(command[k]))
+        if case.channel == 'position':
+            setpoints[k] = shaped[k]
+        else:
+            travelled += shaped[k] * TIMESTEP_S
+            setpoints[k] = travelled
+        data.ctrl[:] = [setpoints[k], lengths[k]]
+        mujoco.mj_step(model, data)
+        offset[k] = data.qpos[hoist] * math.sin(data.qpos[sway])
+    arrived = int(np.nonzero(np.abs(setpoints - setpoints[-1]) > 1e-9)[0][-1]) + 1
+    window = offset[arrived:arrived + int(round(RESIDUAL_WINDOW_S / TIMESTEP_S))]
+    return crane.CaseResult(case, float(np.max(np.abs(window))), arrived * TIMESTEP_S,
+                            len(changes) - 1, changes, command, shaped, {})
+
+
 def cases(ablation: bool):
     """Return the cases of the table (both channels; the ablation's with ``ablation``)."""
     mean = (L_START + L_END) / 2
@@ -114,6 +226,8 @@ def cases(ablation: bool):
         rows += [Case(f'scheduled {channel}, measured L, 20 Hz', schedule='measured',
                       channel=channel),
                  Case(f'scheduled {channel}, hoist plan, phase-spaced', schedule='planned',
+                      channel=channel),
+                 Case(f'scheduled {channel}, node: rope.plan_topic', schedule='node',
                       channel=channel)]
         if ablation:
             rows += [Case(f'  {channel}: extrapolated by measured rate', schedule='rate',
@@ -171,6 +285,8 @@ def main(argv=None) -> int:
         for case in rows:
             if case.schedule == 'rate':
                 result = extrapolated_case(case, duration, args.shaper, scenario)
+            elif case.schedule == 'node':
+                result = node_case(case, duration, args.shaper, scenario)
             else:
                 result = crane.simulate(case, duration, args.shaper, scenario)
             if case.schedule:

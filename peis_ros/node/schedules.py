@@ -129,6 +129,7 @@ class _Runner:
         self.planned_updates = self.present_updates = 0
         self.plan_in_force = False  # the shaper in force is phase-spaced on a plan
         self.plan_subscription = None
+        self.plan_topic = ''
 
     def covering_plan(self, now_ns: int):
         """Return (plan, its offset in s at monotonic ``now_ns``) if a plan covers it."""
@@ -202,6 +203,7 @@ class Schedules:
             runner.plan_subscription = self.node.create_subscription(
                 JointTrajectory, config.plan_topic,
                 lambda msg, runner=runner: self._on_plan(runner, msg), 10)
+            runner.plan_topic = runner.plan_subscription.topic_name
         self.runners[name] = runner
 
     # ----------------------------------------------------------------------------------------
@@ -232,8 +234,10 @@ class Schedules:
                                 lambda: f'schedule {name}: {mode.note}')
         self._wake.set()
 
-    def _on_plan(self, runner: _Runner, msg) -> None:
-        receipt_ns, monotonic_ns = self.node.get_clock().now().nanoseconds, time.monotonic_ns()
+    def _on_plan(self, runner: _Runner, msg, monotonic_ns: Optional[int] = None) -> None:
+        # monotonic_ns: the update thread's clock at arrival (given by simulations).
+        receipt_ns = self.node.get_clock().now().nanoseconds
+        monotonic_ns = time.monotonic_ns() if monotonic_ns is None else monotonic_ns
         with runner.lock:
             config, current = runner.config, runner.latest
         try:
@@ -519,7 +523,7 @@ class Schedules:
                 'longest_update_s': repr(self.longest_update_s),
                 'rescaled_designs': str(self.cache.rescaled),
                 'mean_update_s': repr(self.total_update_s / max(self.applied_updates, 1)),
-                'plan_topic': config.plan_topic,
+                'plan_topic': runner.plan_topic,
                 'shaper_from': ('' if runner.updates == 0 else 'plan (phase-spaced)'
                                 if runner.plan_in_force else 'present design'),
                 'planned_updates': str(runner.planned_updates),

@@ -50,6 +50,8 @@ CONFIG = f"""
       applies_to: [trolley]
       rate_hz: 1000.0
       timeout_s: 1.5
+      plan_topic: hoist_plan
+      joint: hoist
 """
 
 
@@ -63,6 +65,8 @@ class ScheduledNode:
         self.trains, self.taps = latched_shaper_topics(graph)
         self.diagnostics = graph.subscribe(DiagnosticArray, '/diagnostics')
         self.rope = graph.publisher(Float64, '/hoist_length')
+        from trajectory_msgs.msg import JointTrajectory
+        self.plan = graph.publisher(JointTrajectory, '/hoist_plan')
 
     def schedule_status(self):
         """Return the values of the next /diagnostics ``schedule rope`` status, and it."""
@@ -193,6 +197,52 @@ def test_a_silent_variable_goes_stale_and_the_shaper_stays(node):
     assert values['stale'] == 'false'
 
 
+def test_the_node_shapes_with_the_shaper_phase_spaced_on_a_plan(node):
+    """A plan covering an update: the node's taps are a phase-spaced train, shaped bumplessly."""
+    from builtin_interfaces.msg import Duration
+    from peis_ros.core.discrete import DiscreteShaper
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    values, _ = node.schedule_status()
+    received, refused = int(values['plans_received']), int(values['plans_refused'])
+    bad = JointTrajectory(joint_names=['boom'], points=[JointTrajectoryPoint(
+        positions=[1.0], velocities=[0.0], time_from_start=Duration(sec=0))])
+    node.plan.publish(bad)
+    node.graph.spin_until(lambda: node.schedule_status()[0]['plans_refused'] == str(
+        refused + 1), 10.0, 'the plan of another joint refused')
+    # The hoist from 1.0 m (at rest on arrival) to 0.6 m over 60 s: it covers this test.
+    node.plan.publish(JointTrajectory(joint_names=['hoist'], points=[
+        JointTrajectoryPoint(positions=[1.0], velocities=[0.0], time_from_start=Duration()),
+        JointTrajectoryPoint(positions=[0.6], velocities=[0.0],
+                             time_from_start=Duration(sec=60))]))
+    node.graph.spin_until(lambda: node.schedule_status()[0]['plans_received'] == str(
+        received + 1), 10.0, 'the plan received')
+    hold = node.channel.drive(np.zeros(900))  # at rest at 0 under any shaper
+    assert hold[-1] == 0.0
+    # One update per 100 s from now: the first at once (a live rate_hz), inside the plan.
+    assert node.set_atomically(rope__rate_hz=0.01).successful
+    node.rope.publish(Float64(data=1.0))
+    present = pendulum_shaper(1.0)
+
+    def planned_taps():
+        return (not node.taps_are(present)
+                and node.schedule_status()[0]['shaper_from'] == 'plan (phase-spaced)')
+
+    node.graph.spin_until(planned_taps, 10.0, 'the phase-spaced taps')
+    table = shaper_table(node.taps[-1])
+    spaced = DiscreteShaper(table['delay_samples'].astype(int), table['weight'], 1.0 / RATE_HZ)
+    assert spaced.span < present.span  # the rope shortens: the pendulum speeds up
+    signal = np.concatenate((np.linspace(0.0, 1.0, 80), np.full(900, 1.0)))
+    outputs = node.channel.drive(signal).reshape(-1)
+    expected = shape_scheduled([(0, spaced)], signal, 1.0 / RATE_HZ, initial=0.0)
+    assert np.max(np.abs(expected - shape_signal(present, signal, 1.0 / RATE_HZ,
+                                                 initial=0.0))) > 1e-3
+    np.testing.assert_allclose(outputs, expected, rtol=0, atol=1e-9)
+    values, status = node.schedule_status()
+    assert int(values['planned_updates']) >= 1 and values['plan_topic'] == '/hoist_plan'
+    assert "joint 'hoist' is not in it" in values['last_plan_refusal']
+    assert node.set_atomically(rope__rate_hz=1000.0).successful
+
+
 def test_the_variable_of_each_message_type():
     from peis_ros.node.schedules import read_variable
     from sensor_msgs.msg import JointState
@@ -228,18 +278,20 @@ def test_a_table_set_while_an_update_is_designed_is_evaluated_next():
     runner.latest, runner.received_ns = 1.0, time.monotonic_ns()
     applied = []
 
-    def apply_design(plan_design, expected=None):
+    def apply_design(plan_design, expected=None, publish=True):
         node._plan_design = plan_design
         applied.append(plan_design.plan.axis_list('trolley', 'omega_n'))
         return True
 
     node = SimpleNamespace(_plan_design=SimpleNamespace(plan=ShapingPlan.from_values(
-        {}, ['trolley'])), _apply_design=apply_design, _warn=lambda *args: None)
+        {}, ['trolley'])), _apply_design=apply_design, _warn=lambda *args: None,
+        _publish_shaper=lambda: None)
     schedules = Schedules.__new__(Schedules)
     schedules.node, schedules.runners = node, {'rope': runner}
     schedules.longest_update_s = schedules.total_update_s = 0.0
     schedules.applied_updates = schedules.design_refusals = 0
     schedules._closing = False
+    schedules._tables_behind, schedules._tables_published_ns = False, -(1 << 62)
 
     def design(plan):
         if not applied:  # the new table is set (Schedules._apply) while this one designs
