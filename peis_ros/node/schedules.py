@@ -38,6 +38,7 @@ import time
 from typing import Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+import numpy as np
 from peis_ros.config.plan import design_plan, PlanDesign
 from peis_ros.config.schedules import build_schedule, LIVE_SCHEDULE_FIELDS, phase_spaced_plan
 from peis_ros.config.schedules import read_plan, schedule_parameters, ScheduleConfig
@@ -59,6 +60,8 @@ MESSAGE_TYPES = {'float64': Float64, 'joint_state': JointState,
 _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 # Longest the thread sleeps (s): how late a stale variable may be noticed at worst.
 STALE_CHECK_S = 0.1
+# Points at which a plan is sampled over the coming span to tell whether it moves.
+PLAN_SAMPLES = 64
 # Seconds between repeats of one schedule's warning of one kind.
 WARN_PERIOD_S = 5.0
 # Shortest time (s) between two publications of the latched shaper tables for schedule
@@ -131,15 +134,24 @@ class _Runner:
         self.plan_subscription = None
         self.plan_topic = ''
 
-    def covering_plan(self, now_ns: int):
-        """Return (plan, its offset in s at monotonic ``now_ns``) if a plan covers it."""
+    def covering_plan(self, now_ns: int, span_s: float, dead_band: float):
+        """
+        Return (plan, its offset in s at monotonic ``now_ns``) if a plan covers it and moves.
+
+        Moves: the planned variable changes by more than ``dead_band`` over the coming
+        ``span_s`` (the longest shaper's; sampled at PLAN_SAMPLES points).
+        """
         plan = self.plan
         if plan is None:
             return None
         offset_ns = now_ns - self.plan_origin_ns
         if not int(plan.offsets_ns[0]) <= offset_ns <= plan.end_ns:
             return None
-        return plan, offset_ns * 1e-9
+        from_s = offset_ns * 1e-9
+        ahead = plan.evaluate(from_s + np.linspace(0.0, span_s, PLAN_SAMPLES), joint=0)
+        if not np.max(np.abs(ahead - ahead[0])) > dead_band:
+            return None
+        return plan, from_s
 
 
 class Schedules:
@@ -318,10 +330,14 @@ class Schedules:
                 config, value, received_ns = runner.config, runner.latest, runner.received_ns
             period_ns = round(1e9 / config.rate_hz)
             self._check_stale(runner, config, received_ns, now_ns)
-            with runner.lock:
-                covering = runner.covering_plan(now_ns)
-            # While a plan covers now, every period updates (the coming motion moves); the
-            # first update after it puts the present design back.
+            covering = None
+            if runner.plan is not None:
+                span_s = self.node._plan_design.max_span * self.node._sample_period
+                with runner.lock:
+                    covering = runner.covering_plan(now_ns, span_s, config.dead_band)
+            # While a plan covers now and moves within the coming span, every period updates
+            # (the dead band of the measured variable does not hold it: the coming motion is
+            # what matters); the first update after that puts the present design back.
             fresh = value is not None and (
                 runner.force or runner.applied_value is None or covering is not None
                 or runner.plan_in_force

@@ -274,3 +274,50 @@ def test_phase_spaced_refuses_what_gives_no_shaper():
         phase_spaced(train, 2.0, lambda tau: 2.0 - tau)
     with pytest.raises(ScheduleError, match='reaches only'):
         phase_spaced(train, 2.0, lambda tau: 2.0 / (1.0 + 10.0 * tau) ** 2)
+
+
+def test_planned_frequency_follows_the_law_along_a_plan():
+    from peis_ros.core.schedule import planned_frequency
+    rope = Schedule('pendulum', gravity=9.81, offset=0.1)
+    np.testing.assert_allclose(planned_frequency(rope, [1.9, 0.9], [0.0, 0.81]),
+                               [math.sqrt(9.81 / 2.0), 3.0], rtol=1e-15)
+    line = Schedule('linear', a=2.0, b=0.5)
+    np.testing.assert_allclose(planned_frequency(line, [0.0, 4.0], [9.0, 9.0]), [2.0, 4.0])
+    table = Schedule('table', x=[0.0, 1.0], omega_n=[2.0, 4.0])
+    np.testing.assert_allclose(planned_frequency(table, [-1.0, 0.5, 3.0], [0, 0, 0]),
+                               [2.0, 3.0, 4.0])  # clamped outside, as evaluate
+    with pytest.raises(ScheduleError, match='outside its valid range'):
+        planned_frequency(rope, [1.0, -0.5], [0.0, 0.0])
+    with pytest.raises(ScheduleError, match="L'' < g"):
+        planned_frequency(rope, [1.0], [10.0])
+    with pytest.raises(ScheduleError, match='two variables'):
+        planned_frequency(Schedule('table', x=[0, 1], y=[0, 1], omega_n=[1, 2, 3, 4]),
+                          [0.5], [0.0])
+
+
+def test_planned_shaper_is_phase_spaced_on_the_plan_held_past_its_end():
+    from peis_ros.core.schedule import planned_shaper
+    from peis_ros.core.trajectory import HermiteTrajectory
+    rope = Schedule('pendulum', gravity=9.81)
+    train = pei(2, zeta=0.0, omega_n=math.sqrt(9.81 / 2.0))
+    omega = math.sqrt(9.81 / 2.0)
+    # A plan that holds 2.0 m: the design itself, times and amplitudes.
+    still = HermiteTrajectory(['hoist'], 0, [0, 10**9], [[2.0], [2.0]], [[0.0], [0.0]])
+    same = planned_shaper(train, omega, rope, still, 0, 0.3, 0.5)
+    np.testing.assert_allclose(same.times, train.times, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(same.amplitudes, train.amplitudes, rtol=0, atol=1e-12)
+    # A cubic hoist 2.0 -> 0.5 m over 4 s: phase_spaced on sqrt((g - L'') / L) of it.
+    hoist = HermiteTrajectory(['hoist'], 0, [0, 4 * 10**9], [[2.0], [0.5]], [[0.0], [0.0]])
+
+    def smoothstep(tau):
+        s = np.clip((1.0 + np.asarray(tau)) / 4.0, 0.0, 1.0)
+        inside = (s > 0) & (s < 1)
+        length = 2.0 - 1.5 * s * s * (3 - 2 * s)
+        return pendulum_frequency(length, np.where(inside, -1.5 * (6 - 12 * s) / 16, 0.0),
+                                  9.81)
+
+    spaced = planned_shaper(train, omega, rope, hoist, 0, 1.0, -0.5)
+    expected = phase_spaced(train, omega, smoothstep, -0.5)
+    np.testing.assert_allclose(spaced.times, expected.times, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(spaced.amplitudes, expected.amplitudes, rtol=0, atol=1e-12)
+    assert spaced.times[-1] < train.times[-1] - 0.5  # the rope shortens: the mode speeds up

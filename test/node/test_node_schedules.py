@@ -387,7 +387,8 @@ def test_an_update_inside_a_plan_is_the_core_phase_spaced_shaper():
     # Each period inside the plan updates (no dead band: the coming motion moves) ...
     schedules.update(now + 60_000_000)
     assert len(applied) == 2 and runner.planned_updates == 2
-    # ... and the first update after its end puts the present design back.
+    # ... and the first update once it no longer moves within the coming span (here: after
+    # its end) puts the present design back.
     schedules.update(now + 4_000_000_000)
     assert len(applied) == 3 and not runner.plan_in_force and runner.present_updates == 1
     [[present]] = [designs for _, designs in applied[-1].channels]
@@ -408,6 +409,28 @@ def test_an_update_inside_a_plan_is_the_core_phase_spaced_shaper():
         outputs.append(streaming.step(value))
     np.testing.assert_allclose(outputs, shape_scheduled(changes, signal, 0.001, initial=0.0),
                                rtol=0, atol=1e-9)
+
+
+def test_a_plan_that_holds_over_the_coming_span_is_the_present_design():
+    """Before a plan's motion (the JTC's bridge to a later first point, at rest there)."""
+    from builtin_interfaces.msg import Duration
+    schedules, runner, applied = _schedules_on_a_plan()
+    msg = _hoist_plan()
+    for point in msg.points:  # the motion starts 20 s after it arrives, from 2.0 m
+        point.time_from_start = Duration(sec=point.time_from_start.sec + 20)
+    now = 10**12
+    runner.latest, runner.received_ns = 2.0, now
+    schedules._on_plan(runner, msg, monotonic_ns=now)
+    assert runner.plans_received == 1, runner.last_plan_refusal
+    schedules.update(now)
+    assert (runner.planned_updates, runner.present_updates) == (0, 1)
+    [[axis]] = [designs for _, designs in applied[-1].channels]
+    assert 'phase_spaced' not in axis.train.design
+    # Once the motion is within the coming span (PEI-IS2 at 2.0 m: 4.26 s), phase-spaced.
+    schedules.update(now + 14 * 10**9)
+    assert runner.planned_updates == 0
+    schedules.update(now + 16 * 10**9)
+    assert runner.planned_updates == 1 and runner.plan_in_force
 
 
 @pytest.mark.parametrize('fields, reason', [
