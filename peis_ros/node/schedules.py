@@ -23,11 +23,12 @@ With ``<s>.plan_topic`` (a trajectory_msgs/JointTrajectory carrying the variable
 motion, ``<s>.joint`` its joint: a hoist's JTC command), a plan is checked whole on arrival
 (:func:`peis_ros.config.schedules.read_plan`: refused with the reason and counted, nothing
 disturbed) and runs on the node's clock as the JTC runs it. An update while a plan covers its
-moment (rate_hz as without; the dead band does not hold it, the coming motion is what moves)
-re-spaces the designed shaper in accumulated phase of the planned motion
-(:func:`peis_ros.config.schedules.phase_spaced_plan`); those trains are never cached or
-rescaled from. Otherwise (no plan, before it or after it) the present design, as without; the
-first update after a plan's end puts it back. /diagnostics counts both.
+moment and moves within the coming span (rate_hz as without; the measured variable's dead band
+does not hold it, the coming motion is what matters) re-spaces the designed shaper in
+accumulated phase of the planned motion (:func:`peis_ros.config.schedules.phase_spaced_plan`);
+those trains are never cached or rescaled from. Otherwise (no plan, before its motion or after
+it) the present design, as without; the first update after the plan's motion puts it back.
+/diagnostics counts both.
 No parameter call is made: the ROS parameters ``<channel>.omega_n`` keep the value the node
 started with; the shaper in force is on /diagnostics and ~/impulse_train.
 """
