@@ -10,8 +10,12 @@ output). Nothing else runs on the data path. Like peis_shaper it publishes /diag
 benchmark reads both nodes the same way; missed ticks are counted as in peis_shaper (periods
 of the timer's grid without a tick, on the steady clock).
 
+``--executor events`` spins it with rclpy's EventsExecutor (in spin_once loops, as peis_shaper
+does) instead of rclpy.spin's single-threaded executor.
+
 Usage: python bench/passthrough_node.py [--mode timer|message] [--rate-hz HZ]
-       [--type float64_multi_array|twist_stamped] [--qos-depth N] [--ros-args ...]
+       [--type float64_multi_array|twist_stamped] [--qos-depth N]
+       [--executor single_threaded|events] [--ros-args ...]
 """
 
 import argparse
@@ -94,12 +98,21 @@ def main(argv=None) -> int:
     parser.add_argument('--rate-hz', type=float, default=1000.0)
     parser.add_argument('--type', choices=sorted(TYPES), default='float64_multi_array')
     parser.add_argument('--qos-depth', type=int, default=10)
+    parser.add_argument('--executor', choices=('single_threaded', 'events'),
+                        default='single_threaded')
     args = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     rclpy.init(args=argv)
     node = None
     try:
         node = PassthroughNode(args.mode, args.rate_hz, args.type, args.qos_depth)
-        rclpy.spin(node)
+        if args.executor == 'events':
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+            executor.add_node(node)
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        else:
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
