@@ -20,7 +20,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
 __all__ = ['table_message', 'train_message', 'taps_message', 'describe_design',
-           'describe_plan', 'axis_labeller', 'shaper_status', 'channel_status', 'Reports']
+           'describe_plan', 'reported_shapers', 'axis_labeller', 'shaper_status',
+           'channel_status', 'Reports']
 
 
 def table_message(rows: Dict[str, np.ndarray], column_label: str) -> Float64MultiArray:
@@ -127,6 +128,19 @@ def describe_plan(plan_design: PlanDesign, labels: Labels = None) -> str:
         return describe_design(shapers[0][0].designs[0])
     return '; '.join(f'{design.describe()} for {", ".join(served)}'
                      for design, served in shapers)
+
+
+def reported_shapers(plan_design: PlanDesign) -> tuple:
+    """
+    Return what the latched tables and the 'now shaping with' line of ``plan_design`` show.
+
+    Per channel and axis: the active taps and train, the configured train (a disabled
+    shaper names it) and the auto report. Two plan designs with equal values publish the
+    same tables and streams: a retune between them swaps and republishes nothing.
+    """
+    return tuple((channel, tuple((d.active_discrete, d.active_train, d.train,
+                                  d.train.design.get('auto_report', '')) for d in designs))
+                 for channel, designs in plan_design.channels)
 
 
 def describe_design(design: ShaperDesign) -> str:

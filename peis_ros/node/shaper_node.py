@@ -157,6 +157,7 @@ class ShaperNode(Node):
             raise ConfigError(f'cannot run the configured shaper ({self._design.config.summary()}'
                               f'): {error}') from None
         self._set_channel_shapers(self._plan_design)
+        self._shown = diagnostics.reported_shapers(self._plan_design)  # what the tables show
         startup_checks.startup_warnings(self, values, self._arguments)
 
         # On simulated time the ticks follow /clock. Otherwise they run on the steady clock,
@@ -228,12 +229,20 @@ class ShaperNode(Node):
     def _apply_design(self, plan_design: PlanDesign, expected=None) -> bool:
         """Swap ``plan_design`` in bumplessly, before the next sample (if ``expected`` is in)."""
         labels = self._labels()
+        shown = diagnostics.reported_shapers(plan_design)
         with self._lock:
             if expected is not None and self._plan_design is not expected:
                 return False
+            # A change that leaves every axis's shaper as it was (a value set again, one the
+            # shaper does not use) swaps and republishes nothing: the tables would be the same.
+            changed = shown != self._shown
             self._design = plan_design.primary
             self._plan_design = plan_design
-            self._set_channel_shapers(plan_design)
+            if changed:
+                self._shown = shown
+                self._set_channel_shapers(plan_design)
+        if not changed:
+            return True
         self._publish_shaper()
         self._log('info', ('retune',),
                   lambda: f'now shaping with {diagnostics.describe_plan(plan_design, labels)}',

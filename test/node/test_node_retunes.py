@@ -88,3 +88,31 @@ def test_live_retune_equals_the_core(node, name, value, first):
                               f'the core discrete taps on ~/discrete_taps after {name}={value}')
     finally:
         node.restore()
+
+
+def test_a_retune_that_changes_no_shaper_republishes_nothing(node):
+    """A value set again (rqt_reconfigure sends them) swaps nothing and republishes nothing."""
+    try:
+        parameters = node.graph.shaper_parameters()
+        trains, taps = len(node.trains), len(node.taps)
+        rest = node.channel.rest if node.channel.rest is not None else np.zeros(DefaultNode.axes)
+        target = rest + np.array([1.0, -0.5, 2.0])
+        before = np.vstack([np.repeat(rest[None], 2, axis=0), np.repeat(target[None], 6, axis=0)])
+        after = np.repeat(target[None], 4, axis=0)
+        results = []
+        outputs, expected, _, _ = drive_with_switch(
+            node, before, after,
+            lambda: results.append(node.set_parameter('omega_n', parameters['omega_n'])))
+        assert results[0].successful, results[0].reason
+        # The move in progress goes on exactly as without the call.
+        np.testing.assert_allclose(outputs, expected, rtol=0, atol=1e-9)
+        node.graph.spin(0.5)
+        assert (len(node.trains), len(node.taps)) == (trains, taps), \
+            'the latched shaper tables were republished though no shaper changed'
+        # A change that does change the shaper still publishes its tables.
+        assert node.set_parameter('omega_n', parameters['omega_n'] + 1.0).successful
+        node.graph.spin_until(lambda: len(node.trains) > trains and len(node.taps) > taps, 5.0,
+                              'the tables of the new shaper')
+        assert _taps_are(node, node.graph.shaper_parameters())
+    finally:
+        node.restore()
