@@ -2,7 +2,7 @@
 """
 The peis_shaper node against a passthrough under load, and the cost of each parameter call.
 
-Issue 25. Two sections (``--only`` picks one):
+Issue 25. Three sections (``--only`` picks some):
 
 - traffic: the default configuration (rate_hz 1000, QoS depth 10, 6 axes of
   Float64MultiArray fed at 1 kHz) in timer and in message mode, the node with each executor
@@ -23,13 +23,17 @@ Issue 25. Two sections (``--only`` picks one):
   executors' timer threads, Fast DDS's threads by name) and of the design worker. Targets:
   'none' <= 2 ms of node CPU and <= 0.5 missed ticks per call; 'fresh' <= 1 missed tick.
 
+- crossfade (no ROS): the thread CPU of a StreamingShaper step (6 axes, PEI-IS2 at 1 kHz)
+  in the 100 steps after each of ten swaps 100 steps apart: what the sample thread pays for
+  the replaced shapers still delivering their increments after a retune (bench_crossfade).
+
 The node runs under bench/traced_shaper.py, which names its Python threads for /proc (and,
 with ``--trace``, records the spans of the parameter path and profiles the parameter thread
 with cProfile: ``--profile-out``). ``--baseline GIT_REF`` runs the node of another commit
 alongside (git archive), alternating with this tree's. The load average is recorded with
 every run. Usage:
 
-    python bench/bench_load.py [--only traffic params] [--loops 2] [--rounds 2]
+    python bench/bench_load.py [--only traffic params crossfade] [--loops 2] [--rounds 2]
         [--seconds 10] [--params-seconds 10] [--baseline REF] [--trace] [--json FILE]
 """
 
@@ -316,7 +320,7 @@ def params_trial(driver, domain_id, calls, seconds, executor, root=None, label=N
         before = driver.fresh_status(target.tick_status_name, target=target)
         pid = target.process.pid
         threads_before, worker_before = thread_cpu(pid), target.children_cpu_seconds()
-        started = time.perf_counter()
+        started, wall_start = time.perf_counter(), time.time_ns()
         sent, answered, trips = [0], [0], []
         nxt = call_maker(calls, np.random.default_rng(11))
         due = [started + CALL_PERIOD_S]
@@ -338,7 +342,7 @@ def params_trial(driver, domain_id, calls, seconds, executor, root=None, label=N
 
         driver.drive(stream, 100.0, int(seconds * 100.0), make, every=every)
         driver.spin(0.3)
-        wall = time.perf_counter() - started
+        wall, wall_end = time.perf_counter() - started, time.time_ns()
         threads_after, worker_after = thread_cpu(pid), target.children_cpu_seconds()
         after = driver.fresh_status(target.tick_status_name, target=target)
         alive = target.running()
@@ -361,7 +365,8 @@ def params_trial(driver, domain_id, calls, seconds, executor, root=None, label=N
               'cpu_s': cpu_by_group(threads_before, threads_after, pid),
               'worker_cpu_s': worker_after - worker_before, 'alive': alive, 'load': load(),
               'time': time.strftime('%H:%M:%S'), 'profile': profile,
-              'trace_summary': trace_summary(trace, sent[0] or int(wall / CALL_PERIOD_S))}
+              'trace_summary': trace_summary(trace, sent[0] or int(wall / CALL_PERIOD_S),
+                                             (wall_start, wall_end))}
     print(f'  params {result["kind"]} {result["calls"]}: sent {sent[0]}, missed '
           f'{result["missed_ticks"]}, cpu {sum(result["cpu_s"].values()):.3f} s '
           f'{ {k: round(v, 3) for k, v in result["cpu_s"].items()} }, worker '
@@ -372,7 +377,7 @@ def params_trial(driver, domain_id, calls, seconds, executor, root=None, label=N
 PHASE_EDGES_MS = (0.0, 2.0, 5.0, 20.0, 100.0)
 
 
-def trace_summary(trace, calls):
+def trace_summary(trace, calls, window=None):
     """
     Return, from a traced_shaper.py trace, the spans per call and the samples' cost by phase.
 
@@ -380,10 +385,13 @@ def trace_summary(trace, calls):
     input callback): by time since the latest parameter request reached rclpy's service
     (PHASE_EDGES_MS bins), the count and the mean thread CPU and wall time per callback (us):
     what a call costs the sample thread after it (a swapped shaper's crossfade, the GIL).
+    ``window``: (start, end) on time.time_ns, the measured part of the run (the rest, the
+    start-up and the warm-up, is left out).
     """
     if not trace:
         return None
-    spans = trace.get('spans', [])
+    begin, end = window or (-math.inf, math.inf)
+    spans = [s for s in trace.get('spans', []) if s[2] >= begin and s[3] <= end]
     per_call = max(calls, 1)
     summary = {'spans': {}, 'phases': []}
     for name in dict.fromkeys(s[0] for s in spans):
@@ -397,21 +405,64 @@ def trace_summary(trace, calls):
                                   'cpu_per_call_ms': float(cpu.sum() / per_call)}
     starts = np.sort(np.array([s[2] for s in spans if s[0].startswith('rclpy service')],
                               dtype=np.float64))
-    samples = np.array(trace.get('samples', []), dtype=np.float64).reshape(-1, 3)
+    samples = np.array(trace.get('samples', []), dtype=np.float64).reshape(-1, 4)
+    samples = samples[(samples[:, 0] >= begin) & (samples[:, 0] <= end)]
     if len(samples):
-        if len(starts):
-            index = np.searchsorted(starts, samples[:, 0], side='right') - 1
-            since_ms = np.where(index >= 0, (samples[:, 0] - starts[np.maximum(index, 0)])
-                                * 1e-6, np.inf)
-        else:  # no calls: phases of a virtual call every 100 ms
-            since_ms = ((samples[:, 0] - samples[0, 0]) * 1e-6) % (1e3 * CALL_PERIOD_S)
+        since_ms = _since_ms(samples[:, 0], starts)
         for low, high in zip(PHASE_EDGES_MS[:-1], PHASE_EDGES_MS[1:]):
             mask = (since_ms >= low) & (since_ms < high)
             summary['phases'].append({
                 'bin_ms': (low, high), 'count': int(mask.sum()),
                 'cpu_us': float(samples[mask, 2].mean() * 1e-3) if mask.any() else math.nan,
                 'wall_us': float(samples[mask, 1].mean() * 1e-3) if mask.any() else math.nan})
+        summary['stalls'] = _stalls(samples, starts, spans)
     return summary
+
+
+def _since_ms(times_ns, starts):
+    """Return the ms since the latest of ``starts`` (or a virtual call every 100 ms)."""
+    if not len(starts):
+        return ((times_ns - times_ns[0]) * 1e-6) % (1e3 * CALL_PERIOD_S)
+    index = np.searchsorted(starts, times_ns, side='right') - 1
+    return np.where(index >= 0, (times_ns - starts[np.maximum(index, 0)]) * 1e-6, np.inf)
+
+
+def _stalls(samples, starts, spans):
+    """
+    Return the ticks missed between tick callbacks (the node's grid) and what they overlap.
+
+    A gap between two ticks' starts of more than 1.5 periods misses round(gap / period) - 1
+    ticks; each gap is charged to the time since the latest request at its start, and to
+    whether a garbage-collector pass or a parameter-thread span (a request, rclpy's set)
+    overlaps it.
+    """
+    period_ns = 1e9 / RATE_HZ
+    ticks = np.sort(samples[samples[:, 3] == 0, 0])
+    gaps = np.diff(ticks)
+    late = np.flatnonzero(gaps > 1.5 * period_ns)
+    missed = np.rint(gaps[late] / period_ns) - 1
+    begin, end = ticks[late], ticks[late + 1]
+    since = _since_ms(begin, starts)
+    result = {'ticks': int(len(ticks)), 'gaps': int(len(late)), 'missed': int(missed.sum()),
+              'by_phase': [], 'overlap': {}}
+    for low, high in zip(PHASE_EDGES_MS[:-1], PHASE_EDGES_MS[1:]):
+        mask = (since >= low) & (since < high)
+        result['by_phase'].append(int(missed[mask].sum()))
+    kinds = {'gc': lambda name: name.startswith('gc '),
+             'parameter thread': lambda name: name.startswith(('rclpy service', 'request'))}
+    for what, match in kinds.items():
+        chosen = [(s[2], s[3]) for s in spans if match(s[0])]
+        if not chosen:
+            result['overlap'][what] = 0
+            continue
+        low = np.array([c[0] for c in chosen])
+        high = np.array([c[1] for c in chosen])
+        order = np.argsort(low)
+        low, high = low[order], np.maximum.accumulate(high[order])
+        index = np.searchsorted(low, end, side='left') - 1
+        hit = (index >= 0) & (high[np.maximum(index, 0)] > begin)
+        result['overlap'][what] = int(missed[hit].sum())
+    return result
 
 
 def trace_tables(rows):
@@ -441,6 +492,21 @@ def trace_tables(rows):
                  for p in row['trace_summary']['phases']]
         lines.append(f'| {row["kind"]} | {row["calls"]} | {row["round"]} | '
                      + ' | '.join(cells) + ' |')
+    lines += ['', 'Ticks missed between tick callbacks (gaps of more than 1.5 periods), by time '
+              'since the latest request, and those in gaps that a garbage-collector pass or a '
+              'parameter-thread span overlaps:', '',
+              '| node | calls | round | ticks | gaps | missed | ' + ' | '.join(bins)
+              + ' | overlapping gc | overlapping the parameter thread |',
+              '|---|---|---:|---:|---:|---:|' + '---:|' * len(bins) + '---:|---:|']
+    for row in traced:
+        stalls = row['trace_summary'].get('stalls')
+        if not stalls:
+            continue
+        lines.append(f'| {row["kind"]} | {row["calls"]} | {row["round"]} | {stalls["ticks"]} | '
+                     f'{stalls["gaps"]} | {stalls["missed"]} | '
+                     + ' | '.join(str(n) for n in stalls['by_phase'])
+                     + f' | {stalls["overlap"]["gc"]} | '
+                     f'{stalls["overlap"]["parameter thread"]} |')
     return lines
 
 
@@ -505,12 +571,76 @@ def params_table(rows):
 
 
 # ----------------------------------------------------------------------------------------------
+# The sample thread's share of a retune: the old shapers' segments (core, no ROS).
+
+def bench_crossfade(args):
+    """
+    Return the cost of a StreamingShaper step (6 axes, 1 kHz) against the segments in flight.
+
+    The default shaper (PEI-IS2 at 2 Hz, exact) and one at 1.1 x omega_n alternate, swapped
+    every 100 steps (a retune every 100 ms at 1 kHz) of a random walk, as the node swaps them
+    at a retune: a replaced shaper's segment keeps delivering its increments for its span
+    (0.75 s), so with a retune every 100 ms about seven are in flight. Rows: the thread CPU
+    of the swap and per step in the 100 steps after it, for swaps 1 to 10, then steady
+    again once every segment has ended.
+    """
+    from peis_ros.config.plan import ShaperConfig
+    from peis_ros.core.streaming import StreamingShaper
+    from peis_ros.node.design_worker import DesignCache
+    cache = DesignCache(1.0 / RATE_HZ)
+    config = ShaperConfig(shaper='pei', humps=2, zeta=0.05, omega_n=4 * math.pi, vtol=0.05,
+                          design='exact', discretization='exact', enabled=True)
+    first, second = (cache.design(c).discrete for c in
+                     (config, config._replace(omega_n=1.1 * config.omega_n)))
+    walk = random_walk(20000, 6, seed=3)
+    rows = []
+    for repeat in range(args.rounds):
+        shaper = StreamingShaper(first, 1.0 / RATE_HZ, n_axes=6, initial=walk[0])
+        k = 0
+
+        def steps(count):
+            nonlocal k
+            start = time.thread_time_ns()
+            for row in walk[k:k + count]:
+                shaper.step(row)
+            k += count
+            return (time.thread_time_ns() - start) * 1e-3 / count
+        row = {'repeat': repeat, 'steady_us': steps(2000), 'swaps': []}
+        for swap in range(10):
+            start = time.thread_time_ns()
+            shaper.set_shaper(second if swap % 2 == 0 else first)
+            swap_us = (time.thread_time_ns() - start) * 1e-3
+            row['swaps'].append((swap_us, steps(100)))
+        steps(1000)  # the last segments end within their span (751 steps)
+        row['after_us'] = steps(2000)
+        rows.append(row)
+        print(f'  crossfade {repeat}: steady {row["steady_us"]:.1f} us/step, after swaps '
+              + ', '.join(f'{s[1]:.1f}' for s in row['swaps']), flush=True)
+    return rows
+
+
+def crossfade_table(rows):
+    """Return the Markdown lines of bench_crossfade's rows (medians over the repeats)."""
+    lines = ['| | steady | ' + ' | '.join(f'swap {i + 1}' for i in range(10))
+             + ' | steady again |', '|---|---:|' + '---:|' * 11]
+    step = [float(np.median([r['swaps'][i][1] for r in rows])) for i in range(10)]
+    swap = [float(np.median([r['swaps'][i][0] for r in rows])) for i in range(10)]
+    steady = float(np.median([r['steady_us'] for r in rows]))
+    after = float(np.median([r['after_us'] for r in rows]))
+    lines.append(f'| step CPU (us), the 100 steps after | {steady:.1f} | '
+                 + ' | '.join(f'{v:.1f}' for v in step) + f' | {after:.1f} |')
+    lines.append('| the swap itself (us) | - | ' + ' | '.join(f'{v:.0f}' for v in swap)
+                 + ' | - |')
+    return lines
+
+
+# ----------------------------------------------------------------------------------------------
 
 def main():
     """Run the sections beside the busy loops; print the tables."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--only', nargs='+', choices=('traffic', 'params'),
-                        default=['traffic', 'params'])
+    parser.add_argument('--only', nargs='+', choices=('traffic', 'params', 'crossfade'),
+                        default=['traffic', 'params', 'crossfade'])
     parser.add_argument('--loops', type=int, default=2,
                         help='busy loops beside the traffic section (default 2)')
     parser.add_argument('--params-loops', type=int, default=0,
@@ -564,6 +694,10 @@ def main():
         domain_id = stack.enter_context(reserved_domain_id())
         driver = Driver(domain_id)
         stack.callback(driver.close)
+        if 'crossfade' in args.only:
+            rows = results['crossfade'] = bench_crossfade(args)
+            tables.append(('The sample thread after retunes: StreamingShaper steps (6 axes, '
+                           'PEI-IS2, a swap every 100 steps)', crossfade_table(rows)))
         for section in ('traffic', 'params'):
             if section not in args.only:
                 continue

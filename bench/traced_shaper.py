@@ -15,7 +15,9 @@ the parameter thread only: the ticks are not wrapped.
 Every Python thread gets its name as the kernel's name of the thread (``/proc/<pid>/task/
 <tid>/comm``, 15 characters: 'peis_shaper par' is the parameter thread), so that
 bench/bench_load.py can charge CPU time to each thread; the main thread is the samples'.
-With ``BENCH_PROFILE`` set to a file name, the parameter thread runs under cProfile and its
+With ``BENCH_TRACE``, the passes of the garbage collector are spans too (in whichever thread
+they ran), and every sample callback's wall and thread CPU time is kept. With
+``BENCH_PROFILE`` set to a file name, the parameter thread runs under cProfile and its
 stats are written there when it ends (bench/bench_load.py ``--trace``).
 """
 
@@ -23,6 +25,7 @@ import atexit
 import cProfile
 import ctypes
 import functools
+import gc
 import json
 import os
 import sys
@@ -30,7 +33,8 @@ import threading
 import time
 
 SPANS = []
-# With BENCH_TRACE: every sample callback's start (time.time_ns), wall and thread CPU time (ns).
+# With BENCH_TRACE: every sample callback's start (time.time_ns), wall and thread CPU time
+# (ns), and kind (0 a tick, 1 an input).
 SAMPLES = []
 
 
@@ -94,8 +98,8 @@ def _profile_parameter_thread(parameter_host):
     parameter_host.ParameterHost._serve = profiled
 
 
-def _account(owner, attribute):
-    """Record the start, wall and thread CPU time of every call of ``owner.attribute``."""
+def _account(owner, attribute, kind):
+    """Record the start, wall and thread CPU time (ns) and ``kind`` of each ``owner.attribute``."""
     function = getattr(owner, attribute)
     append, thread_ns, wall_ns = SAMPLES.append, time.thread_time_ns, time.time_ns
 
@@ -105,8 +109,23 @@ def _account(owner, attribute):
         try:
             return function(*args)
         finally:
-            append((start, wall_ns() - start, thread_ns() - cpu))
+            append((start, wall_ns() - start, thread_ns() - cpu, kind))
     setattr(owner, attribute, accounted)
+
+
+def _trace_collections():
+    """Record every pass of the cyclic garbage collector as a span (its generation, thread)."""
+    started = {}
+
+    def callback(phase, info):
+        key = threading.get_ident()
+        if phase == 'start':
+            started[key] = (time.time_ns(), time.thread_time_ns())
+        elif key in started:
+            start, cpu = started.pop(key)
+            _record(f'gc generation {info["generation"]}', start, time.time_ns(),
+                    time.thread_time_ns() - cpu)
+    gc.callbacks.append(callback)
 
 
 def _install():
@@ -127,8 +146,9 @@ def _install():
     _wrap(changes, '_apply', 'request: apply')
     node = shaper_node.ShaperNode
     if os.environ.get('BENCH_TRACE'):
-        _account(node, '_on_tick')
-        _account(node, '_on_input')
+        _trace_collections()
+        _account(node, '_on_tick', 0)
+        _account(node, '_on_input', 1)
     _wrap(node, '_design_of', 'design_of')
     _wrap(node, '_apply_design', 'apply_design')
     _wrap(node, '_set_channel_shapers', 'swap (under the lock)')

@@ -5,6 +5,7 @@ Built from the node's design, counters and channels (:mod:`peis_ros.node.runtime
 publishes them. See docs/node.md for every key.
 """
 
+import array
 from typing import Callable, Dict, List, Mapping, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -39,7 +40,8 @@ def table_message(rows: Dict[str, np.ndarray], column_label: str) -> Float64Mult
         MultiArrayDimension(label=','.join(names), size=len(names), stride=data.size),
         MultiArrayDimension(label=column_label, size=columns, stride=columns),
     ]
-    msg.data = data.ravel().tolist()
+    # As bytes: a list of floats costs the message conversion ~20 us per hundred values.
+    msg.data = array.array('d', data.tobytes())
     return msg
 
 
