@@ -11,8 +11,10 @@ sends back the designed ImpulseTrain, or the ConfigError saying why there is non
 Discretizing is cheap and stays with the caller. The worker imports the configuration layer
 (:mod:`peis_ros.config.schema`, :mod:`peis_ros.config.plan`) and the core only: no ROS module.
 
-The worker runs at the lowest CPU priority (SCHED_IDLE, else nice 19) with one BLAS thread,
-ignores SIGINT and SIGTERM (a signal to the node's process group is the node's to handle; the
+The worker runs in a session of its own (Linux's autogroup: its start does not take the
+node's CPU share), then, once its imports are done, at the lowest CPU priority (SCHED_IDLE,
+else nice 19; its group at nice 19), with one BLAS thread (:mod:`peis_ros.node.worker_start`);
+it ignores SIGINT and SIGTERM (a signal to the node's process group is the node's to handle; the
 node ends the worker when it ends) and is killed by the kernel if the node dies. If the
 worker cannot be used (it died, it cannot start), :meth:`DesignWorker.design` returns None
 and the caller designs in its own process.
@@ -21,7 +23,6 @@ and the caller designs in its own process.
 from collections import OrderedDict
 import concurrent.futures
 import contextlib
-import ctypes
 import multiprocessing
 import os
 import signal
@@ -32,6 +33,7 @@ from peis_ros.config.plan import build_shaper, design_train, realize, ShaperConf
 from peis_ros.config.schema import ConfigError
 from peis_ros.core.impulse_train import ImpulseTrain
 from peis_ros.node.compat import pool_processes, shut_down_pool
+from peis_ros.node.worker_start import LEFT_TO_THE_NODE, start_worker, yield_the_cpu
 
 __all__ = ['DesignWorker', 'DesignCache', 'DESIGN_TIMEOUT_S', 'DESIGN_CACHE_SIZE']
 
@@ -39,42 +41,18 @@ __all__ = ['DesignWorker', 'DesignCache', 'DESIGN_TIMEOUT_S', 'DESIGN_CACHE_SIZE
 DESIGN_TIMEOUT_S = 30.0
 # Shaper designs (and refusals) a DesignCache keeps, for retunes back to earlier values.
 DESIGN_CACHE_SIZE = 32
-# Niceness of the worker process (19 is the lowest priority).
-WORKER_NICE = 19
 _SINGLE_THREADED = dict.fromkeys(('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'),
                                  '1')
-_PR_SET_PDEATHSIG = 1
-_LEFT_TO_THE_NODE = (signal.SIGINT, signal.SIGTERM)
-
-
-def _start_worker() -> None:
-    """Initialize the worker process: leave signals to the node, die with it, yield the CPU."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    # Started with them blocked (see _worker_environment): one sent meanwhile is dropped now.
-    if hasattr(signal, 'pthread_sigmask'):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _LEFT_TO_THE_NODE)
-    # Background work: on a busy machine the node's samples (and whatever else runs) go first;
-    # the caller of the retune waits a little longer instead. SCHED_IDLE, not just nice 19:
-    # the kernel preempts an idle-policy task as soon as any other wakes up, while a nice 19
-    # one may finish its time slice (milliseconds) first.
-    try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-    except (AttributeError, OSError):
-        with contextlib.suppress(OSError):
-            os.nice(WORKER_NICE)
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):  # not Linux: the pool's pipes end the worker instead
-        pass
 
 
 def _ready() -> bool:
+    yield_the_cpu()  # the designs are imported (this module): background priority from now on
     return True
 
 
 def _design(config: ShaperConfig, sample_period: Optional[float] = None):
     """Design ``config`` in the worker; return the train as plain data (or raise ConfigError)."""
+    yield_the_cpu()
     train = design_train(config, sample_period)
     return (train.times.copy(), train.amplitudes.copy(), train.factors, train.name,
             dict(train.design))
@@ -113,7 +91,7 @@ class DesignWorker:
     def _new_pool() -> concurrent.futures.ProcessPoolExecutor:
         return concurrent.futures.ProcessPoolExecutor(
             max_workers=1, mp_context=multiprocessing.get_context('spawn'),
-            initializer=_start_worker)
+            initializer=start_worker)
 
     @staticmethod
     @contextlib.contextmanager
@@ -130,7 +108,7 @@ class DesignWorker:
         os.environ.update(_SINGLE_THREADED)
         masked = hasattr(signal, 'pthread_sigmask')
         if masked:
-            mask = signal.pthread_sigmask(signal.SIG_BLOCK, _LEFT_TO_THE_NODE)
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, LEFT_TO_THE_NODE)
         try:
             yield
         finally:

@@ -32,6 +32,43 @@ pytestmark = pytest.mark.ros
 EXECUTORS = ('single_threaded', 'events')
 
 
+def _descendants(pid):
+    """Return the PIDs of the live descendants of process ``pid`` (/proc), e.g. its worker."""
+    found, todo = [], [pid]
+    while todo:
+        parent = todo.pop()
+        try:
+            tasks = os.listdir(f'/proc/{parent}/task')
+        except OSError:
+            continue
+        for task in tasks:
+            try:
+                with open(f'/proc/{parent}/task/{task}/children') as children:
+                    kids = [int(k) for k in children.read().split()]
+            except OSError:
+                continue
+            found += kids
+            todo += kids
+    return found
+
+
+def _pids_gone(pids, timeout=5.0):
+    """Return True once none of ``pids`` is left (polling up to ``timeout``)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        left = []
+        for pid in pids:
+            try:
+                os.kill(pid, 0)
+                left.append(pid)
+            except ProcessLookupError:
+                pass
+        if not left:
+            return True
+        time.sleep(0.05)
+    return False
+
+
 def _group_gone(pgid, timeout=5.0):
     """Return True once no process of the group ``pgid`` is left (polling up to ``timeout``)."""
     end = time.monotonic() + timeout
@@ -62,6 +99,9 @@ def test_signal_while_busy_ends_the_node_cleanly(ros_domain_id, executor, signal
             graph.spin_until(lambda: len(outputs) > 50, 10.0, 'outputs at 1 kHz')
             # A refused three-hump design (tens of ms: no solution at zeta=0.9) is in the
             # worker...
+            # Its children (the design worker, in a session of its own) must end with it too.
+            children = _descendants(process.process.pid)
+            assert children, 'the node has no design worker'
             pending = client.set_parameters_atomically(
                 [Parameter('humps', value=3), Parameter('zeta', value=rng.uniform(0.9, 0.95))])
             graph.spin(0.005)
@@ -79,6 +119,7 @@ def test_signal_while_busy_ends_the_node_cleanly(ros_domain_id, executor, signal
             assert code == 0, f'exit {code}\n{output}'
             assert 'Traceback' not in output, output
             assert _group_gone(process.process.pid), 'a process of the node outlived it'
+            assert _pids_gone(children), 'a child of the node (its worker) outlived it'
         finally:
             graph.close()
 
