@@ -10,7 +10,8 @@ Issue 25. Three sections (``--only`` picks some):
   same run (reversed every other round), with ``--loops`` busy loops (two: bench/
   with_busy_loops.py's) running beside them at the priority of everything else, the driver
   included (nice 0): outputs received by the driver in the window (after 2 s of warm-up) and
-  their ratio to the passthrough's of the same round, inputs lost before the node (its own
+  their ratio to the passthrough's of the same round (from the node's start, or with
+  ``--settle-worker`` once its design worker has started), inputs lost before the node (its own
   count on /diagnostics), missed ticks (the node's count), the interval between outputs as
   the driver receives them, p50 / p99 / max. Target: received >= 0.95 x the passthrough's.
 - params: timer mode at 1 kHz (fed at 100 Hz), a parameter call every 100 ms of each kind
@@ -162,13 +163,20 @@ def make_target(kind, domain_id, mode, executor, prefix, root=None, input_type=N
 # Traffic under load.
 
 def traffic_trial(driver, domain_id, kind, executor, mode, seconds, root=None, label=None,
-                  env=None):
-    """Drive one node at 1 kHz for 2 s + ``seconds``; return what it delivered."""
+                  env=None, settle_s=0.0):
+    """
+    Drive one node at 1 kHz for 2 s + ``seconds``; return what it delivered.
+
+    ``settle_s``: first wait up to that long for the node's children (its design worker) to
+    stop using CPU (the steady state, after the worker's start), else measure from the start.
+    """
     prefix = f'/ld_{kind}_{executor}_{mode}_{"b" if root else "t"}{"v" if env else ""}'
     warm_s = 2.0
     with make_target(kind, domain_id, mode, executor, prefix, root, env=env) as target:
         stream = driver.stream(Float64MultiArray, prefix, depth=10)
         driver.connect(stream, target)
+        if settle_s:
+            settle_children(driver, target, settle_s)
         count = int((warm_s + seconds) * RATE_HZ)
         make = array_messages(random_walk(min(count, 20000), 6, seed=6))
         warm = int(warm_s * RATE_HZ)
@@ -212,7 +220,8 @@ def traffic_trial(driver, domain_id, kind, executor, mode, seconds, root=None, l
         'cpu': (end_cpu - start_cpu) / max((end_ns - start_ns) * 1e-9, 1e-9),
         'driver_late_sends': int(np.count_nonzero(
             (send - send[0] - np.arange(count) * 1e9 / RATE_HZ) > 10e6)),
-        'alive': alive, 'load': load(), 'time': time.strftime('%H:%M:%S'), 'sched': sched}
+        'alive': alive, 'load': load(), 'time': time.strftime('%H:%M:%S'), 'sched': sched,
+        'settled': bool(settle_s)}
     print(f'  traffic {result["kind"]} {result["executor"]} {mode}: received '
           f'{result["received"]} / {result["expected"]}, lost before node '
           f'{result["lost_before_node"]}, missed {result["missed_ticks"]}, interval '
@@ -234,7 +243,7 @@ def bench_traffic(driver, domain_id, args, nodes):
                 order = runs if round_index % 2 == 0 else runs[::-1]
                 for kind, root, label, env, runs_on in order:
                     row = traffic_trial(driver, domain_id, kind, runs_on, mode, args.seconds,
-                                        root, label, env)
+                                        root, label, env, args.settle_worker)
                     row.update(round=round_index, group=executor)
                     rows.append(row)
     return rows
@@ -316,7 +325,7 @@ def params_trial(driver, domain_id, calls, seconds, executor, root=None, label=N
         if calls in ('cached', 'fresh'):  # the worker warm (its first design imports scipy)
             future = client.set_parameters([Parameter('omega_n', value=12.5)])
             driver.spin_until(future.done, 30.0, 'the first design', target)
-        settle_children(driver, target)
+        settle_children(driver, target, 15.0)
         before = driver.fresh_status(target.tick_status_name, target=target)
         pid = target.process.pid
         threads_before, worker_before = thread_cpu(pid), target.children_cpu_seconds()
@@ -663,6 +672,10 @@ def main():
     parser.add_argument('--no-worker-variant', action='store_true',
                         help="also run this tree's node without starting its design worker "
                              '(started by the first design instead)')
+    parser.add_argument('--settle-worker', type=float, default=0.0, metavar='S',
+                        help="traffic: wait up to S s for the node's design worker to stop "
+                             'using CPU before each run (the steady state); default 0: '
+                             'measure from the start, as bench_node.py workloads do')
     parser.add_argument('--passthrough-events', action='store_true',
                         help='also run the passthrough with the events executor')
     parser.add_argument('--trace', action='store_true',
