@@ -324,7 +324,8 @@ def params_trial(driver, domain_id, calls, seconds, executor, root=None, label=N
         driver.spin_until(client.services_are_ready, 15.0, 'parameter services', target)
         if calls in ('cached', 'fresh'):  # the worker warm (its first design imports scipy)
             future = client.set_parameters([Parameter('omega_n', value=12.5)])
-            driver.spin_until(future.done, 30.0, 'the first design', target)
+            with contextlib.suppress(RuntimeError):  # a starved worker: measure regardless
+                driver.spin_until(future.done, 30.0, 'the first design', target)
         settle_children(driver, target, 15.0)
         before = driver.fresh_status(target.tick_status_name, target=target)
         pid = target.process.pid

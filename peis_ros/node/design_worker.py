@@ -11,10 +11,8 @@ sends back the designed ImpulseTrain, or the ConfigError saying why there is non
 Discretizing is cheap and stays with the caller. The worker imports the configuration layer
 (:mod:`peis_ros.config.schema`, :mod:`peis_ros.config.plan`) and the core only: no ROS module.
 
-The worker runs in a session of its own (Linux's autogroup: its start does not take the
-node's CPU share), then, once its imports are done, at the lowest CPU priority (SCHED_IDLE,
-else nice 19; its group at nice 19), with one BLAS thread (:mod:`peis_ros.node.worker_start`);
-it ignores SIGINT and SIGTERM (a signal to the node's process group is the node's to handle; the
+The worker runs at the lowest CPU priority (SCHED_IDLE, else nice 19) from before its imports
+on (:mod:`peis_ros.node.worker_start`), with one BLAS thread; it ignores SIGINT and SIGTERM (a signal to the node's process group is the node's to handle; the
 node ends the worker when it ends) and is killed by the kernel if the node dies. If the
 worker cannot be used (it died, it cannot start), :meth:`DesignWorker.design` returns None
 and the caller designs in its own process.
@@ -33,7 +31,7 @@ from peis_ros.config.plan import build_shaper, design_train, realize, ShaperConf
 from peis_ros.config.schema import ConfigError
 from peis_ros.core.impulse_train import ImpulseTrain
 from peis_ros.node.compat import pool_processes, shut_down_pool
-from peis_ros.node.worker_start import LEFT_TO_THE_NODE, start_worker, yield_the_cpu
+from peis_ros.node.worker_start import LEFT_TO_THE_NODE, start_worker
 
 __all__ = ['DesignWorker', 'DesignCache', 'DESIGN_TIMEOUT_S', 'DESIGN_CACHE_SIZE']
 
@@ -46,13 +44,11 @@ _SINGLE_THREADED = dict.fromkeys(('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MK
 
 
 def _ready() -> bool:
-    yield_the_cpu()  # the designs are imported (this module): background priority from now on
     return True
 
 
 def _design(config: ShaperConfig, sample_period: Optional[float] = None):
     """Design ``config`` in the worker; return the train as plain data (or raise ConfigError)."""
-    yield_the_cpu()
     train = design_train(config, sample_period)
     return (train.times.copy(), train.amplitudes.copy(), train.factors, train.name,
             dict(train.design))
