@@ -12,8 +12,9 @@ Discretizing is cheap and stays with the caller. The worker imports the configur
 (:mod:`peis_ros.config.schema`, :mod:`peis_ros.config.plan`) and the core only: no ROS module.
 
 The worker runs at the lowest CPU priority (SCHED_IDLE, else nice 19) from before its imports
-on (:mod:`peis_ros.node.worker_start`), with one BLAS thread; it ignores SIGINT and SIGTERM (a signal to the node's process group is the node's to handle; the
-node ends the worker when it ends) and is killed by the kernel if the node dies. If the
+on (:mod:`peis_ros.node.worker_start`), with one BLAS thread; it ignores SIGINT and SIGTERM (a
+signal to the node's process group is the node's to handle; the node ends the worker when it
+ends) and is killed by the kernel if the node dies. If the
 worker cannot be used (it died, it cannot start), :meth:`DesignWorker.design` returns None
 and the caller designs in its own process.
 """
