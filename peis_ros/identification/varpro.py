@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 from peis_ros.identification.modes import make_mode, omega_n_zeta
-from scipy import linalg, optimize, signal
+from scipy import linalg, optimize
 
 __all__ = ['mode_columns', 'fit_output', 'output_modes', 'fit_input_output',
            'input_output_modes']
@@ -160,6 +160,9 @@ def _shift(x: np.ndarray, k: int) -> np.ndarray:
 
 def _io_columns(u, t, poles, period, shared, basis):
     """Columns of the input-output model for poles (M x 2 continuous); index ranges per mode."""
+    # scipy.signal (with scipy.stats) is imported here, not with the module: it is about 40 % of
+    # the shaper node's start-up imports (schema -> identify -> varpro), and only a fit needs it.
+    from scipy import signal
     columns = []
     ranges = []
     for sigma, omega in poles:
