@@ -9,6 +9,7 @@ them); Ctrl-C through the process group ends ``ros2 run`` and the node with exit
 Skipped, with the reason, where the ros2 CLI is not installed (../shared/ros2cli/install.sh).
 """
 
+import concurrent.futures
 import os
 
 from peis_ros.config.params_files import flatten
@@ -20,9 +21,12 @@ pytestmark = [pytest.mark.ros,
                                  reason=str(ros2cli_missing()))]
 
 CONFIGS = ('peis_shaper.yaml', 'arm_joint_state.yaml', 'crane_twist_stamped.yaml')
-# --spin-time: how long ros2 discovers the graph (always waited in full); --timeout: how long
-# it then waits for the node.
-NO_DAEMON = ['--no-daemon', '--spin-time', '1', '--timeout', '20']
+# --timeout: how long ros2 waits for the node to appear (it polls the graph). The discovery
+# spin (--spin-time, waited in full twice by each command: once to find the node, once more
+# before the service call, which then waits for the services by itself) is the CLI's default
+# 0.5 s, as a user types the command; `param list` has no wait for the node, so its spin is
+# longer.
+NO_DAEMON = ['--no-daemon', '--timeout', '20']
 LIST = ['--no-daemon', '--spin-time', '3']
 
 
@@ -40,11 +44,15 @@ def _run(install, domain_id, ros_args):
 
 def _dump(env, node='/peis_shaper'):
     """Return ``ros2 param dump node`` parsed: {name: value} of ros__parameters."""
+    return _parsed_dump(ros2(['param', 'dump', node] + NO_DAEMON, env).stdout, node)
+
+
+def _parsed_dump(text, node='/peis_shaper'):
+    """Return {name: value} of the ros__parameters of ``node`` in the dump ``text``."""
     import yaml  # PyYAML comes with the ros2 CLI (ros2param needs it)
-    done = ros2(['param', 'dump', node] + NO_DAEMON, env)
-    document = yaml.safe_load(done.stdout)
+    document = yaml.safe_load(text)
     [(key, body)] = document.items()
-    assert key == node, done.stdout
+    assert key == node, text
     return flatten(body['ros__parameters'])
 
 
@@ -84,12 +92,13 @@ def test_param_dump_gives_every_parameter_and_restarts_the_same(colcon_install, 
         # A live retune first, so that the dump holds more than the file.
         done = ros2(['param', 'set', '/peis_shaper', 'vtol', '0.04'] + NO_DAEMON, env)
         assert 'Set parameter successful' in done.stdout, done.stdout
-        dumped = _dump(env)
+        # One dump, checked and written to the file the node restarts on.
+        text = ros2(['param', 'dump', '/peis_shaper'] + NO_DAEMON, env).stdout
+        dumped = _parsed_dump(text)
         assert set(dumped) == listed, (sorted(set(dumped) ^ listed), dumped)
         assert dumped['vtol'] == 0.04
         for name in ('shaper', 'humps', 'zeta', 'omega_n', 'rate_hz', 'channels'):
             assert name in dumped
-        text = ros2(['param', 'dump', '/peis_shaper'] + NO_DAEMON, env).stdout
         _stop(node)
     path = tmp_path / 'dumped.yaml'
     path.write_text(text)
@@ -215,10 +224,13 @@ def test_run_time_refusals_say_what_to_write(colcon_install, ros_domain_id):
             ('humps', '2.0'): 'Setting parameter failed: humps=2.0 is a double; it must be an '
                               'integer (write 2)',
         }
+        # The refused sets change nothing, so they run side by side (each a ros2 process).
+        with concurrent.futures.ThreadPoolExecutor(max_workers=len(expected)) as pool:
+            done = {key: pool.submit(ros2, ['param', 'set', '/peis_shaper', *key] + NO_DAEMON,
+                                     env) for key in expected}
         wrong = []
         for (name, value), refusal in expected.items():
-            done = ros2(['param', 'set', '/peis_shaper', name, value] + NO_DAEMON, env)
-            printed = done.stdout + done.stderr
+            printed = done[name, value].result().stdout + done[name, value].result().stderr
             if not printed.startswith(refusal):
                 wrong.append((name, value, printed))
         assert not wrong, wrong
