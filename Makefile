@@ -8,6 +8,12 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.peis_ros-installed
 ARGS ?=
 PYTEST_ARGS ?=
+# The suite on two workers (pytest-xdist), a test module at a time each (loadscope: a module's
+# shared node, run or build is made once), modules in the order test/conftest.py gives them
+# (--no-loadscope-reorder: the linters first on each worker). PYTEST_WORKERS=0: one process.
+PYTEST_WORKERS ?= 2
+XDIST_WORKERS := -n $(PYTEST_WORKERS) --dist loadscope --no-loadscope-reorder
+PYTEST_XDIST := $(if $(filter 0,$(PYTEST_WORKERS)),-p no:xdist,$(XDIST_WORKERS))
 
 # Every ROS process started from here keeps DDS discovery on loopback.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
@@ -34,13 +40,13 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	touch $(STAMP)
 
 test: $(STAMP)
-	$(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) -m pytest $(PYTEST_XDIST) $(PYTEST_ARGS)
 
 # The suite with two busy loops beside it at its own priority (a loaded 2-core machine: the
 # tests' bounds must hold there too); bench/with_busy_loops.py ends them by PID. Slow.
 BUSY_LOOPS ?= 2
 test-busy: $(STAMP)
-	$(PY) bench/with_busy_loops.py --loops $(BUSY_LOOPS) -- $(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) bench/with_busy_loops.py --loops $(BUSY_LOOPS) -- $(PY) -m pytest $(PYTEST_XDIST) $(PYTEST_ARGS)
 
 $(NOBLE_STAMP): requirements.txt requirements-noble.txt setup.py setup.cfg package.xml
 	test -x $(NOBLE_PY) || $(NOBLE_PYTHON) -m venv $(NOBLE_VENV)
@@ -60,7 +66,7 @@ noble-venv: $(NOBLE_STAMP)
 
 test-noble: $(NOBLE_STAMP)
 	$(NOBLE_PY) -c 'import sys, numpy, scipy; print("test-noble: Python", sys.version.split()[0], "numpy", numpy.__version__, "scipy", scipy.__version__)'
-	$(NOBLE_PY) -m pytest $(PYTEST_ARGS)
+	$(NOBLE_PY) -m pytest $(PYTEST_XDIST) $(PYTEST_ARGS)
 endif
 
 demo: $(STAMP)

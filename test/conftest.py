@@ -37,9 +37,34 @@ def ros_domain_id(monkeypatch):
 
 @pytest.fixture(scope='session')
 def colcon_install(tmp_path_factory):
-    """Build the package with colcon once per run in a scratch workspace; return install/."""
+    """
+    Build the package with colcon once per run in a scratch workspace; return install/.
+
+    Under pytest-xdist the workers of a run share one build: the first to need it builds it
+    in their common temporary directory under a file lock, the others wait and reuse it (a
+    build that failed is tried again, so each worker reports the failure).
+    """
     from ros_helpers import colcon_build
-    return colcon_build(tmp_path_factory.mktemp('colcon_ws'))
+    run = os.environ.get('PYTEST_XDIST_TESTRUNUID')
+    if run is None:
+        return colcon_build(tmp_path_factory.mktemp('colcon_ws'))
+    import fcntl
+    shared = tmp_path_factory.getbasetemp().parent
+    workspace = shared / f'colcon_ws_{run}'
+    built = shared / f'colcon_ws_{run}.built'
+    with open(shared / f'colcon_ws_{run}.lock', 'w') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            if not built.exists():
+                if workspace.exists():
+                    import shutil
+                    shutil.rmtree(workspace)
+                workspace.mkdir()
+                colcon_build(workspace)
+                built.touch()
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+    return workspace / 'install'
 
 
 @pytest.fixture
