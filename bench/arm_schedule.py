@@ -42,6 +42,7 @@ from peis_ros.core.discrete import DiscreteShaper, discretize
 from peis_ros.core.schedule import phase_spaced, Schedule, shape_scheduled
 from peis_ros.core.shapers import pei
 from peis_ros.core.streaming import StreamingShaper
+from peis_ros.demo.crane import zero_crossing_frequency
 
 TIMESTEP_S = 5e-4
 SAMPLE_S = 1e-3  # the shaper's rate: 1 kHz, two physics steps per sample
@@ -106,9 +107,7 @@ def measured_mode(elbow_rad, seconds=6.0):
     for k in range(angles.size):
         mujoco.mj_step(model, data)
         angles[k] = data.qpos[spring]
-    up = np.nonzero((angles[:-1] < 0) & (angles[1:] >= 0))[0]
-    times = (up + angles[up] / (angles[up] - angles[up + 1])) * TIMESTEP_S
-    return 2 * math.pi * (len(times) - 1) / (times[-1] - times[0])
+    return zero_crossing_frequency(angles, TIMESTEP_S)
 
 
 def model_mode(elbow_rad):

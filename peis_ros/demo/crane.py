@@ -43,8 +43,8 @@ from peis_ros.core.shapers import make_shaper, pei, zvd
 from peis_ros.core.streaming import StreamingShaper
 
 __all__ = ['main', 'MODEL', 'GRAVITY', 'TIMESTEP_S', 'Case', 'CaseResult', 'CraneError',
-           'simulate', 'measured_frequency', 'profile', 'hoist_plan', 'standard_cases',
-           'format_table', 'load_mujoco', 'SHAPERS', 'L_START', 'L_END']
+           'simulate', 'measured_frequency', 'zero_crossing_frequency', 'profile', 'hoist_plan',
+           'standard_cases', 'format_table', 'load_mujoco', 'SHAPERS', 'L_START', 'L_END']
 
 PROG = 'peis_demo --crane'
 DEFAULT_OUTPUT = os.path.join('out', 'demo_crane.png')
@@ -203,9 +203,20 @@ def measured_frequency(length_m: float, seconds: float = 20.0) -> float:
     for k in range(angles.size):
         mujoco.mj_step(model, data)
         angles[k] = data.qpos[sway]
-    up = np.nonzero((angles[:-1] < 0) & (angles[1:] >= 0))[0]
-    # Sub-sample crossing times by linear interpolation.
-    times = (up + angles[up] / (angles[up] - angles[up + 1])) * TIMESTEP_S
+    return zero_crossing_frequency(angles, TIMESTEP_S)
+
+
+def zero_crossing_frequency(samples: np.ndarray, timestep_s: float) -> float:
+    """
+    Return the frequency (rad/s) of a free oscillation sampled every ``timestep_s`` (s).
+
+    From its upward zero crossings, their times refined by linear interpolation between the
+    two samples around each; needs at least two crossings.
+    """
+    up = np.nonzero((samples[:-1] < 0) & (samples[1:] >= 0))[0]
+    if up.size < 2:
+        raise CraneError(f'{up.size} upward zero crossings: too few to measure a frequency')
+    times = (up + samples[up] / (samples[up] - samples[up + 1])) * timestep_s
     return 2 * math.pi * (len(times) - 1) / (times[-1] - times[0])
 
 

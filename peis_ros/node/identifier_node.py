@@ -472,6 +472,15 @@ class IdentifierNode(Node):
         msg.data = data
         self._modes_pub.publish(msg)
 
+    def _target_ready(self) -> bool:
+        """Return whether the target's parameter services answer; count and warn if not."""
+        if self._target.services_are_ready():
+            return True
+        self._counts['target_unavailable'] += 1
+        self._warn('target', f'target node {self._values["target_node"]}: parameter '
+                             'services not available; not retuned')
+        return False
+
     def _consider_retune(self, mode) -> None:
         if self._retune_in_flight:
             self._counts['skipped_retune_in_flight'] += 1
@@ -479,10 +488,7 @@ class IdentifierNode(Node):
         if mode is None:
             self._counts['skipped_no_mode'] += 1
             return
-        if not self._target.services_are_ready():
-            self._counts['target_unavailable'] += 1
-            self._warn('target', f'target node {self._values["target_node"]}: parameter '
-                                 'services not available; not retuned')
+        if not self._target_ready():
             return
         self._retune_in_flight = True
         if self._axis_target is not None:
@@ -668,10 +674,7 @@ class IdentifierNode(Node):
             self.get_logger().info(f'schedule {self._schedule} not updated '
                                    f'({variable.reason}): {variable.message}')
             return
-        if not self._target.services_are_ready():
-            self._counts['target_unavailable'] += 1
-            self._warn('target', f'target node {self._values["target_node"]}: parameter '
-                                 'services not available; not retuned')
+        if not self._target_ready():
             return
         self._retune_in_flight = True
         names = [f'{self._schedule}.{field}' for field in _SCHEDULE_TABLE]
