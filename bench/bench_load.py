@@ -377,9 +377,12 @@ def params_trial(driver, domain_id, calls, seconds, executor, root=None, label=N
               'time': time.strftime('%H:%M:%S'), 'profile': profile,
               'trace_summary': trace_summary(trace, sent[0] or int(wall / CALL_PERIOD_S),
                                              (wall_start, wall_end))}
+    # The dict built outside the f-string: Python 3.12 tokenizes f-strings (PEP 701) and
+    # pycodestyle then reads the spaces of `{ {...} }` as E201/E202.
+    cpu_by_thread = {k: round(v, 3) for k, v in result['cpu_s'].items()}
     print(f'  params {result["kind"]} {result["calls"]}: sent {sent[0]}, missed '
           f'{result["missed_ticks"]}, cpu {sum(result["cpu_s"].values()):.3f} s '
-          f'{ {k: round(v, 3) for k, v in result["cpu_s"].items()} }, worker '
+          f'{cpu_by_thread}, worker '
           f'{result["worker_cpu_s"]:.3f}, load {result["load"]:.1f}', flush=True)
     return result
 
