@@ -143,7 +143,10 @@ def test_adaptive_launch_runs_the_identifier_config_and_a_double_ctrl_c_ends_it_
             time.sleep(0.3)
         code = launch.wait(30.0)
         output = launch.output()
-    assert code == 0, f'exit {code}:\n{output}'
+    # When both nodes have ended within the 0.3 s, launch itself may be past its own signal
+    # handling when the second SIGINT lands and die of it (-2, launch's exit, not a node's):
+    # accepted only with both nodes finished cleanly, checked below.
+    assert code in (0, -signal.SIGINT), f'exit {code}:\n{output}'
     assert output.count('process has finished cleanly') == 2, output
     assert 'process has died' not in output, output
     assert 'Traceback' not in output, output
