@@ -103,21 +103,17 @@ class _Segment:
         self.gathered = np.empty(self.view_index.size)
         self.product = np.empty(self.view_index.size)
 
-    def deliver(self, window: np.ndarray, low: Optional[int] = None,
-                high: Optional[int] = None) -> np.ndarray:
+    def deliver(self, window: np.ndarray, low: Optional[int] = None) -> np.ndarray:
         """
-        Return sum_i c_i u[k - n_i] per axis, rows clipped to [low, high] (per-axis path).
+        Return sum_i c_i u[k - n_i] per axis, rows clipped below at ``low`` (per-axis path).
 
-        ``window``: the history rows ``base - span .. base`` (contiguous, span + 1 rows).
+        ``window``: the history rows ``base - span .. base`` (contiguous, span + 1 rows). Only
+        the shaper in force calls it (replaced ones are delivered by :class:`_Replaced`).
         """
-        if high is None and low is None:
+        if low is None:
             index = self.flat_index
         else:
-            rows = self.view_index
-            if high is not None:
-                rows = np.minimum(rows, high, out=self.rows)
-            if low is not None:
-                rows = np.maximum(rows, low, out=self.rows)
+            rows = np.maximum(self.view_index, low, out=self.rows)
             index = np.multiply(rows, window.shape[1], out=self.index)
             index += self.columns
         gathered = window.reshape(-1).take(index, out=self.gathered, mode='clip')

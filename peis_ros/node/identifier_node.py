@@ -472,6 +472,16 @@ class IdentifierNode(Node):
         msg.data = data
         self._modes_pub.publish(msg)
 
+    def _skipped(self, mode) -> bool:
+        """Return whether ``mode`` is skipped (a retune in flight, or no mode); count why."""
+        if self._retune_in_flight:
+            self._counts['skipped_retune_in_flight'] += 1
+            return True
+        if mode is None:
+            self._counts['skipped_no_mode'] += 1
+            return True
+        return False
+
     def _target_ready(self) -> bool:
         """Return whether the target's parameter services answer; count and warn if not."""
         if self._target.services_are_ready():
@@ -482,11 +492,7 @@ class IdentifierNode(Node):
         return False
 
     def _consider_retune(self, mode) -> None:
-        if self._retune_in_flight:
-            self._counts['skipped_retune_in_flight'] += 1
-            return
-        if mode is None:
-            self._counts['skipped_no_mode'] += 1
+        if self._skipped(mode):
             return
         if not self._target_ready():
             return
@@ -657,11 +663,7 @@ class IdentifierNode(Node):
 
     def _consider_schedule(self, mode, variable) -> None:
         """Put ``mode`` into the target's table at the window's variable (guarded)."""
-        if self._retune_in_flight:
-            self._counts['skipped_retune_in_flight'] += 1
-            return
-        if mode is None:
-            self._counts['skipped_no_mode'] += 1
+        if self._skipped(mode):
             return
         if self._schedule_source is None:
             self._counts['skipped_no_variable'] += 1
