@@ -15,8 +15,12 @@ The worker runs at the lowest CPU priority (SCHED_IDLE, else nice 19) from befor
 on (:mod:`peis_ros.node.worker_start`), with one BLAS thread; it ignores SIGINT and SIGTERM (a
 signal to the node's process group is the node's to handle; the node ends the worker when it
 ends) and is killed by the kernel if the node dies. If the
-worker cannot be used (it died, it cannot start), :meth:`DesignWorker.design` returns None
-and the caller designs in its own process.
+worker cannot be used (it died, it cannot start) or is starved (on a machine whose every core
+is busy an idle-priority process gets no CPU at all: it has had less than
+``STARVED_CPU_SHARE`` of the time it waited, after ``STARVED_AFTER_S``),
+:meth:`DesignWorker.design` returns None and the caller designs in its own process, at the
+node's priority: a retune then costs the samples what a design costs, but it is never refused
+because the machine is busy.
 """
 
 from collections import OrderedDict
@@ -26,6 +30,7 @@ import multiprocessing
 import os
 import signal
 import threading
+import time
 from typing import Optional, Union
 
 from peis_ros.config.plan import build_shaper, design_train, realize, rescaled_design
@@ -35,10 +40,16 @@ from peis_ros.core.impulse_train import ImpulseTrain
 from peis_ros.node.compat import pool_processes, shut_down_pool
 from peis_ros.node.worker_start import LEFT_TO_THE_NODE, start_worker
 
-__all__ = ['DesignWorker', 'DesignCache', 'DESIGN_TIMEOUT_S', 'DESIGN_CACHE_SIZE']
+__all__ = ['DesignWorker', 'DesignCache', 'DESIGN_TIMEOUT_S', 'DESIGN_CACHE_SIZE',
+           'STARVED_AFTER_S', 'STARVED_CPU_SHARE']
 
 # Longest a design may take in the worker before the change is refused.
 DESIGN_TIMEOUT_S = 30.0
+# A design waited for this long (s) while the worker had less than this share of one CPU is
+# done by the caller instead: the worker is starved (SCHED_IDLE on a machine with no idle CPU),
+# not slow. A worker designing has the whole share of a core.
+STARVED_AFTER_S = 0.5
+STARVED_CPU_SHARE = 0.1
 # Shaper designs (and refusals) a DesignCache keeps, for retunes back to earlier values.
 DESIGN_CACHE_SIZE = 32
 _SINGLE_THREADED = dict.fromkeys(('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'),
@@ -64,14 +75,18 @@ class DesignWorker:
     starts it. A worker lost (it died, a design timed out) is replaced at the next request.
     """
 
-    def __init__(self, timeout_s: float = DESIGN_TIMEOUT_S):
+    def __init__(self, timeout_s: float = DESIGN_TIMEOUT_S,
+                 starved_after_s: float = STARVED_AFTER_S):
         self._timeout_s = timeout_s
+        self._starved_after_s = starved_after_s
         self._pool: Optional[concurrent.futures.ProcessPoolExecutor] = None
         self._lock = threading.Lock()
         self._closed = False
-        # Designs sent to the worker (possible or not), and times the worker was lost.
+        # Designs sent to the worker (possible or not), times the worker was lost, and designs
+        # left to the caller because the worker was starved.
         self.designs = 0
         self.failures = 0
+        self.starved = 0
 
     def start(self) -> None:
         """Start the worker process now, in the background, instead of at the first design."""
@@ -145,7 +160,11 @@ class DesignWorker:
                 return None
         self.designs += 1
         try:
-            times, amplitudes, factors, name, design = future.result(self._timeout_s)
+            answer = self._answer(future)
+            if answer is None:
+                self.starved += 1
+                return None
+            times, amplitudes, factors, name, design = answer
         except ConfigError:
             raise
         except concurrent.futures.TimeoutError:
@@ -159,6 +178,47 @@ class DesignWorker:
                 self._discard()
             return None
         return ImpulseTrain(times, amplitudes, factors=factors, name=name, design=design)
+
+    def _answer(self, future: concurrent.futures.Future):
+        """
+        Return the worker's answer to ``future``; None if the worker is starved.
+
+        Raises what the design raised, or concurrent.futures.TimeoutError after the timeout.
+        Starved: waited ``starved_after_s`` while the worker process had less than
+        ``STARVED_CPU_SHARE`` of a CPU (its CPU time from /proc; where that cannot be read, the
+        plain timeout). The request is withdrawn if it has not started; a design in progress
+        finishes in the worker unread (the worker stays, for the next request).
+        """
+        start = mark = time.monotonic()
+        cpu_then = self._worker_cpu_s()
+        while True:
+            left = self._timeout_s - (time.monotonic() - start)
+            if left <= 0:
+                raise concurrent.futures.TimeoutError
+            try:
+                return future.result(min(left, self._starved_after_s))
+            except concurrent.futures.TimeoutError:
+                pass
+            now, cpu_now = time.monotonic(), self._worker_cpu_s()
+            if (cpu_then is not None and cpu_now is not None
+                    and cpu_now - cpu_then < STARVED_CPU_SHARE * (now - mark)):
+                future.cancel()
+                return None
+            mark, cpu_then = now, cpu_now
+
+    def _worker_cpu_s(self) -> Optional[float]:
+        """Return the CPU time (s) the worker process has used; None if it cannot be read."""
+        pool = self._pool
+        processes = pool_processes(pool) if pool is not None else []
+        if len(processes) != 1:
+            return None
+        try:
+            with open(f'/proc/{processes[0].pid}/stat', 'rb') as stat:
+                fields = stat.read().rsplit(b')', 1)[1].split()
+            # utime and stime: fields 14 and 15 of proc(5), 12 and 13 after the command.
+            return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+        except (OSError, ValueError, IndexError, TypeError):
+            return None
 
     def _discard(self) -> None:
         """Drop the pool (the next request starts a new worker)."""

@@ -390,6 +390,7 @@ class ShaperNode(Node):
             'longest_retune_s': repr(self._changes.longest_retune_s),
             'designs_cached': str(len(self._designs)),
             'designs_in_worker': str(self._worker.designs if self._worker else 0),
+            'designs_starved': str(self._worker.starved if self._worker else 0),
             'clock_jumps': str(self._clock_jumps), 'clock_rejected': str(self._clock_rejected),
         }
         self._reports.publish_diagnostics(self._design, self._plan_design, self._channels,

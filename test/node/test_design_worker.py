@@ -5,26 +5,84 @@ Its start imported the designs (a second of CPU) at the node's priority, in the 
 session: on a busy machine that took the node's CPU share (docs/benchmarks.md, issue 25).
 """
 
+import concurrent.futures
 import os
+import signal
 import subprocess
 import sys
+import threading
+import time
 
-from peis_ros.config.plan import ShaperConfig
+import numpy as np
+from peis_ros.config.plan import build_shaper, ShaperConfig
 from peis_ros.node.compat import pool_processes
-from peis_ros.node.design_worker import DesignWorker
+from peis_ros.node.design_worker import DesignCache, DesignWorker
 from peis_ros.node.worker_start import start_worker
 
 
 def test_the_worker_runs_at_the_lowest_priority():
+    # Polled, not asked for a design: on a machine whose every core is busy an idle-priority
+    # worker gets no CPU (the next test), while its initializer runs at the node's priority.
     worker = DesignWorker()
     try:
         worker.start()
-        train = worker.design(ShaperConfig.defaults(humps=2))
-        assert train is not None and train.name == 'pei2', train
-        [process] = pool_processes(worker._pool)
-        assert os.sched_getscheduler(process.pid) == os.SCHED_IDLE
+        deadline = time.monotonic() + 60.0
+        while True:
+            processes = pool_processes(worker._pool)
+            if processes and os.sched_getscheduler(processes[0].pid) == os.SCHED_IDLE:
+                break
+            assert time.monotonic() < deadline, 'the worker never went to SCHED_IDLE'
+            time.sleep(0.05)
     finally:
         worker.close()
+
+
+def test_a_starved_worker_leaves_the_design_to_the_caller():
+    # A stopped worker gets no CPU, as an idle-priority one on a machine with no idle core:
+    # the caller designs, after STARVED_AFTER_S, and the design is the caller's own.
+    worker = DesignWorker(starved_after_s=0.3)
+    cache = DesignCache(1e-3, worker)
+    config = ShaperConfig.defaults(humps=2)
+    try:
+        worker.start()
+        [process] = pool_processes(worker._pool)
+        os.kill(process.pid, signal.SIGSTOP)
+        try:
+            start = time.monotonic()
+            assert worker.design(config, 1e-3) is None
+            waited = time.monotonic() - start
+            assert 0.3 <= waited < 10.0, waited
+            assert (worker.designs, worker.starved, worker.failures) == (1, 1, 0)
+            design = cache.design(config)
+            assert worker.starved == 2
+        finally:
+            os.kill(process.pid, signal.SIGCONT)
+        expected = build_shaper(config, 1e-3)
+        assert np.array_equal(design.train.times, expected.train.times)
+        assert np.array_equal(design.train.amplitudes, expected.train.amplitudes)
+    finally:
+        worker.close()
+
+
+def _answered_after(delay_s, worker_cpu_s):
+    """Return what DesignWorker._answer gives for an answer after ``delay_s`` (s)."""
+    worker = DesignWorker(timeout_s=5.0, starved_after_s=0.1)
+    worker._worker_cpu_s = worker_cpu_s
+    future = concurrent.futures.Future()
+    timer = threading.Timer(delay_s, future.set_result, ('answer',))
+    timer.start()
+    try:
+        return worker._answer(future)
+    finally:
+        timer.cancel()
+
+
+def test_a_slow_design_is_not_a_starved_one():
+    # A worker on the CPU the whole time is waited for, window after window.
+    assert _answered_after(0.5, time.monotonic) == 'answer'
+    # One with no CPU in a window is starved; where its CPU cannot be read, the timeout holds.
+    assert _answered_after(0.5, lambda: 1.0) is None
+    assert _answered_after(0.5, lambda: None) == 'answer'
 
 
 def test_the_worker_is_idle_priority_before_it_imports_the_designs():
