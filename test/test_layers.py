@@ -183,16 +183,16 @@ def test_pure_layers_load_no_ros():
 def test_the_design_worker_designs_without_ros():
     """A design through the worker process: neither this process nor the worker loads ROS."""
     code = """
+import sys
+sys.path.insert(0, TEST_DIR)
 from peis_ros.config.plan import ShaperConfig
-from peis_ros.node.design_worker import DesignWorker
-worker = DesignWorker()
-worker.start()
-train = worker.design(ShaperConfig.defaults(humps=3))
-assert train is not None and train.name == 'pei3', train
-pool = worker._pool
-ros = pool.submit(eval, "sorted(m for m in __import__('sys').modules "
-                        "if m.split('.')[0] in %r)" % (ROS_NAMES,)).result(60)
-assert ros == [], ros  # the worker's modules
-worker.close()
-""".replace('ROS_NAMES', repr(ROS_PREFIXES))
+from worker_helpers import worker_on_the_cpu, WORKER_WAIT_S
+with worker_on_the_cpu() as worker:
+    train = worker.design(ShaperConfig.defaults(humps=3))
+    assert train is not None and train.name == 'pei3', train
+    ros = worker._pool.submit(eval, "sorted(m for m in __import__('sys').modules "
+                              "if m.split('.')[0] in %r)" % (ROS_NAMES,)).result(WORKER_WAIT_S)
+    assert ros == [], ros  # the worker's modules
+""".replace('ROS_NAMES', repr(ROS_PREFIXES)).replace(
+        'TEST_DIR', repr(os.path.dirname(os.path.abspath(__file__))))
     assert _ros_modules_after(code) == []

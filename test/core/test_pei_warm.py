@@ -9,9 +9,9 @@ from peis_ros.core.pei import cache as pei_cache, exact, peaks as pei_peaks, sha
 from peis_ros.core.pei import warm as pei_warm
 from peis_ros.core.pei.cache import CACHE
 from peis_ros.core.shapers import make_shaper
-from peis_ros.node.design_worker import DesignWorker
 import pytest
 from scipy import optimize
+from worker_helpers import worker_on_the_cpu, WORKER_WAIT_S
 
 WN = 2.0 * math.pi * 2.0
 # (zeta, vtol) of the earlier designs: inside the paper's region, at zeta = 0, heavy damping.
@@ -254,17 +254,13 @@ def test_a_retune_across_a_binding_switch_is_solved_cold(start, retune, cold_eva
 
 def test_the_design_worker_keeps_its_warm_starts():
     # Retunes are designed in the worker process: the solutions it keeps must be there.
-    worker = DesignWorker()
-    try:
-        worker.start()
+    with worker_on_the_cpu() as worker:
         first = worker.design(ShaperConfig.defaults(humps=3, zeta=0.05, omega_n=WN))
         second = worker.design(ShaperConfig.defaults(humps=3, zeta=0.0505, omega_n=WN))
         assert first is not None and second is not None
         stats = worker._pool.submit(
             eval, "dict(__import__('peis_ros.core.pei.cache', fromlist=['CACHE']).CACHE.stats)"
-        ).result(60)
-    finally:
-        worker.close()
+        ).result(WORKER_WAIT_S)
     assert stats['warm'] >= 1 and stats['cold'] >= 1, stats
     expected = exact.cold_exact(3, 0.0505, 0.05)
     assert second.design['eps'] == pytest.approx(expected.eps, abs=1e-12)
