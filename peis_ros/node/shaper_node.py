@@ -128,7 +128,9 @@ class ShaperNode(Node):
         self._ticks = TickCounter(round(1e9 * self._sample_period))
         self._longest_sample_s, self._clock_jumps, self._clock_rejected = 0.0, 0, 0
 
-        self._designs = DesignCache(self._sample_period)
+        # rescale: a retune of omega_n alone (a slider, an identifier's estimate) retimes the
+        # design of the same shaper at another omega_n instead of designing it again.
+        self._designs = DesignCache(self._sample_period, rescale=True)
         config = ShaperConfig.from_mapping(values)
         try:
             self._design = self._designs.design(config)
@@ -391,6 +393,7 @@ class ShaperNode(Node):
             'designs_cached': str(len(self._designs)),
             'designs_in_worker': str(self._worker.designs if self._worker else 0),
             'designs_starved': str(self._worker.starved if self._worker else 0),
+            'designs_rescaled': str(self._designs.rescaled),
             'clock_jumps': str(self._clock_jumps), 'clock_rejected': str(self._clock_rejected),
         }
         self._reports.publish_diagnostics(self._design, self._plan_design, self._channels,

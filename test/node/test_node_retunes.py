@@ -9,6 +9,7 @@ matters (a node that ignored the change would differ by far more than the tolera
 latched ~/discrete_taps must be the core's discretization of the new parameters.
 """
 
+from diagnostic_msgs.msg import DiagnosticArray
 from node_harness import DefaultNode, drive_with_switch, message_mode_args, shaper_table
 import numpy as np
 from peis_ros.core.shapers import ImpulseTrain
@@ -114,5 +115,34 @@ def test_a_retune_that_changes_no_shaper_republishes_nothing(node):
         node.graph.spin_until(lambda: len(node.trains) > trains and len(node.taps) > taps, 5.0,
                               'the tables of the new shaper')
         assert _taps_are(node, node.graph.shaper_parameters())
+    finally:
+        node.restore()
+
+
+def _shaper_status(node, diagnostics):
+    """Return the values of the next shaper status the node publishes on /diagnostics."""
+    count = len(diagnostics)
+    node.graph.spin_until(lambda: len(diagnostics) > count, 10.0, '/diagnostics')
+    [status] = [s for s in diagnostics[-1].status if s.name.endswith(': shaper')]
+    return {kv.key: kv.value for kv in status.values}
+
+
+def test_an_omega_n_retune_is_retimed_and_a_zeta_retune_designed(node):
+    """omega_n alone retimes the design at another omega_n: no design in the worker."""
+    diagnostics = node.graph.subscribe(DiagnosticArray, '/diagnostics')
+    try:
+        parameters = node.graph.shaper_parameters()
+        before = _shaper_status(node, diagnostics)
+        assert node.set_parameter('omega_n', parameters['omega_n'] * 1.37).successful
+        assert _taps_are(node, node.graph.shaper_parameters())
+        rescaled = _shaper_status(node, diagnostics)
+        assert int(rescaled['designs_rescaled']) == int(before['designs_rescaled']) + 1
+        assert rescaled['designs_in_worker'] == before['designs_in_worker']
+        assert node.set_parameter('zeta', parameters['zeta'] * 1.37).successful
+        assert _taps_are(node, node.graph.shaper_parameters())
+        designed = _shaper_status(node, diagnostics)
+        assert designed['designs_rescaled'] == rescaled['designs_rescaled']
+        # Sent to the worker (and designed there, or by the node if the worker was starved).
+        assert int(designed['designs_in_worker']) == int(rescaled['designs_in_worker']) + 1
     finally:
         node.restore()
