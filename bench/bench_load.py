@@ -18,11 +18,16 @@ Issue 25. Three sections (``--only`` picks some):
   against a run without calls in the same round ('read': list + describe + get of every
   parameter, rqt_reconfigure opening the node; 'none': a set that designs nothing,
   publish_when_settled; 'cached': omega_n among four values, the design cache answers;
-  'fresh': a new omega_n every call, a PEI-IS2 design in the worker): per call, the missed
+  'fresh': a new omega_n every call, PEI-IS2 (retimed from the design at another omega_n
+  since the node's cache rescales; before, a design in the worker); 'zeta': a new zeta every
+  call, a design in the worker): per call, the missed
   ticks (the node's count) and the CPU time of every thread of the node's process over the
   run without calls (from /proc/<pid>/task: the sample thread, the parameter thread, the
   executors' timer threads, Fast DDS's threads by name) and of the design worker. Targets:
   'none' <= 2 ms of node CPU and <= 0.5 missed ticks per call; 'fresh' <= 1 missed tick.
+  ``--passthrough-params`` adds bench/passthrough_node.py (a plain rclpy node with one
+  declared parameter) for no calls, 'read' and 'none': what rclpy's parameter services cost a
+  1 kHz timer in any rclpy node, the floor of the 'none' target.
 
 - crossfade (no ROS): the thread CPU of a StreamingShaper step (6 axes, PEI-IS2 at 1 kHz)
   in the 100 steps after each of ten swaps 100 steps apart: what the sample thread pays for
@@ -63,7 +68,12 @@ from with_busy_loops import start_loops, stop_loops
 MODES = ('timer', 'message')
 RATE_HZ = 1000.0
 CALL_PERIOD_S = 0.1
-PARAMETER_CALLS = ('read', 'none', 'cached', 'fresh')
+PARAMETER_CALLS = ('read', 'none', 'cached', 'fresh', 'zeta')
+# --passthrough-params: the plain rclpy node (bench/passthrough_node.py: one declared
+# parameter, its 1 kHz timer and its parameter services on one executor) answering the calls
+# that design nothing: the floor every rclpy node pays per call.
+PASSTHROUGH_LABEL = 'passthrough (rclpy)'
+PASSTHROUGH_CALLS = (None, 'read', 'none')
 
 
 # ----------------------------------------------------------------------------------------------
@@ -298,6 +308,8 @@ def call_maker(kind, rng):
             return [Parameter('omega_n', value=10.0 + step[0] % 4)]
         if kind == 'fresh':
             return [Parameter('omega_n', value=float(rng.uniform(9.0, 16.0)))]
+        if kind == 'zeta':  # a fresh design every call (omega_n alone is retimed: rescaled)
+            return [Parameter('zeta', value=float(rng.uniform(0.02, 0.08)))]
         return None
     return nxt
 
@@ -305,12 +317,14 @@ def call_maker(kind, rng):
 def params_trial(driver, domain_id, calls, seconds, executor, root=None, label=None,
                  env=None):
     """One 1 kHz timer run with a call of ``calls`` every 100 ms (None: no calls)."""
-    prefix = f'/pc_{"b" if root else "t"}'
+    passthrough = label == PASSTHROUGH_LABEL
+    prefix = f'/pc_{"p" if passthrough else "b" if root else "t"}'
     trace_path = None
     with contextlib.ExitStack() as stack:
-        target = make_target('shaper', domain_id, 'timer', executor, prefix, root,
-                             input_type='twist_stamped', depth=100, env=env)
-        if Target.profile:
+        target = make_target('passthrough' if passthrough else 'shaper', domain_id, 'timer',
+                             executor, prefix, root, input_type='twist_stamped', depth=100,
+                             env=env)
+        if Target.profile and not passthrough:
             handle, trace_path = tempfile.mkstemp(prefix='bench_load_trace_', suffix='.json')
             os.close(handle)
             target.env['BENCH_TRACE'] = trace_path
@@ -320,9 +334,10 @@ def params_trial(driver, domain_id, calls, seconds, executor, root=None, label=N
         driver.connect(stream, target)
         make = twist_messages(random_walk(1000, 6, seed=5, step=0.05))
         driver.drive(stream, 100.0, 100, make)
-        client = AsyncParameterClient(driver.node, 'peis_shaper')
+        client = AsyncParameterClient(driver.node,
+                                      'passthrough' if passthrough else 'peis_shaper')
         driver.spin_until(client.services_are_ready, 15.0, 'parameter services', target)
-        if calls in ('cached', 'fresh'):  # the worker warm (its first design imports scipy)
+        if calls in ('cached', 'fresh', 'zeta'):  # the worker warm (its first design: imports)
             future = client.set_parameters([Parameter('omega_n', value=12.5)])
             with contextlib.suppress(RuntimeError):  # a starved worker: measure regardless
                 driver.spin_until(future.done, 30.0, 'the first design', target)
@@ -530,6 +545,8 @@ def bench_params(driver, domain_id, args, nodes):
         order = nodes if round_index % 2 == 0 else nodes[::-1]
         for calls in (None,) + tuple(args.calls):
             for root, label, env in order:
+                if label == PASSTHROUGH_LABEL and calls not in PASSTHROUGH_CALLS:
+                    continue
                 row = params_trial(driver, domain_id, calls, args.params_seconds,
                                    args.params_executor, root, label, env)
                 row['round'] = round_index
@@ -673,6 +690,12 @@ def main():
     parser.add_argument('--switch-interval-variant', type=float, nargs='+', metavar='S',
                         help="also run this tree's node with the interpreter's switch "
                              'interval set to S seconds (the node sets 2e-4)')
+    parser.add_argument('--passthrough-params', action='store_true',
+                        help='params: also bench/passthrough_node.py (a plain rclpy node, '
+                        'timer and parameter services on one executor) for the calls that '
+                        'design nothing: the floor of a parameter call in rclpy')
+    parser.add_argument('--parameter-nice-variant', type=int, nargs='+', metavar='NICE',
+                        help='also this tree with its parameter thread at each niceness')
     parser.add_argument('--no-worker-variant', action='store_true',
                         help="also run this tree's node without starting its design worker "
                              '(started by the first design instead)')
@@ -703,6 +726,11 @@ def main():
             root = stack.enter_context(tempfile.TemporaryDirectory(prefix='peis_baseline_'))
             export_tree(args.baseline, root)
             nodes.append((root, f'shaper @ {args.baseline}', None))
+        if args.passthrough_params:
+            nodes.append((None, PASSTHROUGH_LABEL, None))
+        for nice in args.parameter_nice_variant or ():
+            nodes.append((None, f'shaper, parameter thread nice {nice}',
+                          {'BENCH_PARAMETER_NICE': str(nice)}))
         if args.no_worker_variant:
             nodes.append((None, 'shaper, worker not started', {'BENCH_NO_WORKER_START': '1'}))
         for seconds in args.switch_interval_variant or ():

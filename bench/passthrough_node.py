@@ -46,6 +46,9 @@ class PassthroughNode(Node):
         callback = self._on_message if mode == 'message' else self._on_latest
         self._subscription = self.create_subscription(message_type, 'setpoint', callback, qos)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # Unused: the parameter bench_load.py's calls that change nothing set on both nodes
+        # (the peis_shaper parameter of the same name), so that the two answer the same call.
+        self.declare_parameter('publish_when_settled', False)
         self._latest = None
         self.received = 0
         self.published = 0

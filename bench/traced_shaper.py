@@ -98,6 +98,16 @@ def _profile_parameter_thread(parameter_host):
     parameter_host.ParameterHost._serve = profiled
 
 
+def _nice_parameter_thread(parameter_host, nice):
+    """Run the parameter thread at niceness ``nice`` (Linux: a thread's own priority)."""
+    serve = parameter_host.ParameterHost._serve
+
+    def niced(self):
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)
+        return serve(self)
+    parameter_host.ParameterHost._serve = niced
+
+
 def _account(owner, attribute, kind):
     """Record the start, wall and thread CPU time (ns) and ``kind`` of each ``owner.attribute``."""
     function = getattr(owner, attribute)
@@ -138,6 +148,8 @@ def _install():
         parameter_host.SWITCH_INTERVAL_S = float(os.environ['BENCH_SWITCH_INTERVAL_S'])
         sys.setswitchinterval(parameter_host.SWITCH_INTERVAL_S)
     _profile_parameter_thread(parameter_host)
+    if os.environ.get('BENCH_PARAMETER_NICE'):  # bench_load.py --parameter-nice-variant
+        _nice_parameter_thread(parameter_host, int(os.environ['BENCH_PARAMETER_NICE']))
     if os.environ.get('BENCH_NO_WORKER_START'):  # bench_load.py --no-worker-variant
         design_worker.DesignWorker.start = lambda self: None  # started by a first design only
     changes = parameter_host.ParameterChanges
