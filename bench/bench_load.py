@@ -696,6 +696,9 @@ def main():
                         'design nothing: the floor of a parameter call in rclpy')
     parser.add_argument('--parameter-nice-variant', type=int, nargs='+', metavar='NICE',
                         help='also this tree with its parameter thread at each niceness')
+    parser.add_argument('--inline-parameters-variant', action='store_true',
+                        help='also this tree with its parameter services served by the '
+                        "samples' executor (as a plain rclpy node's), not a thread")
     parser.add_argument('--no-worker-variant', action='store_true',
                         help="also run this tree's node without starting its design worker "
                              '(started by the first design instead)')
@@ -731,6 +734,9 @@ def main():
         for nice in args.parameter_nice_variant or ():
             nodes.append((None, f'shaper, parameter thread nice {nice}',
                           {'BENCH_PARAMETER_NICE': str(nice)}))
+        if args.inline_parameters_variant:
+            nodes.append((None, 'shaper, parameters in the sample executor',
+                          {'BENCH_INLINE_PARAMETERS': '1'}))
         if args.no_worker_variant:
             nodes.append((None, 'shaper, worker not started', {'BENCH_NO_WORKER_START': '1'}))
         for seconds in args.switch_interval_variant or ():

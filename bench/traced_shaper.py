@@ -108,6 +108,16 @@ def _nice_parameter_thread(parameter_host, nice):
     parameter_host.ParameterHost._serve = niced
 
 
+def _serve_parameters_inline():
+    """Leave the parameter services with the node: its executor (the samples') serves them."""
+    from peis_ros.node import compat
+
+    def create_service(self, *args, **kwargs):
+        kwargs['callback_group'] = self._callback_group
+        return self._node.create_service(*args, **kwargs)
+    compat.ServiceNode.create_service = create_service
+
+
 def _account(owner, attribute, kind):
     """Record the start, wall and thread CPU time (ns) and ``kind`` of each ``owner.attribute``."""
     function = getattr(owner, attribute)
@@ -150,6 +160,8 @@ def _install():
     _profile_parameter_thread(parameter_host)
     if os.environ.get('BENCH_PARAMETER_NICE'):  # bench_load.py --parameter-nice-variant
         _nice_parameter_thread(parameter_host, int(os.environ['BENCH_PARAMETER_NICE']))
+    if os.environ.get('BENCH_INLINE_PARAMETERS'):  # bench_load.py --inline-parameters-variant
+        _serve_parameters_inline()
     if os.environ.get('BENCH_NO_WORKER_START'):  # bench_load.py --no-worker-variant
         design_worker.DesignWorker.start = lambda self: None  # started by a first design only
     changes = parameter_host.ParameterChanges
