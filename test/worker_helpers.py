@@ -15,10 +15,21 @@ import time
 from peis_ros.node.compat import pool_processes
 from peis_ros.node.design_worker import DesignWorker
 
-__all__ = ['worker_on_the_cpu', 'WORKER_WAIT_S']
+__all__ = ['worker_on_the_cpu', 'idle_worker_process', 'WORKER_WAIT_S']
 
 # How long (s) a test waits for the worker's start and for each of its answers.
 WORKER_WAIT_S = 300.0
+
+
+def idle_worker_process(worker: DesignWorker, timeout_s: float = WORKER_WAIT_S):
+    """Return the started ``worker``'s process once its initializer has made it SCHED_IDLE."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        processes = pool_processes(worker._pool)
+        if processes and os.sched_getscheduler(processes[0].pid) == os.SCHED_IDLE:
+            return processes[0]
+        assert time.monotonic() < deadline, 'the design worker never went to SCHED_IDLE'
+        time.sleep(0.02)
 
 
 @contextlib.contextmanager
@@ -27,15 +38,9 @@ def worker_on_the_cpu():
     worker = DesignWorker(timeout_s=WORKER_WAIT_S, starved_after_s=WORKER_WAIT_S)
     try:
         worker.start()
-        deadline = time.monotonic() + WORKER_WAIT_S
-        while True:
-            processes = pool_processes(worker._pool)
-            if processes and os.sched_getscheduler(processes[0].pid) == os.SCHED_IDLE:
-                break
-            assert time.monotonic() < deadline, 'the design worker never started'
-            time.sleep(0.02)
+        process = idle_worker_process(worker)
         with contextlib.suppress(PermissionError):
-            os.sched_setscheduler(processes[0].pid, os.SCHED_OTHER, os.sched_param(0))
+            os.sched_setscheduler(process.pid, os.SCHED_OTHER, os.sched_param(0))
         yield worker
     finally:
         worker.close()

@@ -186,8 +186,10 @@ class DesignWorker:
         Raises what the design raised, or concurrent.futures.TimeoutError after the timeout.
         Starved: waited ``starved_after_s`` while the worker process had less than
         ``STARVED_CPU_SHARE`` of a CPU (its CPU time from /proc; where that cannot be read, the
-        plain timeout). The request is withdrawn if it has not started; a design in progress
-        finishes in the worker unread (the worker stays, for the next request).
+        plain timeout). The request is left to finish in the worker unread (the worker stays,
+        for the next request): not cancelled, because a cancelled request still queued when
+        the worker is ended makes the pool's manager thread raise InvalidStateError
+        (CPython 3.11's ``terminate_broken`` sets an exception on every queued future).
         """
         start = mark = time.monotonic()
         cpu_then = self._worker_cpu_s()
@@ -202,7 +204,6 @@ class DesignWorker:
             now, cpu_now = time.monotonic(), self._worker_cpu_s()
             if (cpu_then is not None and cpu_now is not None
                     and cpu_now - cpu_then < STARVED_CPU_SHARE * (now - mark)):
-                future.cancel()
                 return None
             mark, cpu_then = now, cpu_now
 

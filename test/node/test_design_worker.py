@@ -18,6 +18,7 @@ from peis_ros.config.plan import build_shaper, ShaperConfig
 from peis_ros.node.compat import pool_processes
 from peis_ros.node.design_worker import DesignCache, DesignWorker
 from peis_ros.node.worker_start import start_worker
+from worker_helpers import idle_worker_process
 
 
 def test_the_worker_runs_at_the_lowest_priority():
@@ -26,42 +27,48 @@ def test_the_worker_runs_at_the_lowest_priority():
     worker = DesignWorker()
     try:
         worker.start()
-        deadline = time.monotonic() + 60.0
-        while True:
-            processes = pool_processes(worker._pool)
-            if processes and os.sched_getscheduler(processes[0].pid) == os.SCHED_IDLE:
-                break
-            assert time.monotonic() < deadline, 'the worker never went to SCHED_IDLE'
-            time.sleep(0.05)
+        assert os.sched_getscheduler(idle_worker_process(worker, 60.0).pid) == os.SCHED_IDLE
     finally:
         worker.close()
 
 
-def test_a_starved_worker_leaves_the_design_to_the_caller():
+def test_a_starved_worker_leaves_the_design_to_the_caller(monkeypatch):
     # A stopped worker gets no CPU, as an idle-priority one on a machine with no idle core:
-    # the caller designs, after STARVED_AFTER_S, and the design is the caller's own.
+    # the caller designs, after STARVED_AFTER_S, and the design is the caller's own. The
+    # requests left in its queue end with it, with no error in the pool's threads.
+    errors = []
+    monkeypatch.setattr(threading, 'excepthook', errors.append)
     worker = DesignWorker(starved_after_s=0.3)
     cache = DesignCache(1e-3, worker)
     config = ShaperConfig.defaults(humps=2)
     try:
         worker.start()
         [process] = pool_processes(worker._pool)
+        # Stopped: it gets no CPU until it is killed (SIGKILL ends a stopped process).
         os.kill(process.pid, signal.SIGSTOP)
-        try:
-            start = time.monotonic()
-            assert worker.design(config, 1e-3) is None
-            waited = time.monotonic() - start
-            assert 0.3 <= waited < 10.0, waited
-            assert (worker.designs, worker.starved, worker.failures) == (1, 1, 0)
-            design = cache.design(config)
-            assert worker.starved == 2
-        finally:
-            os.kill(process.pid, signal.SIGCONT)
+        start = time.monotonic()
+        assert worker.design(config, 1e-3) is None
+        waited = time.monotonic() - start
+        assert 0.3 <= waited < 10.0, waited
+        assert (worker.designs, worker.starved, worker.failures) == (1, 1, 0)
+        design = cache.design(config)
+        assert worker.starved == 2
+        # More requests than the pool's call queue holds: some wait in its own queue.
+        for zeta in (0.02, 0.03, 0.04):
+            assert worker.design(config._replace(zeta=zeta), 1e-3) is None
+        assert worker.starved == 5
+        # The worker dies with them queued (the kernel's OOM killer, a kill -9): the pool's
+        # manager thread fails every queued request, which must be an error for none of them.
+        manager = worker._pool._executor_manager_thread
+        process.kill()
+        manager.join(10.0)
+        assert not manager.is_alive()
         expected = build_shaper(config, 1e-3)
         assert np.array_equal(design.train.times, expected.train.times)
         assert np.array_equal(design.train.amplitudes, expected.train.amplitudes)
     finally:
         worker.close()
+    assert [f'{e.thread.name}: {e.exc_value!r}' for e in errors] == []
 
 
 def _answered_after(delay_s, worker_cpu_s):
