@@ -20,7 +20,8 @@ is busy an idle-priority process gets no CPU at all: it has had less than
 ``STARVED_CPU_SHARE`` of the time it waited, after ``STARVED_AFTER_S``),
 :meth:`DesignWorker.design` returns None and the caller designs in its own process, at the
 node's priority: a retune then costs the samples what a design costs, but it is never refused
-because the machine is busy.
+because the machine is busy. Until the requests so left are done, the worker is behind and the
+next ones go to the caller at once.
 """
 
 from collections import OrderedDict
@@ -31,7 +32,7 @@ import os
 import signal
 import threading
 import time
-from typing import Optional, Union
+from typing import List, Optional, Union
 
 from peis_ros.config.plan import build_shaper, design_train, realize, rescaled_design
 from peis_ros.config.plan import ShaperConfig, ShaperDesign
@@ -87,6 +88,10 @@ class DesignWorker:
         self.designs = 0
         self.failures = 0
         self.starved = 0
+        # The requests left to the caller while the worker was starved, until they are done:
+        # while one is, the worker is behind and new requests go to the caller at once (the
+        # worker's queue never grows with a busy machine's retunes).
+        self._abandoned: List[concurrent.futures.Future] = []
 
     def start(self) -> None:
         """Start the worker process now, in the background, instead of at the first design."""
@@ -150,6 +155,10 @@ class DesignWorker:
         with self._lock:
             if self._closed:
                 raise ConfigError('the node is shutting down')
+            self._abandoned = [f for f in self._abandoned if not f.done()]
+            if self._abandoned:
+                self.starved += 1
+                return None
             try:
                 if self._pool is None:
                     self._pool = self._new_pool()
@@ -162,7 +171,9 @@ class DesignWorker:
         try:
             answer = self._answer(future)
             if answer is None:
-                self.starved += 1
+                with self._lock:
+                    self.starved += 1
+                    self._abandoned.append(future)
                 return None
             times, amplitudes, factors, name, design = answer
         except ConfigError:
@@ -224,6 +235,7 @@ class DesignWorker:
     def _discard(self) -> None:
         """Drop the pool (the next request starts a new worker)."""
         self.failures += 1
+        self._abandoned = []
         pool, self._pool = self._pool, None
         if pool is not None:
             pool.shutdown(wait=False, cancel_futures=True)

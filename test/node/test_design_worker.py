@@ -6,6 +6,7 @@ session: on a busy machine that took the node's CPU share (docs/benchmarks.md, i
 """
 
 import concurrent.futures
+import contextlib
 import os
 import signal
 import subprocess
@@ -15,10 +16,9 @@ import time
 
 import numpy as np
 from peis_ros.config.plan import build_shaper, ShaperConfig
-from peis_ros.node.compat import pool_processes
 from peis_ros.node.design_worker import DesignCache, DesignWorker
 from peis_ros.node.worker_start import start_worker
-from worker_helpers import idle_worker_process
+from worker_helpers import idle_worker_process, WORKER_WAIT_S
 
 
 def test_the_worker_runs_at_the_lowest_priority():
@@ -32,43 +32,64 @@ def test_the_worker_runs_at_the_lowest_priority():
         worker.close()
 
 
-def test_a_starved_worker_leaves_the_design_to_the_caller(monkeypatch):
+def test_a_starved_worker_leaves_the_design_to_the_caller():
     # A stopped worker gets no CPU, as an idle-priority one on a machine with no idle core:
-    # the caller designs, after STARVED_AFTER_S, and the design is the caller's own. The
-    # requests left in its queue end with it, with no error in the pool's threads.
-    errors = []
-    monkeypatch.setattr(threading, 'excepthook', errors.append)
+    # the caller designs, after STARVED_AFTER_S, and the design is the caller's own.
     worker = DesignWorker(starved_after_s=0.3)
     cache = DesignCache(1e-3, worker)
     config = ShaperConfig.defaults(humps=2)
     try:
         worker.start()
-        [process] = pool_processes(worker._pool)
-        # Stopped: it gets no CPU until it is killed (SIGKILL ends a stopped process).
+        process = idle_worker_process(worker)
         os.kill(process.pid, signal.SIGSTOP)
-        start = time.monotonic()
-        assert worker.design(config, 1e-3) is None
-        waited = time.monotonic() - start
-        assert 0.3 <= waited < 10.0, waited
-        assert (worker.designs, worker.starved, worker.failures) == (1, 1, 0)
-        design = cache.design(config)
-        assert worker.starved == 2
-        # More requests than the pool's call queue holds: some wait in its own queue.
-        for zeta in (0.02, 0.03, 0.04):
-            assert worker.design(config._replace(zeta=zeta), 1e-3) is None
-        assert worker.starved == 5
-        # The worker dies with them queued (the kernel's OOM killer, a kill -9): the pool's
-        # manager thread fails every queued request, which must be an error for none of them.
+        try:
+            start = time.monotonic()
+            assert worker.design(config, 1e-3) is None
+            waited = time.monotonic() - start
+            assert 0.3 <= waited < 10.0, waited
+            assert (worker.designs, worker.starved, worker.failures) == (1, 1, 0)
+            # Behind: the next requests are the caller's at once, none queued in the worker.
+            design = cache.design(config)
+            for zeta in (0.02, 0.03):
+                assert worker.design(config._replace(zeta=zeta), 1e-3) is None
+            assert (worker.designs, worker.starved) == (1, 4)
+        finally:
+            os.kill(process.pid, signal.SIGCONT)
+        expected = build_shaper(config, 1e-3)
+        assert np.array_equal(design.train.times, expected.train.times)
+        assert np.array_equal(design.train.amplitudes, expected.train.amplitudes)
+        # Once the request it was behind on is done, the worker designs again. (Back at the
+        # normal policy, root as in CI: at SCHED_IDLE it may wait for busy cores.)
+        with contextlib.suppress(PermissionError):
+            os.sched_setscheduler(process.pid, os.SCHED_OTHER, os.sched_param(0))
+        [behind] = worker._abandoned
+        behind.result(WORKER_WAIT_S)
+        train = worker.design(ShaperConfig.defaults(humps=3), 1e-3)
+        assert train is not None and train.name == 'pei3', train
+        assert (worker.designs, worker.starved, worker.failures) == (2, 4, 0)
+    finally:
+        worker.close()
+
+
+def test_a_worker_killed_with_a_request_queued_raises_nowhere(monkeypatch):
+    # The worker dies (the OOM killer, a kill -9) while a starved request is queued: the
+    # pool's manager thread fails it, with no error in any thread, and the next request
+    # starts a new worker.
+    errors = []
+    monkeypatch.setattr(threading, 'excepthook', errors.append)
+    worker = DesignWorker(starved_after_s=0.3)
+    try:
+        worker.start()
+        process = idle_worker_process(worker)
+        os.kill(process.pid, signal.SIGSTOP)
+        assert worker.design(ShaperConfig.defaults(humps=2), 1e-3) is None
         manager = worker._pool._executor_manager_thread
         process.kill()
         manager.join(10.0)
         assert not manager.is_alive()
-        expected = build_shaper(config, 1e-3)
-        assert np.array_equal(design.train.times, expected.train.times)
-        assert np.array_equal(design.train.amplitudes, expected.train.amplitudes)
+        assert [f'{e.thread.name}: {e.exc_value!r}' for e in errors] == []
     finally:
         worker.close()
-    assert [f'{e.thread.name}: {e.exc_value!r}' for e in errors] == []
 
 
 def _answered_after(delay_s, worker_cpu_s):
