@@ -246,7 +246,9 @@ def _trust_region_solve(b, g, radius):
         w = -gq / lam
         if np.linalg.norm(w) <= radius:
             return q @ w
-    low = max(0.0, -lam[0]) + 1e-12 * max(1.0, abs(lam[-1]))
+    # The shift past -lam[0] relative to the largest |eigenvalue|, lam[0]'s included: 1e-12
+    # of lam[-1] alone is lost in rounding when lam[0] is far more negative (lam + low = 0).
+    low = max(0.0, -lam[0]) + 1e-12 * max(1.0, abs(lam[0]), abs(lam[-1]))
     g2 = gq * gq
     if math.sqrt(float(np.sum(g2 / (lam + low) ** 2))) < radius:
         # The hard case: the rest of the radius along the lowest eigenvector.

@@ -332,3 +332,22 @@ def test_pei3_has_fifteen_impulses():
     assert len(train) == 15
     tau_d = math.pi / (WN * math.sqrt(1 - 0.05 ** 2))
     assert np.any(np.isclose(train.times, 2 * tau_d, rtol=0, atol=1e-12))
+
+
+def test_the_trust_region_step_is_finite_when_the_lowest_eigenvalue_dwarfs_the_rest():
+    # Met in the SI refinement on numpy 1.26 (eigenvalues -17950 ... 0.25): a shift of 1e-12
+    # of the largest eigenvalue alone was lost in rounding, the step divided by zero.
+    lam = np.array([-17950.42699123, -313.72138936, -42.86423242, 0.25385861973805])
+    q = np.linalg.qr(np.random.default_rng(3).normal(size=(4, 4)))[0]
+    b = q @ np.diag(lam) @ q.T
+    g = np.array([1.4, -0.3, 0.7, 0.2])
+    radius = 0.0003515625
+    with np.errstate(all='raise'):
+        w = si_refine._trust_region_solve(b, g, radius)
+    assert np.all(np.isfinite(w))
+    assert math.isclose(float(np.linalg.norm(w)), radius, rel_tol=1e-9)
+    # It is the minimum on the sphere: no better point along a few random directions.
+    value = float(g @ w + w @ b @ w / 2.0)
+    for direction in np.random.default_rng(4).normal(size=(200, 4)):
+        other = radius * direction / np.linalg.norm(direction)
+        assert value <= float(g @ other + other @ b @ other / 2.0) + 1e-15
