@@ -152,12 +152,13 @@ def cpu_by_group(before, after, pid):
 # Targets.
 
 def make_target(kind, domain_id, mode, executor, prefix, root=None, input_type=None,
-                depth=10, env=None):
+                depth=10, env=None, extra_parameters=0):
     """Return a shaper (under traced_shaper.py: named threads) or passthrough target."""
     type_name = input_type or 'float64_multi_array'
     if kind == 'passthrough':
         return Target('passthrough', domain_id, passthrough_args(prefix), passthrough_options(
-            mode, RATE_HZ, type_name=type_name, qos_depth=depth) + ['--executor', executor])
+            mode, RATE_HZ, type_name=type_name, qos_depth=depth) + [
+                '--executor', executor, '--extra-parameters', str(extra_parameters)])
     Target.trace = True  # traced_shaper.py: its threads named; spans only with BENCH_TRACE
     try:
         target = Target('shaper', domain_id, shaper_args(
@@ -317,13 +318,14 @@ def call_maker(kind, rng):
 def params_trial(driver, domain_id, calls, seconds, executor, root=None, label=None,
                  env=None):
     """One 1 kHz timer run with a call of ``calls`` every 100 ms (None: no calls)."""
-    passthrough = label == PASSTHROUGH_LABEL
+    passthrough = (label or '').startswith(PASSTHROUGH_LABEL)
+    extra_parameters = int((env or {}).get('BENCH_EXTRA_PARAMETERS', 0))
     prefix = f'/pc_{"p" if passthrough else "b" if root else "t"}'
     trace_path = None
     with contextlib.ExitStack() as stack:
         target = make_target('passthrough' if passthrough else 'shaper', domain_id, 'timer',
                              executor, prefix, root, input_type='twist_stamped', depth=100,
-                             env=env)
+                             env=env, extra_parameters=extra_parameters)
         if Target.profile and not passthrough:
             handle, trace_path = tempfile.mkstemp(prefix='bench_load_trace_', suffix='.json')
             os.close(handle)
@@ -545,7 +547,7 @@ def bench_params(driver, domain_id, args, nodes):
         order = nodes if round_index % 2 == 0 else nodes[::-1]
         for calls in (None,) + tuple(args.calls):
             for root, label, env in order:
-                if label == PASSTHROUGH_LABEL and calls not in PASSTHROUGH_CALLS:
+                if label.startswith(PASSTHROUGH_LABEL) and calls not in PASSTHROUGH_CALLS:
                     continue
                 row = params_trial(driver, domain_id, calls, args.params_seconds,
                                    args.params_executor, root, label, env)
@@ -694,6 +696,8 @@ def main():
                         help='params: also bench/passthrough_node.py (a plain rclpy node, '
                         'timer and parameter services on one executor) for the calls that '
                         'design nothing: the floor of a parameter call in rclpy')
+    parser.add_argument('--passthrough-extra-parameters', type=int, nargs='+', metavar='N',
+                        help='params: also the passthrough with N more declared parameters')
     parser.add_argument('--parameter-nice-variant', type=int, nargs='+', metavar='NICE',
                         help='also this tree with its parameter thread at each niceness')
     parser.add_argument('--inline-parameters-variant', action='store_true',
@@ -731,6 +735,9 @@ def main():
             nodes.append((root, f'shaper @ {args.baseline}', None))
         if args.passthrough_params:
             nodes.append((None, PASSTHROUGH_LABEL, None))
+        for extra in args.passthrough_extra_parameters or ():
+            nodes.append((None, f'{PASSTHROUGH_LABEL}, {extra} more parameters',
+                          {'BENCH_EXTRA_PARAMETERS': str(extra)}))
         for nice in args.parameter_nice_variant or ():
             nodes.append((None, f'shaper, parameter thread nice {nice}',
                           {'BENCH_PARAMETER_NICE': str(nice)}))

@@ -36,7 +36,8 @@ TYPES = {'float64_multi_array': Float64MultiArray, 'twist_stamped': TwistStamped
 class PassthroughNode(Node):
     """Subscribe to ``setpoint``, republish on ``setpoint_shaped`` (at once or on a timer)."""
 
-    def __init__(self, mode: str, rate_hz: float, type_name: str, qos_depth: int):
+    def __init__(self, mode: str, rate_hz: float, type_name: str, qos_depth: int,
+                 extra_parameters: int = 0):
         super().__init__('passthrough')
         qos = QoSProfile(depth=qos_depth, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE)
@@ -49,6 +50,10 @@ class PassthroughNode(Node):
         # Unused: the parameter bench_load.py's calls that change nothing set on both nodes
         # (the peis_shaper parameter of the same name), so that the two answer the same call.
         self.declare_parameter('publish_when_settled', False)
+        # --extra-parameters: as many parameters as the shaper declares, to tell a cost per
+        # declared parameter from the rest (bench_load.py --passthrough-extra-parameters).
+        for index in range(extra_parameters):
+            self.declare_parameter(f'extra_{index:02d}', float(index))
         self._latest = None
         self.received = 0
         self.published = 0
@@ -101,13 +106,16 @@ def main(argv=None) -> int:
     parser.add_argument('--rate-hz', type=float, default=1000.0)
     parser.add_argument('--type', choices=sorted(TYPES), default='float64_multi_array')
     parser.add_argument('--qos-depth', type=int, default=10)
+    parser.add_argument('--extra-parameters', type=int, default=0,
+                        help='declare this many more (unused) double parameters')
     parser.add_argument('--executor', choices=('single_threaded', 'events'),
                         default='single_threaded')
     args = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     rclpy.init(args=argv)
     node = None
     try:
-        node = PassthroughNode(args.mode, args.rate_hz, args.type, args.qos_depth)
+        node = PassthroughNode(args.mode, args.rate_hz, args.type, args.qos_depth,
+                               args.extra_parameters)
         if args.executor == 'events':
             from rclpy.experimental import EventsExecutor
             executor = EventsExecutor()
