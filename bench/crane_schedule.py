@@ -46,7 +46,6 @@ import mujoco
 import numpy as np
 from peis_ros.core.discrete import discretize
 from peis_ros.core.schedule import PENDULUM_AMPLITUDE_POWER, pendulum_frequency, phase_spaced
-from peis_ros.core.streaming import StreamingShaper
 from peis_ros.demo import crane
 from peis_ros.demo.crane import Case, GRAVITY, L_END, L_START, TIMESTEP_S
 
@@ -61,51 +60,31 @@ def extrapolated_case(case: Case, duration_s: float, shaper: str, scenario: str)
     update over its time; the shaper is phase-spaced and weighted for sqrt(g / (L + rate
     tau)) (L clamped to 0.3 m and above). What a node could do without the hoist's plan.
     """
-    # crane.simulate runs the plan-based schedule; this one needs the measurement's rate, so
-    # the loop is repeated here with its own update.
     base = crane.SHAPERS[shaper]
-    steps = int(round(duration_s / TIMESTEP_S))
-    t = np.arange(steps) * TIMESTEP_S
-    velocity, lengths = crane.profile(scenario, t)
-    command = velocity if case.channel == 'velocity' else np.cumsum(velocity) * TIMESTEP_S
-    model, data = crane.new_sim(L_START)
-    hoist, sway = model.joint('hoist').qposadr[0], model.joint('sway').qposadr[0]
     first = discretize(base(math.sqrt(GRAVITY / L_START)), TIMESTEP_S)
-    streaming = StreamingShaper(first, TIMESTEP_S, initial=0.0)
-    changes, previous, next_update = [(0, first)], (0.0, L_START), 0.0
-    shaped, setpoints, offset = np.empty(steps), np.empty(steps), np.empty(steps)
-    travelled = 0.0
-    for k in range(steps):
-        if t[k] >= next_update - 1e-12:
-            next_update += 1.0 / crane.SCHEDULE_RATE_HZ
-            length = float(data.qpos[hoist])
-            rate = 0.0 if k == 0 else (length - previous[1]) / (t[k] - previous[0])
-            if k == 0 or abs(rate) > 1e-3 or abs(length - previous[1]) > crane.DEAD_BAND_M:
-                omega_now = pendulum_frequency(length, gravity=GRAVITY)
+    previous, next_update = (0.0, L_START), 0.0
 
-                def omega(tau, length=length, rate=rate):
-                    return pendulum_frequency(np.maximum(length + rate * np.asarray(tau), 0.3),
-                                              gravity=GRAVITY)
+    def update(k, t_s, length):
+        nonlocal previous, next_update
+        if t_s < next_update - 1e-12:
+            return None
+        next_update += 1.0 / crane.SCHEDULE_RATE_HZ
+        rate = 0.0 if k == 0 else (length - previous[1]) / (t_s - previous[0])
+        new = None
+        if k == 0 or abs(rate) > 1e-3 or abs(length - previous[1]) > crane.DEAD_BAND_M:
+            omega_now = pendulum_frequency(length, gravity=GRAVITY)
 
-                new = discretize(phase_spaced(base(omega_now), omega_now, omega,
-                                              PENDULUM_AMPLITUDE_POWER[case.channel]),
-                                 TIMESTEP_S)
-                streaming.set_shaper(new)
-                changes.append((k, new))
-            previous = (float(t[k]), length)
-        shaped[k] = streaming.step(float(command[k]))
-        if case.channel == 'position':
-            setpoints[k] = shaped[k]
-        else:
-            travelled += shaped[k] * TIMESTEP_S
-            setpoints[k] = travelled
-        data.ctrl[:] = [setpoints[k], lengths[k]]
-        mujoco.mj_step(model, data)
-        offset[k] = data.qpos[hoist] * math.sin(data.qpos[sway])
-    arrived = int(np.nonzero(np.abs(setpoints - setpoints[-1]) > 1e-9)[0][-1]) + 1
-    window = offset[arrived:arrived + int(round(RESIDUAL_WINDOW_S / TIMESTEP_S))]
-    return crane.CaseResult(case, float(np.max(np.abs(window))), arrived * TIMESTEP_S,
-                            len(changes) - 1, changes, command, shaped, {})
+            def omega(tau, length=length, rate=rate):
+                return pendulum_frequency(np.maximum(length + rate * np.asarray(tau), 0.3),
+                                          gravity=GRAVITY)
+
+            new = discretize(phase_spaced(base(omega_now), omega_now, omega,
+                                          PENDULUM_AMPLITUDE_POWER[case.channel]),
+                             TIMESTEP_S)
+        previous = (t_s, length)
+        return new
+
+    return crane.run_case(case, duration_s, scenario, first, update)
 
 
 # The node's shaper parameters of each of crane.SHAPERS.
@@ -177,42 +156,22 @@ def node_case(case: Case, duration_s: float, shaper: str, scenario: str):
     received at 0 s), and each shaper it applies is set on the stream at that step.
     """
     schedules, runner, applied = _stand_in_node(shaper, case.channel)
-    steps = int(round(duration_s / TIMESTEP_S))
-    t = np.arange(steps) * TIMESTEP_S
-    velocity, lengths = crane.profile(scenario, t)
-    command = velocity if case.channel == 'velocity' else np.cumsum(velocity) * TIMESTEP_S
-    model, data = crane.new_sim(L_START)
-    hoist, sway = model.joint('hoist').qposadr[0], model.joint('sway').qposadr[0]
-    first = schedules.node._plan_design.primary.discrete
-    streaming = StreamingShaper(first, TIMESTEP_S, initial=0.0)
-    changes = [(0, first)]
-    shaped, setpoints, offset = np.empty(steps), np.empty(steps), np.empty(steps)
-    travelled, origin_ns = 0.0, 10**12
+    origin_ns = 10**12
     runner.latest = L_START  # measured before the plan: its bridge starts there
     schedules._on_plan(runner, hoist_trajectory(scenario), monotonic_ns=origin_ns)
     assert runner.plans_received == 1, runner.last_plan_refusal
-    for k in range(steps):
+
+    def update(k, t_s, length):
         now_ns = origin_ns + k * 1_000_000
-        runner.latest, runner.received_ns = float(data.qpos[hoist]), now_ns
+        runner.latest, runner.received_ns = length, now_ns
         count = len(applied)
         schedules.update(now_ns)
         if len(applied) > count:
-            new = dict(applied[-1].channels)['trolley'][0].discrete
-            streaming.set_shaper(new)
-            changes.append((k, new))
-        shaped[k] = streaming.step(float(command[k]))
-        if case.channel == 'position':
-            setpoints[k] = shaped[k]
-        else:
-            travelled += shaped[k] * TIMESTEP_S
-            setpoints[k] = travelled
-        data.ctrl[:] = [setpoints[k], lengths[k]]
-        mujoco.mj_step(model, data)
-        offset[k] = data.qpos[hoist] * math.sin(data.qpos[sway])
-    arrived = int(np.nonzero(np.abs(setpoints - setpoints[-1]) > 1e-9)[0][-1]) + 1
-    window = offset[arrived:arrived + int(round(RESIDUAL_WINDOW_S / TIMESTEP_S))]
-    return crane.CaseResult(case, float(np.max(np.abs(window))), arrived * TIMESTEP_S,
-                            len(changes) - 1, changes, command, shaped, {})
+            return dict(applied[-1].channels)['trolley'][0].discrete
+        return None
+
+    first = schedules.node._plan_design.primary.discrete
+    return crane.run_case(case, duration_s, scenario, first, update)
 
 
 def cases(ablation: bool):

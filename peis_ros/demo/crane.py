@@ -43,7 +43,8 @@ from peis_ros.core.shapers import make_shaper, pei, zvd
 from peis_ros.core.streaming import StreamingShaper
 
 __all__ = ['main', 'MODEL', 'GRAVITY', 'TIMESTEP_S', 'Case', 'CaseResult', 'CraneError',
-           'simulate', 'measured_frequency', 'zero_crossing_frequency', 'profile', 'hoist_plan',
+           'simulate', 'run_case', 'ShaperUpdate', 'measured_frequency',
+           'zero_crossing_frequency', 'profile', 'hoist_plan',
            'standard_cases', 'format_table', 'load_mujoco', 'SHAPERS', 'L_START', 'L_END']
 
 PROG = 'peis_demo --crane'
@@ -231,51 +232,37 @@ def _planned_shaper(base: Callable, scenario: str, now_s: float, case: Case):
     return phase_spaced(base(omega_now), omega_now, omega, power), omega_now
 
 
-def simulate(case: Case, duration_s: float, shaper: str = 'pei2',
-             scenario: str = 'travelling', rate_hz: float = SCHEDULE_RATE_HZ,
-             dead_band_m: float = DEAD_BAND_M,
-             residual_window_s: float = RESIDUAL_WINDOW_S) -> CaseResult:
-    """Simulate one case of ``scenario`` for ``duration_s``; return what it measured."""
+# A schedule's update, run before every step: (step k, its time s, the measured hoist length
+# m) -> the shaper from this step on, or None to keep the one in force.
+ShaperUpdate = Callable[[int, float, float], Optional[DiscreteShaper]]
+
+
+def run_case(case: Case, duration_s: float, scenario: str, first: DiscreteShaper,
+             update: ShaperUpdate, residual_window_s: float = RESIDUAL_WINDOW_S) -> CaseResult:
+    """
+    Drive the crane through ``scenario`` for ``duration_s`` with ``case``'s shaped command.
+
+    The command is shaped by ``first``, then by each shaper ``update`` returns (bumpless
+    swaps); the trolley's servo follows the shaped setpoint (a velocity command integrated),
+    the hoist its profile. Returns the residual sway of the load over ``residual_window_s``
+    after the setpoint has arrived, and the trace (``t``, ``length``, ``offset``).
+    """
     mujoco = load_mujoco()
-    base = SHAPERS[shaper]
     steps = int(round(duration_s / TIMESTEP_S))
     t = np.arange(steps) * TIMESTEP_S
     velocity, lengths = profile(scenario, t)
-    position = np.cumsum(velocity) * TIMESTEP_S
-    command = velocity if case.channel == 'velocity' else position
+    command = velocity if case.channel == 'velocity' else np.cumsum(velocity) * TIMESTEP_S
     model, data = new_sim(L_START)
     hoist, sway = model.joint('hoist').qposadr[0], model.joint('sway').qposadr[0]
-    tuned = math.nan
-    if case.tuned_length is None and not case.schedule:
-        shaper_now = DiscreteShaper.identity(TIMESTEP_S)
-    else:
-        tuned = math.sqrt(GRAVITY / (case.tuned_length or L_START))
-        shaper_now = discretize(base(tuned), TIMESTEP_S)
-    streaming = StreamingShaper(shaper_now, TIMESTEP_S, initial=0.0)
-    schedule = Schedule('pendulum', gravity=GRAVITY)
-    changes = [(0, shaper_now)]
-    applied, next_update, span_s = L_START, 0.0, shaper_now.duration
-    shaped, setpoints = np.empty(steps), np.empty(steps)
-    offset, omegas = np.empty(steps), np.empty(steps)
+    streaming = StreamingShaper(first, TIMESTEP_S, initial=0.0)
+    changes = [(0, first)]
+    shaped, setpoints, offset = np.empty(steps), np.empty(steps), np.empty(steps)
     travelled = 0.0
     for k in range(steps):
-        if case.schedule and t[k] >= next_update - 1e-12:
-            next_update += 1.0 / rate_hz
-            new = None
-            if case.schedule == 'measured':
-                measured = float(data.qpos[hoist])
-                if abs(measured - applied) > dead_band_m:
-                    tuned = schedule.evaluate(measured).omega_n
-                    new, applied = discretize(base(tuned), TIMESTEP_S), measured
-            else:
-                # Redesign while the plan moves within the coming span (and once after).
-                ahead = hoist_plan(scenario, np.array([t[k], t[k] + span_s]))[0]
-                if abs(ahead[1] - ahead[0]) > 1e-12 or abs(ahead[0] - applied) > 1e-12:
-                    train, tuned = _planned_shaper(base, scenario, float(t[k]), case)
-                    new, applied = discretize(train, TIMESTEP_S), float(ahead[0])
-            if new is not None:
-                streaming.set_shaper(new)
-                changes.append((k, new))
+        new = update(k, float(t[k]), float(data.qpos[hoist]))
+        if new is not None:
+            streaming.set_shaper(new)
+            changes.append((k, new))
         shaped[k] = streaming.step(float(command[k]))
         if case.channel == 'position':
             setpoints[k] = shaped[k]
@@ -285,12 +272,50 @@ def simulate(case: Case, duration_s: float, shaper: str = 'pei2',
         data.ctrl[:] = [setpoints[k], lengths[k]]
         mujoco.mj_step(model, data)
         offset[k] = data.qpos[hoist] * math.sin(data.qpos[sway])
-        omegas[k] = tuned
     arrived = int(np.nonzero(np.abs(setpoints - setpoints[-1]) > 1e-9)[0][-1]) + 1
     window = offset[arrived:arrived + int(round(residual_window_s / TIMESTEP_S))]
-    trace = {'t': t, 'length': lengths, 'offset': offset, 'omega': omegas}
+    trace = {'t': t, 'length': lengths, 'offset': offset}
     return CaseResult(case, float(np.max(np.abs(window))), arrived * TIMESTEP_S,
                       len(changes) - 1, changes, command, shaped, trace)
+
+
+def simulate(case: Case, duration_s: float, shaper: str = 'pei2',
+             scenario: str = 'travelling', rate_hz: float = SCHEDULE_RATE_HZ,
+             dead_band_m: float = DEAD_BAND_M,
+             residual_window_s: float = RESIDUAL_WINDOW_S) -> CaseResult:
+    """Simulate one case of ``scenario`` for ``duration_s``; return what it measured."""
+    base = SHAPERS[shaper]
+    tuned = math.nan
+    if case.tuned_length is None and not case.schedule:
+        first = DiscreteShaper.identity(TIMESTEP_S)
+    else:
+        tuned = math.sqrt(GRAVITY / (case.tuned_length or L_START))
+        first = discretize(base(tuned), TIMESTEP_S)
+    schedule = Schedule('pendulum', gravity=GRAVITY)
+    omegas = np.empty(int(round(duration_s / TIMESTEP_S)))
+    applied, next_update, span_s = L_START, 0.0, first.duration
+
+    def update(k: int, t_s: float, measured: float) -> Optional[DiscreteShaper]:
+        nonlocal tuned, applied, next_update
+        new = None
+        if case.schedule and t_s >= next_update - 1e-12:
+            next_update += 1.0 / rate_hz
+            if case.schedule == 'measured':
+                if abs(measured - applied) > dead_band_m:
+                    tuned = schedule.evaluate(measured).omega_n
+                    new, applied = discretize(base(tuned), TIMESTEP_S), measured
+            else:
+                # Redesign while the plan moves within the coming span (and once after).
+                ahead = hoist_plan(scenario, np.array([t_s, t_s + span_s]))[0]
+                if abs(ahead[1] - ahead[0]) > 1e-12 or abs(ahead[0] - applied) > 1e-12:
+                    train, tuned = _planned_shaper(base, scenario, t_s, case)
+                    new, applied = discretize(train, TIMESTEP_S), float(ahead[0])
+        omegas[k] = tuned
+        return new
+
+    result = run_case(case, duration_s, scenario, first, update, residual_window_s)
+    result.trace['omega'] = omegas
+    return result
 
 
 def standard_cases(channel: str = 'velocity') -> List[Case]:
