@@ -20,9 +20,15 @@ import time
 SPIN = 'while True:\n    pass\n'
 
 
-def start_loops(count):
-    """Start ``count`` busy loops, each in a process group of its own; return the Popens."""
-    return [subprocess.Popen([sys.executable, '-c', SPIN], start_new_session=True)
+def start_loops(count, new_session=True):
+    """
+    Start ``count`` busy loops, each in a session of its own; return the Popens.
+
+    ``new_session=False`` keeps them in the caller's session: with Linux's autogroup the CPU is
+    shared between sessions first, so only loops in the same session compete with the caller's
+    processes thread for thread (as the processes of one ``make test`` or one launch do).
+    """
+    return [subprocess.Popen([sys.executable, '-c', SPIN], start_new_session=new_session)
             for _ in range(count)]
 
 
