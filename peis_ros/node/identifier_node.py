@@ -507,6 +507,15 @@ class IdentifierNode(Node):
         future = self._target.get_parameters(names)
         future.add_done_callback(lambda f: self._on_current(f, mode, names, started))
 
+    def _target_values(self, future, keys, names) -> Optional[dict]:
+        """Return the target's answer to a get of ``names`` as {key: value}; None on error."""
+        try:
+            return dict(zip(keys, (parameter_value_to_python(v)
+                                   for v in future.result().values), strict=True))
+        except Exception as error:
+            self._target_error(f'cannot read {names}: {error!r}')
+            return None
+
     def _target_error(self, message: str) -> None:
         self._retune_in_flight = False
         self._counts['target_errors'] += 1
@@ -514,11 +523,8 @@ class IdentifierNode(Node):
 
     def _on_axis_values(self, future, mode, names) -> None:
         """Got the target channel's lists (and node-wide values): read its joints if named."""
-        try:
-            values = dict(zip(names, (parameter_value_to_python(v)
-                                      for v in future.result().values), strict=True))
-        except Exception as error:
-            self._target_error(f'cannot read {names}: {error!r}')
+        values = self._target_values(future, names, names)
+        if values is None:
             return
         if not self._axis_target.by_name:
             self._decide_axis(mode, values, None)
@@ -685,11 +691,8 @@ class IdentifierNode(Node):
 
     def _decide_schedule(self, future, mode, at: float, names) -> None:
         """Got the target's table: decide (RetunePolicy, against its value at ``at``), set."""
-        try:
-            values = dict(zip(_SCHEDULE_TABLE, (parameter_value_to_python(v)
-                                                for v in future.result().values), strict=True))
-        except Exception as error:
-            self._target_error(f'cannot read {names}: {error!r}')
+        values = self._target_values(future, _SCHEDULE_TABLE, names)
+        if values is None:
             return
         name = self._schedule
         if values['law'] != 'table':
