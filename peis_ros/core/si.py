@@ -8,7 +8,8 @@ Imports numpy, scipy (the LPs, the root finders) and threadpoolctl (one BLAS thr
 
 1. For a fixed duration T, impulses on a time grid over [0, T]: minimizing the largest V over
    band samples is a linear program once ``|c| <= v`` is replaced by ``Re(c e^{j theta}) <= v``
-   for ``DIRECTIONS`` angles (it under-reads |c| by at most cos(pi / DIRECTIONS)).
+   for ``DIRECTIONS`` angles (it under-reads |c| by at most cos(pi / DIRECTIONS)). An LP
+   that takes more than _LP_MAX_ITERATIONS simplex iterations counts as no design there.
 2. A secant on T (from a rough duration guess) for a grid design whose LP optimum is near vtol
    (at most _LP_TRIES LPs).
 3. Exact refinement (:mod:`peis_ros.core.si_refine`): from the merged grid impulses, a trust-region
@@ -59,6 +60,14 @@ _CHECK_SAMPLES = 2001
 # (the refinement converges from there).
 _LP_TRIES = 6
 _LP_WINDOW = (0.75, 1.1)
+# Simplex iterations an LP may take: the designs need at most about 200 (0.72 per row in
+# 2,313 LPs of random SI designs), but on some nearly degenerate ones (vtol near 1e-5, when
+# a design is tightened for the rate) HiGHS has taken millions (90 s). An LP stopped there is
+# treated as no design at that duration. A count, not a time, keeps designs pure functions.
+_LP_MAX_ITERATIONS = 2000
+# Smallest LP optimum the search uses: an optimum of 0 (a grid long enough to cancel every
+# sample) is a valid design, but the search takes its logarithm.
+_LP_FLOOR = 1e-300
 _RTOL = 1e-6
 # LP directions of the fallback's polish (|c| under-read by at most 2 %).
 _POLISH_DIRECTIONS = 16
@@ -124,10 +133,10 @@ def _lp(zeta, duration, ratios, fractions=None, directions=DIRECTIONS):
     c[-1] = 1.0
     result = optimize.linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[1.0],
                               bounds=[(0.0, None)] * times.size + [(0.0, None)],
-                              method='highs')
+                              method='highs', options={'maxiter': _LP_MAX_ITERATIONS})
     if result.status != 0:
         return None
-    return float(result.x[-1]), result.x[:-1], times
+    return max(float(result.x[-1]), _LP_FLOOR), result.x[:-1], times
 
 
 def _merge_grid(amplitudes, times, threshold=1e-5):

@@ -270,6 +270,29 @@ def test_si_limits_are_clear_errors():
         auto.si_shaper(0.0, WN, 0.001, 0.7)
 
 
+@pytest.mark.parametrize('vtol', [2.5159412472721337e-05, 1.8869559354541003e-05])
+def test_si_at_a_tiny_vtol_designs_within_the_lp_iteration_cap(vtol, monkeypatch):
+    # Tolerances a rate check tightened to (si at 100 Hz, omega_n 22.5 rad/s, vtol 0.16 %):
+    # one LP of the search took HiGHS 4.8 million simplex iterations (92 s of CPU), and an LP
+    # optimum of 0 (a long grid cancels every sample) made the search's logarithm raise
+    # 'math domain error'. Now every LP stops at the cap and the design meets the band.
+    iterations = []
+    linprog = si.optimize.linprog
+
+    def counted(*args, **kwargs):
+        result = linprog(*args, **kwargs)
+        iterations.append(result.nit)
+        return result
+    monkeypatch.setattr(si.optimize, 'linprog', counted)
+    design = si.design_si(0.0, vtol, 0.8, 1.2)
+    assert max(iterations) <= si._LP_MAX_ITERATIONS
+    assert np.all(design.amplitudes > 0.0)
+    assert math.isclose(float(design.amplitudes.sum()), 1.0, rel_tol=1e-12)
+    ratios = np.linspace(0.8, 1.2, 4001)
+    assert float(np.max(si._vibration(design.amplitudes, design.times, 0.0, ratios))) <= \
+        vtol * (1.0 + 1e-6)
+
+
 # --- auto -----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize('zeta, u', [(0.0, 0.05), (0.05, 0.2), (0.1, 0.3), (0.05, 0.5)])
