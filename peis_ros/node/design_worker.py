@@ -16,8 +16,8 @@ on (:mod:`peis_ros.node.worker_start`), with one BLAS thread; it ignores SIGINT 
 signal to the node's process group is the node's to handle; the node ends the worker when it
 ends) and is killed by the kernel if the node dies. If the
 worker cannot be used (it died, it cannot start) or is starved (on a machine whose every core
-is busy an idle-priority process gets no CPU at all: it has had less than
-``STARVED_CPU_SHARE`` of the time it waited, after ``STARVED_AFTER_S``),
+is busy an idle-priority process gets no CPU at all, or a trickle of it: since the request,
+it has had less than ``STARVED_CPU_SHARE`` of a CPU, checked every ``STARVED_AFTER_S``),
 :meth:`DesignWorker.design` returns None and the caller designs in its own process, at the
 node's priority: a retune then costs the samples what a design costs, but it is never refused
 because the machine is busy. Until the requests so left are done, the worker is behind and the
@@ -46,11 +46,14 @@ __all__ = ['DesignWorker', 'DesignCache', 'DESIGN_TIMEOUT_S', 'DESIGN_CACHE_SIZE
 
 # Longest a design may take in the worker before the change is refused.
 DESIGN_TIMEOUT_S = 30.0
-# A design waited for this long (s) while the worker had less than this share of one CPU is
-# done by the caller instead: the worker is starved (SCHED_IDLE on a machine with no idle CPU),
-# not slow. A worker designing has the whole share of a core.
+# A design waited for this long (s) while the worker had less than this share of one CPU
+# since the request (checked again as long as it waits) is done by the caller instead: the
+# worker is starved (SCHED_IDLE on a machine with no idle CPU), not slow; a worker designing
+# has the whole share of a core. Counted since the request, not per window: a worker given
+# a trickle (10-20 %, seen with two test workers on two cores) would take the longest designs
+# (3.4 s of CPU) past the timeout.
 STARVED_AFTER_S = 0.5
-STARVED_CPU_SHARE = 0.1
+STARVED_CPU_SHARE = 0.25
 # Shaper designs (and refusals) a DesignCache keeps, for retunes back to earlier values.
 DESIGN_CACHE_SIZE = 32
 _SINGLE_THREADED = dict.fromkeys(('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'),
@@ -195,15 +198,16 @@ class DesignWorker:
         Return the worker's answer to ``future``; None if the worker is starved.
 
         Raises what the design raised, or concurrent.futures.TimeoutError after the timeout.
-        Starved: waited ``starved_after_s`` while the worker process had less than
-        ``STARVED_CPU_SHARE`` of a CPU (its CPU time from /proc; where that cannot be read, the
-        plain timeout). The request is left to finish in the worker unread (the worker stays,
-        for the next request): not cancelled, because a cancelled request still queued when
-        the worker is ended makes the pool's manager thread raise InvalidStateError
-        (CPython 3.11's ``terminate_broken`` sets an exception on every queued future).
+        Starved: at a multiple of ``starved_after_s`` the worker process has had less than
+        ``STARVED_CPU_SHARE`` of a CPU since the request was sent (its CPU time from /proc;
+        where that cannot be read, the plain timeout). The request is left to finish in the
+        worker unread (the worker stays, for the next request): not cancelled, because a
+        cancelled request still queued when the worker is ended makes the pool's manager
+        thread raise InvalidStateError (CPython 3.11's ``terminate_broken`` sets an exception
+        on every queued future).
         """
-        start = mark = time.monotonic()
-        cpu_then = self._worker_cpu_s()
+        start = time.monotonic()
+        cpu_start = self._worker_cpu_s()
         while True:
             left = self._timeout_s - (time.monotonic() - start)
             if left <= 0:
@@ -213,10 +217,9 @@ class DesignWorker:
             except concurrent.futures.TimeoutError:
                 pass
             now, cpu_now = time.monotonic(), self._worker_cpu_s()
-            if (cpu_then is not None and cpu_now is not None
-                    and cpu_now - cpu_then < STARVED_CPU_SHARE * (now - mark)):
+            if (cpu_start is not None and cpu_now is not None
+                    and cpu_now - cpu_start < STARVED_CPU_SHARE * (now - start)):
                 return None
-            mark, cpu_then = now, cpu_now
 
     def _worker_cpu_s(self) -> Optional[float]:
         """Return the CPU time (s) the worker process has used; None if it cannot be read."""

@@ -105,12 +105,28 @@ def _answered_after(delay_s, worker_cpu_s):
         timer.cancel()
 
 
+def _cpu_at_share(share, first_s=0.0):
+    """Return a worker CPU clock (s) that runs at ``share`` of a CPU after ``first_s`` at 1."""
+    start = time.monotonic()
+
+    def cpu_s():
+        elapsed = time.monotonic() - start
+        return min(elapsed, first_s) + share * max(elapsed - first_s, 0.0)
+    return cpu_s
+
+
 def test_a_slow_design_is_not_a_starved_one():
     # A worker on the CPU the whole time is waited for, window after window.
     assert _answered_after(0.5, time.monotonic) == 'answer'
-    # One with no CPU in a window is starved; where its CPU cannot be read, the timeout holds.
+    # One with no CPU is starved; where its CPU cannot be read, the timeout holds.
     assert _answered_after(0.5, lambda: 1.0) is None
     assert _answered_after(0.5, lambda: None) == 'answer'
+    # The share counts since the request, not per window: a trickle of 15 % (above the 10 %
+    # a per-window rule allowed) is starved, and so is a worker that had a core for 0.15 s
+    # and then none; 40 % is only slow.
+    assert _answered_after(0.5, _cpu_at_share(0.15)) is None
+    assert _answered_after(1.0, _cpu_at_share(0.0, first_s=0.15)) is None
+    assert _answered_after(0.5, _cpu_at_share(0.4)) == 'answer'
 
 
 def test_the_worker_is_idle_priority_before_it_imports_the_designs():

@@ -26,6 +26,7 @@ from peis_ros.config.plan import build_shaper, ShaperConfig
 from peis_ros.config.schema import ConfigError
 from peis_ros.core.rated import design_for_rate
 from peis_ros.core.shapers import SHAPER_NAMES
+from peis_ros.node.design_worker import DESIGN_TIMEOUT_S
 import pytest
 from rclpy.parameter import Parameter, parameter_value_to_python
 from ros_helpers import ChannelDriver, oracle, oracle_shaper, running_node
@@ -206,10 +207,14 @@ def _check_train(node, parameters):
 def test_random_parameter_sets(node, case):
     pairs, atomic = case
     parameters = _parameter_objects(pairs)
+    # The node answers each design within its timeout (then refuses it); set one by one, each
+    # parameter can be a design. Correctness is checked here, the time in bench/bench_load.py.
     if atomic:
-        results = [node.graph.call(node.client.set_parameters_atomically(parameters)).result]
+        results = [node.graph.call(node.client.set_parameters_atomically(parameters),
+                                   DESIGN_TIMEOUT_S + 10.0).result]
     else:
-        results = list(node.graph.call(node.client.set_parameters(parameters)).results)
+        results = list(node.graph.call(node.client.set_parameters(parameters),
+                                       len(parameters) * DESIGN_TIMEOUT_S + 10.0).results)
         assert len(results) == len(parameters)
     assert node.process.running(), f'the node died on {pairs}:\n{node.process.output()}'
     for result in results:
