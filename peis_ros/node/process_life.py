@@ -19,27 +19,30 @@ So this module, which imports only the standard library, takes SIGINT and SIGTER
   design worker and parameter thread and ``main`` returns 0. This handler does nothing more
   then, so a second or third signal during that shutdown is absorbed instead of raising in
   the middle of it;
-- while :func:`peis_ros.node.spinning.spin` has rclpy's handlers out (the events executor's
-  first pass registers the node's entities), this handler holds a signal for spin to raise
-  again afterwards.
+- this handler notes every signal once ROS has started (:func:`signals_received`): where
+  :func:`peis_ros.node.spinning.add_node_signals_held` takes rclpy's handlers out for a while
+  (the events executor's first pass registers the node's entities), a signal rclpy did not act
+  on is raised again afterwards, whether it came while they were out or just before (rclpy's
+  thread, which ends with them, may not have acted on it yet).
 """
 
 import os
 import signal
 
-__all__ = ['take_signals', 'ros_started', 'signals_taken', 'hold_signals', 'release_signals',
+__all__ = ['take_signals', 'ros_started', 'signals_taken', 'signals_received',
            'ignore_signals_to_the_end', 'STOP_SIGNALS']
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_state = {'ros_started': False, 'installed': False, 'held': None}
+# received: the signal numbers seen since ros_started, each once, in order.
+_state = {'ros_started': False, 'installed': False, 'received': {}}
 
 
 def _on_signal(signum, frame) -> None:
     if not _state['ros_started']:
         os._exit(0)
-    if _state['held'] is not None:
-        _state['held'].append(signum)
-    # rclpy's handler has already shut the context down; the node ends from there.
+    _state['received'][signum] = None
+    # rclpy's handler, when installed, has already asked its thread to shut the context down;
+    # the node ends from there.
 
 
 def take_signals() -> None:
@@ -61,15 +64,9 @@ def signals_taken() -> bool:
     return all(signal.getsignal(signum) is _on_signal for signum in STOP_SIGNALS)
 
 
-def hold_signals() -> None:
-    """Note every SIGINT and SIGTERM from now on, for release_signals (spinning.spin)."""
-    _state['held'] = []
-
-
-def release_signals() -> list:
-    """Stop noting signals; return those noted since hold_signals (each number once)."""
-    held, _state['held'] = _state['held'] or [], None
-    return list(dict.fromkeys(held))
+def signals_received() -> list:
+    """Return the signal numbers this handler has seen since ros_started, each once."""
+    return list(_state['received'])
 
 
 def ignore_signals_to_the_end() -> None:

@@ -114,19 +114,19 @@ def add_node_signals_held(executor, node: Node) -> None:
     were registered but before the executor records them: its shutdown() then leaves their
     callbacks behind and its destruction aborts the process ("Destroying callback manager
     with callbacks remaining", exit -6; docs/reliability.md). So, in a process whose Python
-    handlers are process_life's, rclpy's handlers are taken out for that pass (uninstalling
+    handlers are process_life's, rclpy's handlers are taken out for that pass. Uninstalling
     them ends rclpy's thread: no shutdown comes from it afterwards, and a signal it had not
-    acted on yet is dropped), a SIGINT or SIGTERM from just before that on is held by
-    process_life's handler (rclpy calls it after its own), and once rclpy's handlers are back
-    it is raised again: rclpy then ends the spin as for any signal. Elsewhere the node is
-    added as it is. Used by spin and by the parameter thread's executor (parameter_host),
-    before that thread starts.
+    acted on yet is dropped, also one that came before the uninstall (its thread woken but not
+    yet run: on a loaded machine, milliseconds). process_life's handler, which rclpy calls
+    after its own, notes every signal; once rclpy's handlers are back, if the context is
+    still up, the signals noted so far are raised again: rclpy then ends the spin as for any
+    signal. Elsewhere the node is added as it is. Used by spin and by the parameter thread's
+    executor (parameter_host), before that thread starts.
     """
     options = get_current_signal_handlers_options()
     if options != SignalHandlerOptions.ALL or not process_life.signals_taken():
         executor.add_node(node)
         return
-    process_life.hold_signals()
     try:
         uninstall_signal_handlers()
         try:
@@ -137,5 +137,7 @@ def add_node_signals_held(executor, node: Node) -> None:
         finally:
             install_signal_handlers(options)
     finally:
-        for number in process_life.release_signals():
-            signal.raise_signal(number)
+        # Up means that no signal noted so far was acted on (rclpy shuts every context down).
+        if node.context.ok():
+            for number in process_life.signals_received():
+                signal.raise_signal(number)

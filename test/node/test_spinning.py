@@ -7,7 +7,8 @@ a release fixes it). Checked here for both executors: spinning.spin never calls 
 EventsExecutor's ``spin()``, runs timers (on the steady clock and on simulated time from
 /clock, through a jump back), subscriptions and services, and returns when the context shuts
 down; and a signal while the events executor registers a node's entities ends the process
-cleanly (it used to abort it).
+cleanly (it used to abort it), as does one that rclpy's thread dropped just before (it was
+lost: the node spun on).
 """
 
 import os
@@ -281,7 +282,7 @@ def test_a_signal_while_the_parameter_services_are_registered_ends_the_node_clea
 
 # A SIGTERM just before spin takes rclpy's handlers out: rclpy's thread may not act on it
 # any more (uninstalling ends it), so shaper_main's handler, which rclpy calls after its own,
-# must hold it too; lost, the node would spin on.
+# must note it too; lost, the node would spin on.
 SIGNAL_BEFORE_THE_HANDLERS_GO = """
 import os, signal, sys
 import rclpy
@@ -311,5 +312,59 @@ def test_a_signal_just_before_the_registration_still_ends_the_node(ros_domain_id
     """SIGTERM as rclpy's handlers are taken out: held as well, the node ends (exit 0)."""
     done, output = _run_script(tmp_path / 'signal_before_uninstall.py',
                                SIGNAL_BEFORE_THE_HANDLERS_GO)
+    assert done.returncode == 0, output
+    assert 'exit 0; ok at the end False' in done.stdout, output
+
+
+# A SIGINT whose Python handler (process_life's) ran before spin's first pass, but which
+# rclpy's thread never acted on: woken by rclpy's handler, it had not run yet when the pass
+# took the handlers out, which ended it (on a loaded machine its wake-up can take longer than
+# the main thread's way there). Forced here: the executor's factory, which spin calls just
+# before that pass, raises the signal with rclpy's handlers out. It was lost: the node spun
+# on, as peis_shaper did once in test_node_signals' running_int_int under load.
+SIGNAL_RCLPY_DROPPED = """
+import os, signal, sys, threading
+import rclpy
+import rclpy.experimental
+from rclpy.signals import get_current_signal_handlers_options, install_signal_handlers
+from rclpy.signals import uninstall_signal_handlers
+from std_msgs.msg import Float64
+from peis_ros.node import spinning
+
+events_executor = rclpy.experimental.EventsExecutor
+
+def executor_after_a_dropped_signal(*, context):
+    options = get_current_signal_handlers_options()
+    uninstall_signal_handlers()
+    signal.raise_signal(signal.SIGINT)
+    install_signal_handlers(options)
+    print(f'signalled; context ok {context.ok()}', flush=True)
+    watchdog = threading.Timer(20.0, still_spinning)
+    watchdog.daemon = True
+    watchdog.start()
+    return events_executor(context=context)
+
+def build():
+    node = rclpy.create_node('signal_rclpy_dropped')
+    node.create_publisher(Float64, 'out', 10)
+    rclpy.experimental.EventsExecutor = executor_after_a_dropped_signal
+    return node
+
+def still_spinning():
+    print('still spinning 20 s after the signal', flush=True)
+    os._exit(3)
+
+code = spinning.run_node('signal_rclpy_dropped', build,
+                         lambda node: spinning.spin(node, 'events'))
+print(f'exit {code}; ok at the end {rclpy.ok()}', flush=True)
+sys.exit(code)
+"""
+
+
+def test_a_signal_rclpy_dropped_before_the_registration_still_ends_the_node(ros_domain_id,
+                                                                            tmp_path):
+    """SIGINT seen by process_life, not acted on by rclpy, before spin: the node ends (exit 0)."""
+    done, output = _run_script(tmp_path / 'signal_rclpy_dropped.py', SIGNAL_RCLPY_DROPPED)
+    assert 'signalled; context ok True' in done.stdout, output
     assert done.returncode == 0, output
     assert 'exit 0; ok at the end False' in done.stdout, output
