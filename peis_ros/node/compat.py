@@ -8,6 +8,7 @@ design worker imports this module (for :func:`pool_processes`) and must not impo
 """
 
 import concurrent.futures
+import sys
 from typing import Callable, List
 
 __all__ = ['pool_processes', 'shut_down_pool', 'guard_clock_subscription',
@@ -93,12 +94,44 @@ def new_single_threaded_executor(context):
     Works around: a signal during the executor's ``__init__`` (the context shut down under
     it) leaves an object whose ``__del__`` reads ``_sigint_gc``, which ``__init__`` had not
     set yet: an AttributeError traceback at exit. The attribute is set before ``__init__``.
+
+    Works around, too: a context shut down after ``__init__`` made its first guard condition
+    but before its SignalHandlerGuardCondition leaves that one half built (GuardCondition's
+    ``__init__`` raised before it set the handle); its ``__del__`` then fails on the missing
+    handle and Python prints ``Exception ignored in`` with an AttributeError traceback, at the
+    end asked for (peis_identifier, SIGINT just after start). When ``__init__`` fails, that
+    one report (:func:`_drop_half_built_guard_condition_reports`) is dropped from then on.
     """
     from rclpy.executors import SingleThreadedExecutor
     executor = SingleThreadedExecutor.__new__(SingleThreadedExecutor)
     executor._sigint_gc = None
-    executor.__init__(context=context)
+    try:
+        executor.__init__(context=context)
+    except Exception:
+        _drop_half_built_guard_condition_reports()
+        raise
     return executor
+
+
+def _drop_half_built_guard_condition_reports() -> None:
+    """
+    Make ``sys.unraisablehook`` drop a half-built SignalHandlerGuardCondition's ``__del__``.
+
+    Only that report (the AttributeError on its missing ``_GuardCondition__gc`` handle): every
+    other unraisable exception goes to the hook installed before. Idempotent.
+    """
+    previous = sys.unraisablehook
+    if getattr(previous, 'drops_half_built_guard_conditions', False):
+        return
+
+    def hook(unraisable):
+        if not (isinstance(unraisable.exc_value, AttributeError)
+                and getattr(unraisable.object, '__qualname__', '')
+                == 'SignalHandlerGuardCondition.__del__'
+                and '_GuardCondition__gc' in str(unraisable.exc_value)):
+            previous(unraisable)
+    hook.drops_half_built_guard_conditions = True
+    sys.unraisablehook = hook
 
 
 def spin_events_once(executor, timeout_sec: float = EVENTS_SPIN_TIMEOUT_S) -> None:

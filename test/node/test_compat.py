@@ -109,6 +109,59 @@ def test_new_single_threaded_executor_works(context):
     executor.shutdown()
 
 
+# The context shut down between the executor's first guard condition and its
+# SignalHandlerGuardCondition (a signal at that moment: rclpy's thread shuts it down), forced
+# by the steady Clock the executor makes between the two.
+_HALF_BUILT = textwrap.dedent("""
+    import gc, sys
+    import rclpy
+    import rclpy.executors
+    from peis_ros.node import compat
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    clock = rclpy.executors.Clock
+
+    def clock_after_shutdown(**kwargs):
+        rclpy.shutdown(context=context)
+        return clock(**kwargs)
+    rclpy.executors.Clock = clock_after_shutdown
+
+    class Unrelated:
+        def __del__(self):
+            raise RuntimeError('an unrelated report')
+    try:
+        {make}
+    except Exception as error:
+        print('raised', type(error).__name__, flush=True)
+    gc.collect()
+    Unrelated()
+    gc.collect()
+""")
+
+
+def test_a_half_built_sigint_guard_condition_still_reports_its_del():
+    """Its __del__ still prints 'Exception ignored' (new_single_threaded_executor drops it)."""
+    done = subprocess.run(
+        [sys.executable, '-c', _HALF_BUILT.format(
+            make='rclpy.executors.SingleThreadedExecutor(context=context)')],
+        capture_output=True, text=True, timeout=60)
+    assert 'raised RCLError' in done.stdout, done.stderr
+    assert 'SignalHandlerGuardCondition.__del__' in done.stderr and \
+        '_GuardCondition__gc' in done.stderr, \
+        ('a half-built SignalHandlerGuardCondition is collected quietly now: '
+         'compat._drop_half_built_guard_condition_reports can go')
+
+
+def test_new_single_threaded_executor_drops_only_the_half_built_report():
+    done = subprocess.run(
+        [sys.executable, '-c', _HALF_BUILT.format(
+            make='compat.new_single_threaded_executor(context)')],
+        capture_output=True, text=True, timeout=60)
+    assert 'raised RCLError' in done.stdout, done.stderr
+    assert 'SignalHandlerGuardCondition' not in done.stderr, done.stderr
+    assert 'an unrelated report' in done.stderr, done.stderr
+
+
 def test_parameter_service_uses_only_get_name_and_create_service():
     """The parameter service builds on ``get_name`` and ``create_service`` only."""
     class Minimal:
