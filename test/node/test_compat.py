@@ -139,27 +139,27 @@ _HALF_BUILT = textwrap.dedent("""
 """)
 
 
+def _stderr_of_a_half_built_executor(make):
+    """Run _HALF_BUILT with ``make`` (the executor's construction); return its stderr."""
+    done = subprocess.run([sys.executable, '-c', _HALF_BUILT.format(make=make)],
+                          capture_output=True, text=True, timeout=60)
+    assert 'raised RCLError' in done.stdout, done.stderr
+    return done.stderr
+
+
 def test_a_half_built_sigint_guard_condition_still_reports_its_del():
     """Its __del__ still prints 'Exception ignored' (new_single_threaded_executor drops it)."""
-    done = subprocess.run(
-        [sys.executable, '-c', _HALF_BUILT.format(
-            make='rclpy.executors.SingleThreadedExecutor(context=context)')],
-        capture_output=True, text=True, timeout=60)
-    assert 'raised RCLError' in done.stdout, done.stderr
-    assert 'SignalHandlerGuardCondition.__del__' in done.stderr and \
-        '_GuardCondition__gc' in done.stderr, \
+    stderr = _stderr_of_a_half_built_executor(
+        'rclpy.executors.SingleThreadedExecutor(context=context)')
+    assert 'SignalHandlerGuardCondition.__del__' in stderr and '_GuardCondition__gc' in stderr, \
         ('a half-built SignalHandlerGuardCondition is collected quietly now: '
          'compat._drop_half_built_guard_condition_reports can go')
 
 
 def test_new_single_threaded_executor_drops_only_the_half_built_report():
-    done = subprocess.run(
-        [sys.executable, '-c', _HALF_BUILT.format(
-            make='compat.new_single_threaded_executor(context)')],
-        capture_output=True, text=True, timeout=60)
-    assert 'raised RCLError' in done.stdout, done.stderr
-    assert 'SignalHandlerGuardCondition' not in done.stderr, done.stderr
-    assert 'an unrelated report' in done.stderr, done.stderr
+    stderr = _stderr_of_a_half_built_executor('compat.new_single_threaded_executor(context)')
+    assert 'SignalHandlerGuardCondition' not in stderr, stderr
+    assert 'an unrelated report' in stderr, stderr
 
 
 def test_parameter_service_uses_only_get_name_and_create_service():
