@@ -27,7 +27,8 @@ Issue 25. Three sections (``--only`` picks some):
   'none' <= 2 ms of node CPU and <= 0.5 missed ticks per call; 'fresh' <= 1 missed tick.
   ``--passthrough-params`` adds bench/passthrough_node.py (a plain rclpy node with one
   declared parameter) for no calls, 'read' and 'none': what rclpy's parameter services cost a
-  1 kHz timer in any rclpy node, the floor of the 'none' target.
+  1 kHz timer in any rclpy node, the floor of the 'none' target. ``--passthrough-tick-work-us``
+  adds it burning more CPU per tick (the shaper's ticks cost about 55 us more).
 
 - crossfade (no ROS): the thread CPU of a StreamingShaper step (6 axes, PEI-IS2 at 1 kHz)
   in the 100 steps after each of ten swaps 100 steps apart: what the sample thread pays for
@@ -152,13 +153,14 @@ def cpu_by_group(before, after, pid):
 # Targets.
 
 def make_target(kind, domain_id, mode, executor, prefix, root=None, input_type=None,
-                depth=10, env=None, extra_parameters=0):
+                depth=10, env=None, extra_parameters=0, tick_work_us=0.0):
     """Return a shaper (under traced_shaper.py: named threads) or passthrough target."""
     type_name = input_type or 'float64_multi_array'
     if kind == 'passthrough':
         return Target('passthrough', domain_id, passthrough_args(prefix), passthrough_options(
             mode, RATE_HZ, type_name=type_name, qos_depth=depth) + [
-                '--executor', executor, '--extra-parameters', str(extra_parameters)])
+                '--executor', executor, '--extra-parameters', str(extra_parameters),
+                '--tick-work-us', repr(tick_work_us)])
     Target.trace = True  # traced_shaper.py: its threads named; spans only with BENCH_TRACE
     try:
         target = Target('shaper', domain_id, shaper_args(
@@ -320,12 +322,14 @@ def params_trial(driver, domain_id, calls, seconds, executor, root=None, label=N
     """One 1 kHz timer run with a call of ``calls`` every 100 ms (None: no calls)."""
     passthrough = (label or '').startswith(PASSTHROUGH_LABEL)
     extra_parameters = int((env or {}).get('BENCH_EXTRA_PARAMETERS', 0))
+    tick_work_us = float((env or {}).get('BENCH_TICK_WORK_US', 0.0))
     prefix = f'/pc_{"p" if passthrough else "b" if root else "t"}'
     trace_path = None
     with contextlib.ExitStack() as stack:
         target = make_target('passthrough' if passthrough else 'shaper', domain_id, 'timer',
                              executor, prefix, root, input_type='twist_stamped', depth=100,
-                             env=env, extra_parameters=extra_parameters)
+                             env=env, extra_parameters=extra_parameters,
+                             tick_work_us=tick_work_us)
         if Target.profile and not passthrough:
             handle, trace_path = tempfile.mkstemp(prefix='bench_load_trace_', suffix='.json')
             os.close(handle)
@@ -698,6 +702,9 @@ def main():
                         'design nothing: the floor of a parameter call in rclpy')
     parser.add_argument('--passthrough-extra-parameters', type=int, nargs='+', metavar='N',
                         help='params: also the passthrough with N more declared parameters')
+    parser.add_argument('--passthrough-tick-work-us', type=float, nargs='+', metavar='US',
+                        help='params: also the passthrough burning US of CPU per tick (the '
+                             "shaper's tick costs about 55 us more than the passthrough's)")
     parser.add_argument('--parameter-nice-variant', type=int, nargs='+', metavar='NICE',
                         help='also this tree with its parameter thread at each niceness')
     parser.add_argument('--inline-parameters-variant', action='store_true',
@@ -738,6 +745,9 @@ def main():
         for extra in args.passthrough_extra_parameters or ():
             nodes.append((None, f'{PASSTHROUGH_LABEL}, {extra} more parameters',
                           {'BENCH_EXTRA_PARAMETERS': str(extra)}))
+        for work_us in args.passthrough_tick_work_us or ():
+            nodes.append((None, f'{PASSTHROUGH_LABEL}, {work_us:g} us more per tick',
+                          {'BENCH_TICK_WORK_US': repr(work_us)}))
         for nice in args.parameter_nice_variant or ():
             nodes.append((None, f'shaper, parameter thread nice {nice}',
                           {'BENCH_PARAMETER_NICE': str(nice)}))

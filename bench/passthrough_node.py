@@ -14,8 +14,8 @@ of the timer's grid without a tick, on the steady clock).
 does) instead of rclpy.spin's single-threaded executor.
 
 Usage: python bench/passthrough_node.py [--mode timer|message] [--rate-hz HZ]
-       [--type float64_multi_array|twist_stamped] [--qos-depth N]
-       [--executor single_threaded|events] [--ros-args ...]
+       [--type float64_multi_array|twist_stamped] [--qos-depth N] [--extra-parameters N]
+       [--tick-work-us US] [--executor single_threaded|events] [--ros-args ...]
 """
 
 import argparse
@@ -37,7 +37,7 @@ class PassthroughNode(Node):
     """Subscribe to ``setpoint``, republish on ``setpoint_shaped`` (at once or on a timer)."""
 
     def __init__(self, mode: str, rate_hz: float, type_name: str, qos_depth: int,
-                 extra_parameters: int = 0):
+                 extra_parameters: int = 0, tick_work_us: float = 0.0):
         super().__init__('passthrough')
         qos = QoSProfile(depth=qos_depth, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE)
@@ -54,6 +54,10 @@ class PassthroughNode(Node):
         # declared parameter from the rest (bench_load.py --passthrough-extra-parameters).
         for index in range(extra_parameters):
             self.declare_parameter(f'extra_{index:02d}', float(index))
+        # --tick-work-us: CPU (Python, GIL held) burnt per tick, to give this node's ticks the
+        # cost of the shaper's (bench_load.py --passthrough-tick-work-us): does a call cost a
+        # timer more ticks when each tick leaves it less slack?
+        self._tick_work_ns = round(1e3 * tick_work_us)
         self._latest = None
         self.received = 0
         self.published = 0
@@ -82,6 +86,10 @@ class PassthroughNode(Node):
         self.missed_ticks = max(
             round((now_ns - self._first_tick_ns) / self._period_ns) - self.ticks, 0)
         self.ticks += 1
+        if self._tick_work_ns:
+            end_ns = time.thread_time_ns() + self._tick_work_ns
+            while time.thread_time_ns() < end_ns:
+                pass
         if self._latest is not None:
             if self._stamped:
                 self._latest.header.stamp = now.to_msg()
@@ -108,6 +116,8 @@ def main(argv=None) -> int:
     parser.add_argument('--qos-depth', type=int, default=10)
     parser.add_argument('--extra-parameters', type=int, default=0,
                         help='declare this many more (unused) double parameters')
+    parser.add_argument('--tick-work-us', type=float, default=0.0,
+                        help='burn this much CPU (us, Python) in each timer tick')
     parser.add_argument('--executor', choices=('single_threaded', 'events'),
                         default='single_threaded')
     args = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
@@ -115,7 +125,7 @@ def main(argv=None) -> int:
     node = None
     try:
         node = PassthroughNode(args.mode, args.rate_hz, args.type, args.qos_depth,
-                               args.extra_parameters)
+                               args.extra_parameters, args.tick_work_us)
         if args.executor == 'events':
             from rclpy.experimental import EventsExecutor
             executor = EventsExecutor()
