@@ -16,6 +16,7 @@ where the ros2 CLI and launch are not installed.
 
 import os
 import signal
+import subprocess
 import time
 
 import numpy as np
@@ -114,6 +115,45 @@ def test_launch_each_config_with_namespace_and_name_then_ctrl_c(
     assert 'sets nothing' not in output, output
 
 
+def _group_processes(pgid):
+    """Return [(pid, command line)] of the live processes in process group ``pgid``."""
+    found = []
+    for entry in os.listdir('/proc'):
+        try:
+            with open(f'/proc/{entry}/stat', 'rb') as stat:
+                fields = stat.read().rsplit(b')', 1)[1].split()
+            with open(f'/proc/{entry}/cmdline', 'rb') as cmdline:
+                command = cmdline.read().replace(b'\0', b' ').decode(errors='replace').strip()
+        except (OSError, ValueError):
+            continue
+        # pgrp: field 5 of proc(5), the third after the command.
+        if int(fields[2]) == pgid and fields[0] != b'Z':
+            found.append((int(entry), command))
+    return found
+
+
+def _wait_or_report(launch, timeout_s):
+    """
+    Return the launch's exit code; fail with what still runs and where, if it does not end.
+
+    On a timeout every process left in the group gets SIGABRT: with PYTHONFAULTHANDLER set
+    (the test's environment), each Python process prints every thread's stack into the
+    launch's output first, so an intermittent hang says where it hangs.
+    """
+    try:
+        return launch.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        alive = _group_processes(launch.process.pid)
+        for pid, _ in alive:
+            try:
+                os.kill(pid, signal.SIGABRT)
+            except ProcessLookupError:
+                pass
+        time.sleep(3.0)
+        pytest.fail(f'still running {timeout_s:g} s after the signals; left in its group: '
+                    f'{alive}\n{launch.output()}')
+
+
 class AdaptiveLaunch(NodeProcess):
     """``ros2 launch peis_ros peis_adaptive.launch.py arguments`` in its own process group."""
 
@@ -126,7 +166,7 @@ class AdaptiveLaunch(NodeProcess):
 def test_adaptive_launch_runs_the_identifier_config_and_a_double_ctrl_c_ends_it_cleanly(
         colcon_install, ros_domain_id):
     """Both nodes start on their configs; Ctrl-C twice 0.3 s apart (issue 26): exit 0."""
-    env = workspace_env(colcon_install, ros_domain_id)
+    env = dict(workspace_env(colcon_install, ros_domain_id), PYTHONFAULTHANDLER='1')
     with AdaptiveLaunch(ros_domain_id, ['namespace:=cell_2'], env) as launch:
         wait_for_output(launch, 'shaping ', timeout=60.0)
         wait_for_output(launch, 'identifying ', timeout=60.0)
@@ -141,7 +181,7 @@ def test_adaptive_launch_runs_the_identifier_config_and_a_double_ctrl_c_ends_it_
         for _ in range(2):
             os.killpg(launch.process.pid, signal.SIGINT)
             time.sleep(0.3)
-        code = launch.wait(30.0)
+        code = _wait_or_report(launch, 30.0)
         output = launch.output()
     # When both nodes have ended within the 0.3 s, launch itself may be past its own signal
     # handling when the second SIGINT lands and die of it (-2, launch's exit, not a node's):
