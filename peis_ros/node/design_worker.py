@@ -50,8 +50,8 @@ DESIGN_TIMEOUT_S = 30.0
 # since the request (checked again as long as it waits) is done by the caller instead: the
 # worker is starved (SCHED_IDLE on a machine with no idle CPU), not slow; a worker designing
 # has the whole share of a core. Counted since the request, not per window: a worker given
-# a trickle (10-20 %, seen with two test workers on two cores) would take the longest designs
-# (3.4 s of CPU) past the timeout.
+# a trickle just above a per-window bound passes every window, and at that share a design
+# of a few seconds of CPU runs past the timeout.
 STARVED_AFTER_S = 0.5
 STARVED_CPU_SHARE = 0.25
 # Shaper designs (and refusals) a DesignCache keeps, for retunes back to earlier values.
