@@ -77,6 +77,8 @@ def _step_response(parameters, start, target, samples):
 
 
 CRANE_START_S = 1000  # simulated time (s) the crane test's /clock starts at
+RATE_WINDOWS = 5  # report windows the settled rate check may take to see the timer keep up
+MISSED_SHARE = 0.4  # of the slots: a timer at half the rate misses 0.5 in every window
 
 
 @pytest.fixture(scope='class')
@@ -193,8 +195,10 @@ class TestDefaultConfigTimerMode:
         Counted by the node between two /diagnostics reports, timed by their stamps (the node's
         clock), so a loaded machine's late deliveries cannot blur the count: every tick
         published, and the ticks with those the node reports missed fill the interval at
-        100 Hz. Missed ticks are load, up to a bound: a node that misses half its ticks (a
-        timer at half the rate, say) fails.
+        100 Hz. Missed ticks are load, up to a bound: a node that misses more than
+        ``MISSED_SHARE`` of its ticks in every one of ``RATE_WINDOWS`` windows (a timer at half
+        the rate, say) fails. One window
+        is not enough: CI once saw a loaded two-worker run miss 115 ticks of 203 in one.
         """
         graph = node['graph']
 
@@ -208,15 +212,25 @@ class TestDefaultConfigTimerMode:
                     int(shaper['missed_ticks']), int(channel['published']))
 
         count = len(node['outputs'])
-        start_s, ticks_0, missed_0, published_0 = report(len(node['diagnostics']))
-        end_s, ticks_1, missed_1, published_1 = report(len(node['diagnostics']) + 1)
-        ticks, missed = ticks_1 - ticks_0, missed_1 - missed_0
-        slots = 100.0 * (end_s - start_s)
-        assert slots > 150.0  # two report periods
-        # Each count is read when its report is made: a tick may fall between two reads.
-        assert abs((published_1 - published_0) - ticks) <= 1, (published_1 - published_0, ticks)
-        assert abs(ticks + missed - slots) <= 3.0, (ticks, missed, slots)
-        assert missed <= 0.5 * slots, (missed, slots)
+        windows = []
+        end = report(len(node['diagnostics']))
+        for _ in range(RATE_WINDOWS):
+            (start_s, ticks_0, missed_0, published_0) = end
+            end = report(len(node['diagnostics']) + 1)
+            end_s, ticks_1, missed_1, published_1 = end
+            ticks, missed = ticks_1 - ticks_0, missed_1 - missed_0
+            slots = 100.0 * (end_s - start_s)
+            assert slots > 150.0  # two report periods
+            # Each count is read when its report is made: a tick may fall between two reads.
+            assert abs((published_1 - published_0) - ticks) <= 1, (
+                published_1 - published_0, ticks)
+            assert abs(ticks + missed - slots) <= 3.0, (ticks, missed, slots)
+            windows.append((missed, slots))
+            if missed <= MISSED_SHARE * slots:
+                break
+        else:
+            pytest.fail(f'over {MISSED_SHARE:.0%} of the ticks missed in each window '
+                        f'(missed, slots): {windows}')
         assert len(node['outputs']) > count
         np.testing.assert_array_equal(node['outputs'][-1].data, node['start'])
 
