@@ -21,7 +21,8 @@ Issue 25. Three sections (``--only`` picks some):
   'fresh': a new omega_n every call, PEI-IS2 (retimed from the design at another omega_n
   since the node's cache rescales; before, a design in the worker); 'zeta': a new zeta every
   call, a design in the worker): per call, the missed
-  ticks (the node's count) and the CPU time of every thread of the node's process over the
+  ticks (the node's count; over the rounds, and each round's with the standard error of the
+  mean) and the CPU time of every thread of the node's process over the
   run without calls (from /proc/<pid>/task: the sample thread, the parameter thread, the
   executors' timer threads, Fast DDS's threads by name) and of the design worker. Targets:
   'none' <= 2 ms of node CPU and <= 0.5 missed ticks per call; 'fresh' <= 1 missed tick.
@@ -564,9 +565,10 @@ def params_table(rows):
     """Return the Markdown lines: per node and kind, the excess per call over no calls."""
     groups = sorted({g for row in rows for g in row['cpu_s']})
     lines = ['| node | calls | runs | calls sent / answered | round trip p50 / max (ms) | '
-             'missed ticks per call over no calls | node CPU per call (ms) | '
+             'missed ticks per call over no calls | by round (standard error) | '
+             'node CPU per call (ms) | '
              + ' | '.join(f'{g} (ms)' for g in groups) + ' | design worker (ms) | load |',
-             '|---|---|---:|---|---|---:|---:|' + '---:|' * len(groups) + '---:|---:|']
+             '|---|---|---:|---|---|---:|---|---:|' + '---:|' * len(groups) + '---:|---:|']
     for label in dict.fromkeys(row['kind'] for row in rows):
         quiet = {row['round']: row for row in rows if row['kind'] == label
                  and row['calls'] == '-'}
@@ -582,23 +584,32 @@ def params_table(rows):
                 missed = sum(row['missed_ticks'] for row in runs)
                 lines.append(
                     f'| {label} | none (per 100 ms) | {len(runs)} | - | - | '
-                    f'{missed * CALL_PERIOD_S / seconds:.3f} | '
+                    f'{missed * CALL_PERIOD_S / seconds:.3f} | - | '
                     f'{1e3 * total * CALL_PERIOD_S / seconds:.2f} | '
                     + ' | '.join(f'{1e3 * CALL_PERIOD_S * sum(r["cpu_s"].get(g, 0) for r in runs) / seconds:.2f}'  # noqa: E501
                                  for g in groups)
                     + f' | {1e3 * CALL_PERIOD_S * sum(r["worker_cpu_s"] for r in runs) / seconds:.2f} | {loads} |')  # noqa: E501
                 continue
 
-            def excess(value):
+            def over_quiet(value, row):
                 # Over the run without calls of the same round, scaled to this run's length.
-                return sum(value(row) - value(quiet[row['round']]) * row['seconds']
-                           / quiet[row['round']]['seconds'] for row in runs) / max(sent, 1)
+                quiet_row = quiet[row['round']]
+                return value(row) - value(quiet_row) * row['seconds'] / quiet_row['seconds']
+
+            def excess(value):
+                return sum(over_quiet(value, row) for row in runs) / max(sent, 1)
+            # Each round's missed ticks per call: their spread says what a mean resolves.
+            by_round = [over_quiet(lambda r: r['missed_ticks'], row) / max(row['sent'], 1)
+                        for row in runs]
+            spread = ', '.join(f'{value:+.2f}' for value in by_round)
+            if len(by_round) > 1:
+                spread += f' ({np.std(by_round, ddof=1) / math.sqrt(len(by_round)):.2f})'
             trip = [row['round_trip_ms'] for row in runs]
             lines.append(
                 f'| {label} | {calls} | {len(runs)} | {sent} / '
                 f'{sum(row["answered"] for row in runs)} | '
                 f'{np.median([t[0] for t in trip]):.1f} / {max(t[2] for t in trip):.1f} | '
-                f'{excess(lambda r: r["missed_ticks"]):+.3f} | '
+                f'{excess(lambda r: r["missed_ticks"]):+.3f} | {spread} | '
                 f'{1e3 * excess(lambda r: sum(r["cpu_s"].values())):+.2f} | '
                 + ' | '.join(f'{1e3 * excess(lambda r, g=g: r["cpu_s"].get(g, 0.0)):+.2f}'
                              for g in groups)
